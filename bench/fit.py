@@ -31,8 +31,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from facemap.features import nme  # noqa: E402
-from facemap.fitting import FitConfig, Reference, fit, load_reference  # noqa: E402
+from facemap.mapping.features import nme  # noqa: E402
+from facemap.mapping.fitting import FitConfig, Reference, fit, load_reference  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "faces"
 
@@ -71,7 +71,7 @@ def _person(name: str) -> str:
 
 
 def loo_reference(faces, skip: str) -> Reference:
-    from facemap.composite import build_composite
+    from facemap.mapping.composite import build_composite
 
     imgs = [f[1] for f in faces if _person(f[0]) != _person(skip)]
     c = build_composite(imgs, mirror=True)

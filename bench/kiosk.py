@@ -105,8 +105,8 @@ def start_pulse() -> tuple[subprocess.Popen, str] | None:
 
 
 def load_face():
-    from facemap.cli_live import load_face as _load
-    from facemap.kiosk import Face
+    from facemap.cli.live import load_face as _load
+    from facemap.live.kiosk import Face
     from facemap.rig import Rig
 
     photo, fit = _load(str(ROOT / "assets" / "faces" / "astronaut.jpg"), None)
@@ -124,9 +124,9 @@ def bench_window(face, *, seconds: float, latency_runs: int, size=(1280, 720)) -
     """Frame times and latencies with the kiosk in a window, sound through the device."""
     import glfw  # noqa: F401 - fail early without glfw
 
-    from facemap.audio_out import AudioOutput, open_output
-    from facemap.kiosk import KioskSession, run_window
-    from facemap.kiosk_http import make_server
+    from facemap.live.audio_out import AudioOutput, open_output
+    from facemap.live.kiosk import KioskSession, run_window
+    from facemap.live.kiosk_http import make_server
 
     out = open_output()
     if isinstance(out, AudioOutput):
@@ -203,8 +203,8 @@ def bench_memory(face, *, utterances: int, warmup: int = 10, size=(320, 240)) ->
     """RSS before/after ``utterances`` short utterances, headless on a manual clock."""
     from render.offscreen import OffscreenRenderer
 
-    from facemap.audio_out import ManualClock, WallOutput
-    from facemap.kiosk import KioskConfig, KioskSession
+    from facemap.live.audio_out import ManualClock, WallOutput
+    from facemap.live.kiosk import KioskConfig, KioskSession
 
     clock = ManualClock()
     s = KioskSession(face, WallOutput(time_source=clock), time_source=clock, config=KioskConfig(history=64))

@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from facemap.registration import register  # noqa: E402
+from facemap.mapping.registration import register  # noqa: E402
 from test_registration import FACE_BOXES, epe, synthetic_pair  # noqa: E402
 
 PEAKS = (4, 8, 16)
@@ -64,7 +64,7 @@ METHODS = {"spline": _spline, "dis": _dis, "deepflow": _deepflow}
 def bilinear_floor(true: np.ndarray, spacing: int = 8) -> float:
     """EPE of the least-squares best bilinear spline (spacing 8) to ``true``:
     what the basis alone costs, whatever the data."""
-    from facemap import _spline_solver as S
+    from facemap.mapping import _spline_solver as S
 
     h, w = true.shape[:2]
     g = S.make_grid(h, w, spacing)

@@ -1,7 +1,7 @@
 """facemap: map a frontal face photo onto a DECface-style wireframe and animate it.
 
-Public API: ``fit(image) -> Fit`` (``facemap.fitting``), ``register(fixed, moving)
--> Registration`` (``facemap.registration``), ``Wireframe`` and
+Public API: ``fit(image) -> Fit`` (``facemap.mapping.fitting``), ``register(fixed, moving)
+-> Registration`` (``facemap.mapping.registration``), ``Wireframe`` and
 ``default_wireframe()``, ``load_image``.  Coordinates everywhere are image
 pixels, x right, y down, origin top-left (``facemap.types``).
 """
@@ -14,13 +14,13 @@ from typing import Any
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "fit": "facemap.fitting",
-    "FitConfig": "facemap.fitting",
+    "fit": "facemap.mapping.fitting",
+    "FitConfig": "facemap.mapping.fitting",
     "Fit": "facemap.fitfile",
     "load_fit": "facemap.fitfile",
     "save_fit": "facemap.fitfile",
-    "register": "facemap.registration",
-    "Registration": "facemap.registration",
+    "register": "facemap.mapping.registration",
+    "Registration": "facemap.mapping.registration",
     "Wireframe": "facemap.types",
     "Landmarks": "facemap.types",
     "default_wireframe": "facemap.wireframe",

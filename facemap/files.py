@@ -51,7 +51,7 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
             raise FacemapError(f"{fit_path} was fitted to a {fit.width}x{fit.height} photo, but {photo_path} "
                                f"is {w}x{h}")
     else:
-        from .fitting import fit as fit_photo
+        from .mapping.fitting import fit as fit_photo
 
         fit = fit_photo(photo)
         if not quiet:

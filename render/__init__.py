@@ -4,7 +4,7 @@
 * :class:`OffscreenRenderer` / :func:`render_frame` render to arrays (:mod:`render.offscreen`).
 * :class:`FaceWindow` shows it in a glfw window (:mod:`render.window`).
 * :mod:`render.context` makes every context (EGL, OSMesa, glfw); ``FACEMAP_GL`` picks one.
-* :mod:`render.cli` adds ``facemap render`` and ``facemap view``.
+* :mod:`facemap.cli.render` adds ``facemap render`` and ``facemap view``.
 
 Photos are (H, W, 3) uint8 **BGR** arrays (OpenCV's order), as
 :func:`facemap.image.load_image` returns them; frames come back as

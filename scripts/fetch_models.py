@@ -1,4 +1,4 @@
-"""Fetch the two MediaPipe networks that ``facemap.detect_mesh`` runs.
+"""Fetch the two MediaPipe networks that ``facemap.mapping.detect_mesh`` runs.
 
 Run ``python scripts/fetch_models.py [--dest DIR]`` once after installing.  It
 
@@ -7,7 +7,7 @@ Run ``python scripts/fetch_models.py [--dest DIR]`` once after installing.  It
    temporary folder that is removed afterwards);
 2. takes out of it only ``face_detection_short_range.tflite`` (BlazeFace) and
    ``face_landmark.tflite`` (Face Mesh), plus the wheel's Apache-2.0 LICENSE;
-3. checks each model against the SHA-256 pinned in ``facemap/models.py`` and
+3. checks each model against the SHA-256 pinned in ``facemap/mapping/models.py`` and
    writes it atomically (temporary file in the destination, then rename), so
    an interrupted run never leaves a half-written model behind;
 4. writes a NOTICE naming where the files came from.
@@ -41,7 +41,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from facemap._paths import model_dir  # noqa: E402
-from facemap.models import (  # noqa: E402
+from facemap.mapping.models import (  # noqa: E402
     LICENSE_MEMBER,
     MEDIAPIPE_VERSION,
     MODEL_FILES,
@@ -145,7 +145,7 @@ def extract(wheel: Path, dest: Path) -> list[str]:
             got = hashlib.sha256(data).hexdigest()
             if got != sha:
                 raise FetchError(
-                    f"{member} in {wheel.name} has SHA-256 {got}, but facemap/models.py pins {sha}; "
+                    f"{member} in {wheel.name} has SHA-256 {got}, but facemap/mapping/models.py pins {sha}; "
                     "refusing to install a model facemap was not validated with"
                 )
             _write_atomic(dest / filename, data)

@@ -29,7 +29,7 @@ def public_domain_faces():
 
 
 def main() -> None:
-    from facemap.composite import build_composite, save_composite
+    from facemap.mapping.composite import build_composite, save_composite
 
     images, names = public_domain_faces()
     comp = build_composite(images, names=names, mirror=True, detector="mesh")

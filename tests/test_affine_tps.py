@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from facemap.affine import AxisAffine
-from facemap.crop import CropBox, feature_box
+from facemap.mapping.affine import AxisAffine
+from facemap.mapping.crop import CropBox, feature_box
 from facemap.warp import ThinPlateSpline, piecewise_affine_map
 
 

@@ -24,7 +24,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from facemap.audio_out import (
+from facemap.live.audio_out import (
     AudioConfig,
     AudioOutput,
     Clock,
@@ -355,7 +355,7 @@ def test_no_device_real_portaudio():
     r = run_python("""
         import json, sounddevice as sd
         n_out = sum(1 for d in sd.query_devices() if d["max_output_channels"] > 0)
-        from facemap.audio_out import open_output
+        from facemap.live.audio_out import open_output
         o = open_output()
         pb = o.play(__import__("numpy").zeros(2205, "int16"), 22050)
         print(json.dumps({"kind": o.kind, "n_out": n_out, "duration": pb.duration}))
@@ -374,7 +374,7 @@ def test_audio_clock_through_pulseaudio_null_sink(pulse_env):
     """The stream plays in real time and the clock follows it: smooth, monotonic, slope 1."""
     r = run_python("""
         import json, time, numpy as np
-        from facemap.audio_out import open_output, AudioOutput
+        from facemap.live.audio_out import open_output, AudioOutput
         o = open_output()
         assert isinstance(o, AudioOutput), o.describe()
         running = o.wait_running(5.0)

@@ -12,8 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from facemap.camera import Camera, CameraConfig, CameraError, LiveFace, parse_source
-from facemap.editor import (
+from facemap.live.camera import Camera, CameraConfig, CameraError, LiveFace, parse_source
+from facemap.live.editor import (
     EditorState,
     editable_nodes,
     folded_triangles,
@@ -117,8 +117,8 @@ def test_live_face_without_a_face_gives_a_clear_error(tmp_path):
 def test_kiosk_window_refits_from_the_camera_on_f(xvfb_display, video):
     import glfw
 
-    from facemap.audio_out import WallOutput
-    from facemap.kiosk import Face, KioskConfig, KioskSession, run_window
+    from facemap.live.audio_out import WallOutput
+    from facemap.live.kiosk import Face, KioskConfig, KioskSession, run_window
     from facemap.rig import Rig
 
     live = LiveFace(Camera(str(video)))
@@ -248,7 +248,7 @@ def test_editor_state_drag_undo_save(fit_obj, tmp_path):
 def test_editor_window_drag_a_node_with_the_mouse(xvfb_display, astronaut, fit_obj, tmp_path):
     import glfw
 
-    from facemap.editor import EditorWindow
+    from facemap.live.editor import EditorWindow
 
     photo, _ = astronaut
     out = tmp_path / "fixed.json"
@@ -281,7 +281,7 @@ def test_editor_window_drag_a_node_with_the_mouse(xvfb_display, astronaut, fit_o
 
 
 def test_edit_cli_errors(tmp_path, capsys):
-    from facemap.cli import main
+    from facemap.cli.main import main
 
     assert main(["edit", str(tmp_path / "missing.jpg"), "-o", str(tmp_path / "x.json")]) == 1
     assert "missing.jpg: no such file" in capsys.readouterr().err

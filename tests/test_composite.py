@@ -5,9 +5,9 @@ import sys
 import cv2
 import numpy as np
 
-from facemap.composite import build_composite
-from facemap.features import features_from_ibug68
-from facemap.fitting import load_reference
+from facemap.mapping.composite import build_composite
+from facemap.mapping.features import features_from_ibug68
+from facemap.mapping.fitting import load_reference
 from facemap.wireframe import load_wireframe, validate
 
 from _faces import ROOT, astronaut_bgr, hopper_bgr

@@ -19,17 +19,17 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap import detect_mesh as dm
-from facemap import mesh_ibug, models
+from facemap.mapping import detect_mesh as dm
+from facemap.mapping import mesh_ibug, models
 from facemap.errors import FacemapError, NoFaceFound
-from facemap.mesh_ibug import IBUG68_MIRROR, MESH_GROUPS, MESH_MIRROR, MESH_TO_IBUG68, ibug68_from_mesh
-from facemap.models import MODEL_FILES, ModelsMissing, model_path
+from facemap.mapping.mesh_ibug import IBUG68_MIRROR, MESH_GROUPS, MESH_MIRROR, MESH_TO_IBUG68, ibug68_from_mesh
+from facemap.mapping.models import MODEL_FILES, ModelsMissing, model_path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_FACES = Path(__file__).resolve().parents[2] / "shared" / "faces"
 
 # Measured on the six development faces with this table (see the module
-# docstring of facemap.mesh_ibug); the limits leave a margin for OpenCV/CPU
+# docstring of facemap.mapping.mesh_ibug); the limits leave a margin for OpenCV/CPU
 # numerical differences, not for a worse table.
 #   face                 NME-68   NME-inner-51
 #   biden.jpg            0.0357   0.0264

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from facemap.errors import FeatureError, NoFaceFound
-from facemap.features import nme
-from facemap.fitting import FitConfig, fit
+from facemap.mapping.features import nme
+from facemap.mapping.fitting import FitConfig, fit
 from facemap.fitfile import load_fit
 from facemap.wireframe import validate
 
@@ -121,7 +121,7 @@ def test_several_faces_takes_largest_and_says_so():
     ({4: (260, 200)}, "midline"),           # mouth far to one side
 ])
 def test_features_contradicting_face_geometry(change, msg):
-    from facemap.features import check_face_geometry
+    from facemap.mapping.features import check_face_geometry
 
     good = np.array([[100, 100], [200, 100], [100, 70], [200, 70], [150, 210]], float)
     check_face_geometry(good)

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemap.audio_out import ManualClock, WallOutput
+from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.controls import CONTROL_NAMES
 from facemap.fitfile import Fit, save_fit
-from facemap.kiosk import (
+from facemap.live.kiosk import (
     Ambient,
     BadRequest,
     Face,
@@ -31,7 +31,7 @@ from facemap.kiosk import (
     TooLarge,
     run_headless,
 )
-from facemap.kiosk_http import MAX_BODY, BindError, check_bind, is_loopback, make_server
+from facemap.live.kiosk_http import MAX_BODY, BindError, check_bind, is_loopback, make_server
 from facemap.rig import Rig
 from facemap.speech.visemes import MOUTH_INDEX
 
@@ -385,7 +385,7 @@ def photo_and_fit(face, tmp_path_factory):
 
 
 def test_cli_refuses_remote_without_flag(photo_and_fit, capsys):
-    from facemap.cli import main
+    from facemap.cli.main import main
 
     photo, fit = photo_and_fit
     assert main(["kiosk", str(photo), "--fit", str(fit), "--host", "0.0.0.0", "--headless"]) == 1
@@ -400,7 +400,7 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
     """Lines on stdin are said in order; at EOF the queue finishes; the MP4 has what was shown and said."""
     import imageio_ffmpeg
 
-    from facemap.cli import main
+    from facemap.cli.main import main
     from facemap.export import decode_audio, probe
 
     photo, fit = photo_and_fit
@@ -465,7 +465,7 @@ def test_cli_http_sigterm_clean_shutdown(photo_and_fit, tmp_path):
 
 @pytest.mark.window
 def test_cli_window_kiosk_says_stdin_and_exits_at_eof(xvfb_display, photo_and_fit, monkeypatch, capsys):
-    from facemap.cli import main
+    from facemap.cli.main import main
 
     photo, fit = photo_and_fit
     monkeypatch.setattr(sys, "stdin", io.StringIO("Hi.\n"))
@@ -482,10 +482,10 @@ def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
     photo, fit = photo_and_fit
     r = run_python(f"""
         import json, threading, time, http.client
-        from facemap.audio_out import open_output, AudioOutput
-        from facemap.cli_live import load_face
-        from facemap.kiosk import Face, KioskSession, Recorder, run_headless
-        from facemap.kiosk_http import make_server
+        from facemap.live.audio_out import open_output, AudioOutput
+        from facemap.cli.live import load_face
+        from facemap.live.kiosk import Face, KioskSession, Recorder, run_headless
+        from facemap.live.kiosk_http import make_server
         from facemap.rig import Rig
         photo, fit = load_face({str(photo)!r}, {str(fit)!r})
         out = open_output()

@@ -12,9 +12,9 @@ import os
 import numpy as np
 import pytest
 
-from facemap.audio_out import ManualClock, WallOutput
+from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.fitfile import Fit, save_fit
-from facemap.player import Player, Utterance, run_window, utterance_from_text
+from facemap.live.player import Player, Utterance, run_window, utterance_from_text
 from facemap.rig import Rig
 
 from test_audio_out import pulse_env, run_python  # noqa: F401 - a fixture, shared
@@ -100,7 +100,7 @@ def test_keys_pause_replay_overlay_quit(xvfb_display, face):
 
 
 def test_timeline_without_sound_plays_on_the_wall_clock(tmp_path):
-    from facemap.player import utterance_from_timeline
+    from facemap.live.player import utterance_from_timeline
 
     tl = tmp_path / "cues.tsv"
     tl.write_text("0.00\tX\n0.10\tD\n0.30\tA\n0.40\tX\n")
@@ -118,7 +118,7 @@ def test_timeline_without_sound_plays_on_the_wall_clock(tmp_path):
 
 
 def test_recording_and_timeline_with_sound(tmp_path):
-    from facemap.player import utterance_from_audio, utterance_from_timeline
+    from facemap.live.player import utterance_from_audio, utterance_from_timeline
     from facemap.speech import synthesize, write_wav
 
     sp = synthesize("Hello there, Bob.")
@@ -164,7 +164,7 @@ def fit_file(face, tmp_path_factory):
     (["{photo}", "--audio", "missing.wav"], "missing.wav: no such audio file"),
 ])
 def test_play_cli_errors(fit_file, capsys, argv, message):
-    from facemap.cli import main
+    from facemap.cli.main import main
 
     photo, fit = fit_file
     argv = [a.replace("{photo}", str(photo)) for a in argv]
@@ -174,7 +174,7 @@ def test_play_cli_errors(fit_file, capsys, argv, message):
 
 
 def test_play_cli_runs_to_the_end(xvfb_display, fit_file, capsys):
-    from facemap.cli import main
+    from facemap.cli.main import main
 
     photo, fit = fit_file
     assert main(["play", str(photo), "Hi.", "--fit", str(fit), "--no-sound", "--exit-at-end",
@@ -190,9 +190,9 @@ def test_frames_follow_the_audio_clock(xvfb_display, pulse_env, fit_file):
     env = dict(pulse_env, DISPLAY=os.environ["DISPLAY"])
     r = run_python(f"""
         import json, numpy as np
-        from facemap.audio_out import open_output, AudioOutput
-        from facemap.cli_live import load_face
-        from facemap.player import Player, run_window, utterance_from_text
+        from facemap.live.audio_out import open_output, AudioOutput
+        from facemap.cli.live import load_face
+        from facemap.live.player import Player, run_window, utterance_from_text
         from facemap.rig import Rig
         photo, fit = load_face({str(photo)!r}, {str(fit)!r})
         utt = utterance_from_text("Hello there, Bob.", seed=3)

@@ -1,4 +1,4 @@
-"""Tests of facemap.registration (spline-based registration, patent step 470).
+"""Tests of facemap.mapping.registration (spline-based registration, patent step 470).
 
 Synthetic warps: a true field ``t`` is drawn on the fixed image's pixels and the
 moving image is made so that ``moving(x + t(x)) = fixed(x)``: for each moving
@@ -115,8 +115,8 @@ def epe(est: np.ndarray, true: np.ndarray) -> float:
 # Imports of the code under test come after the helpers so that
 # bench/registration.py can import the helpers alone.
 
-from facemap import _spline_solver as S  # noqa: E402
-from facemap.registration import DATA_KINDS, Registration, default_iterations, register, sample_field  # noqa: E402
+from facemap.mapping import _spline_solver as S  # noqa: E402
+from facemap.mapping.registration import DATA_KINDS, Registration, default_iterations, register, sample_field  # noqa: E402
 
 FACES = tuple(FACE_BOXES)
 

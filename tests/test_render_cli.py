@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.cli import main
+from facemap.cli.main import main
 from facemap.fitfile import Fit, save_fit
-from render.cli import parse_size, write_image
+from facemap.cli.render import parse_size, write_image
 
 pytestmark = pytest.mark.gl
 

@@ -135,7 +135,7 @@ def test_escape_closes_cleanly(window):
 def test_view_command_under_xvfb(xvfb_display, tmp_path, astronaut_face, gl_context):
     import cv2
 
-    from facemap.cli import main
+    from facemap.cli.main import main
     from facemap.fitfile import Fit, save_fit
 
     photo, wf = astronaut_face

@@ -11,7 +11,7 @@ import pytest
 
 from facemap.controls import CONTROL_NAMES
 from facemap.export import frame_count, probe
-from facemap.fitting import fit
+from facemap.mapping.fitting import fit
 from facemap.rig import Rig
 from facemap.speech import Phoneme, control_track, synthesize, write_wav
 

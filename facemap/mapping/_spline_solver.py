@@ -1,4 +1,4 @@
-"""Private solver behind :mod:`facemap.registration`.
+"""Private solver behind :mod:`facemap.mapping.registration`.
 
 Everything here works in one pyramid level's pixels.  The unknowns are the
 ``(dx, dy)`` displacements of the vertices of a bilinear spline on a regular

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from facemap.cli_args import parse_size
+from facemap.cli.args import parse_size
 from facemap.errors import FacemapError
 
-from .errors import RenderError
+from render.errors import RenderError
 
 __all__ = ["add_commands", "parse_size", "load_photo_and_wireframe", "write_image"]
 
@@ -82,7 +82,7 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray) -> Path:
 def _cmd_render(args: argparse.Namespace) -> int:
     from facemap.rig import POSES, Rig
 
-    from .offscreen import OffscreenRenderer
+    from render.offscreen import OffscreenRenderer
 
     photo, wf = load_photo_and_wireframe(args.photo, args.fit)
     nodes = Rig(wf).pose(POSES[args.pose]) if args.pose != "rest" else None
@@ -96,7 +96,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from .window import FaceWindow
+    from render.window import FaceWindow
 
     photo, wf = load_photo_and_wireframe(args.photo, args.fit)
     if args.frames is not None and args.frames < 0:

@@ -6,10 +6,10 @@ import argparse
 import importlib
 import sys
 
-from .errors import FacemapError
+from ..errors import FacemapError
 
 # Modules that define add_commands(subparsers); each owns its commands.
-_COMMAND_MODULES = ("facemap.cli_mapping", "render.cli", "facemap.cli_speech", "facemap.cli_live")
+_COMMAND_MODULES = ("facemap.cli.mapping", "facemap.cli.render", "facemap.cli.speech", "facemap.cli.live")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -30,16 +30,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._paths import REFERENCE
+from .._paths import REFERENCE
 from .affine import AxisAffine
 from .crop import CropBox, feature_box
 from .detect import DETECTORS, detect
 from .features import features_from_ibug68
-from .fitfile import Fit
-from .image import load_image
-from .types import Landmarks, Wireframe
-from .warp import ThinPlateSpline
-from .wireframe import load_wireframe, retile_surround
+from ..fitfile import Fit
+from ..image import load_image
+from ..types import Landmarks, Wireframe
+from ..warp import ThinPlateSpline
+from ..wireframe import load_wireframe, retile_surround
 
 INITS = ("affine", "landmarks")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .errors import FacemapError
+from ..errors import FacemapError
 
 MAX_TEXT_FILE = 1_000_000  # bytes
 

@@ -33,7 +33,7 @@ def check_face_geometry(features: np.ndarray) -> None:
     both brows above their eyes by 0.08-0.8 d; the mouth below the eye line
     by 0.6-1.8 d and within 0.5 d of the eyes' midline.
     """
-    from .errors import FeatureError
+    from ..errors import FeatureError
 
     f = np.asarray(features, dtype=np.float64)
     if f.shape != (5, 2) or not np.all(np.isfinite(f)):

@@ -26,10 +26,10 @@ import numpy as np
 from .affine import AxisAffine
 from .detect import detect
 from .features import features_from_ibug68
-from .image import load_image
-from .types import Wireframe
-from .warp import ThinPlateSpline, warp_mesh
-from .wireframe import default_wireframe, retile_surround, save_wireframe, warp_triangles
+from ..image import load_image
+from ..types import Wireframe
+from ..warp import ThinPlateSpline, warp_mesh
+from ..wireframe import default_wireframe, retile_surround, save_wireframe, warp_triangles
 
 FRAME = 512
 

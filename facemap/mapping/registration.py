@@ -230,7 +230,7 @@ def register(
     coarsest level's images are blurred (Gaussian, sigma 1 px) to widen the
     capture range.  OpenBLAS is held at one thread during the call (its
     thread pool fights OpenCV's on these small problems); see
-    :mod:`facemap._spline_solver`.
+    :mod:`facemap.mapping._spline_solver`.
 
     Speed (2 cores, 200x200, defaults): about 17 ms per call once the grids
     for that image size are built (``make_grid`` caches them; a new size

@@ -4,10 +4,10 @@ Backends
 --------
 ``mesh`` (default)
     BlazeFace box, then MediaPipe Face Mesh (468 points) through OpenCV DNN;
-    gives all 68 iBUG landmarks (``facemap.detect_mesh``).
+    gives all 68 iBUG landmarks (``facemap.mapping.detect_mesh``).
 ``classic``
     The patent-style detector: Haar cascades for face and eye candidates,
-    projections for eyes, brows and mouth (``facemap.detect_classic``).
+    projections for eyes, brows and mouth (``facemap.mapping.detect_classic``).
 
 When the mesh models have not been fetched, ``mesh`` falls back to
 ``classic`` with a warning that says how to fetch them.
@@ -19,9 +19,9 @@ import warnings
 
 import numpy as np
 
-from .errors import NoFaceFound
+from ..errors import NoFaceFound
 from .features import check_face_geometry, features_from_ibug68
-from .types import Features, Landmarks
+from ..types import Features, Landmarks
 
 DETECTORS = ("mesh", "classic")
 

@@ -294,7 +294,7 @@ def ibug68_from_mesh(points468: np.ndarray) -> np.ndarray:
     ----------
     points468 : array_like of shape (468, D), D = 2 or 3
         Mesh vertices in MediaPipe's order, in any units (image pixels for
-        :class:`facemap.detect_mesh.MeshResult`).  With D = 3 the depth is
+        :class:`facemap.mapping.detect_mesh.MeshResult`).  With D = 3 the depth is
         combined with the same weights.
 
     Returns

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_args import parse_size, read_text_arg
-from .errors import FacemapError
+from .args import parse_size, read_text_arg
+from ..errors import FacemapError
 
 
 def _video_args(p: argparse.ArgumentParser) -> None:
@@ -75,7 +75,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def _face(args):
     """(photo BGR, Fit) for the command's PHOTO and --fit."""
-    from .files import load_photo_and_fit
+    from ..files import load_photo_and_fit
 
     return load_photo_and_fit(args.photo, args.fit)
 
@@ -83,8 +83,8 @@ def _face(args):
 def _render(args, face, timeline, audio, sample_rate, duration_ms) -> None:
     from tqdm import tqdm
 
-    from .speech import control_track
-    from .video import VideoSettings, render_video
+    from ..speech import control_track
+    from ..video import VideoSettings, render_video
 
     settings = VideoSettings(fps=args.fps, size=args.size, msaa=args.msaa)
     track = control_track(timeline, fps=args.fps, end=int(np.ceil(duration_ms)), blinks=not args.no_blinks,
@@ -106,7 +106,7 @@ def _render(args, face, timeline, audio, sample_rate, duration_ms) -> None:
 
 
 def _cmd_speak(args) -> int:
-    from .speech import synthesize
+    from ..speech import synthesize
 
     text = read_text_arg(args.text)
     speech = synthesize(text, voice=args.voice, rate=args.rate)  # before fitting: bad text fails fast
@@ -116,7 +116,7 @@ def _cmd_speak(args) -> int:
 
 
 def _cmd_lipsync(args) -> int:
-    from .speech import recognize_file
+    from ..speech import recognize_file
 
     speech = recognize_file(args.speech, read_text_arg(args.text))
     face = _face(args)
@@ -125,7 +125,7 @@ def _cmd_lipsync(args) -> int:
 
 
 def _cmd_animate(args) -> int:
-    from .speech import read_audio, read_timeline, samples_to_ms
+    from ..speech import read_audio, read_timeline, samples_to_ms
 
     timeline = read_timeline(args.timeline, fps=args.timeline_fps)
     audio = rate = None
@@ -141,7 +141,7 @@ def _cmd_animate(args) -> int:
 
 
 def _cmd_phonemes(args) -> int:
-    from .speech import recognize_file, synthesize
+    from ..speech import recognize_file, synthesize
 
     if args.text is None and args.audio is None:
         raise FacemapError("give a TEXT to speak or --audio WAV to analyse")
@@ -155,8 +155,8 @@ def _cmd_phonemes(args) -> int:
 
 
 def _write_cues(path: str, timeline, *, fps: float, sound_file: str = "") -> None:
-    from .files import write_atomic
-    from .speech import detect_format, format_timeline
+    from ..files import write_atomic
+    from ..speech import detect_format, format_timeline
 
     text = format_timeline(timeline, detect_format(Path(path)), fps=fps, sound_file=sound_file)
     write_atomic(path, text)

@@ -4,7 +4,7 @@
     One utterance in a window with sound; R replay, Space pause, W wireframe, Q/Esc quit.
 ``facemap kiosk [PHOTO] [--port 8765] [--host 127.0.0.1] [--allow-remote] [--headless] [--record out.mp4] [--camera N|PATH]``
     A long-running talking head: says each line of standard input and each
-    ``POST /say`` (see ``facemap.kiosk_http``), in order.
+    ``POST /say`` (see ``facemap.live.kiosk_http``), in order.
 ``facemap edit PHOTO [--fit fit.json] -o fixed.json``
     Drag wireframe nodes to correct a fit; S saves, U undoes.
 """
@@ -18,8 +18,8 @@ import threading
 import time
 from pathlib import Path
 
-from .cli_args import parse_size, read_text_arg
-from .errors import FacemapError
+from .args import parse_size, read_text_arg
+from ..errors import FacemapError
 
 __all__ = ["add_commands", "load_face"]
 
@@ -97,13 +97,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def load_face(photo_path: str, fit_path: str | None):
     """(photo BGR, Fit) from a photo and its fit.json, or a fit made now."""
-    from .files import load_photo_and_fit
+    from ..files import load_photo_and_fit
 
     return load_photo_and_fit(photo_path, fit_path)
 
 
 def _output(args, *, time_source=time.monotonic):
-    from .audio_out import AudioConfig, open_output
+    from ..live.audio_out import AudioConfig, open_output
 
     device = args.device
     if device is not None and device.isdigit():
@@ -117,8 +117,8 @@ def _output(args, *, time_source=time.monotonic):
 
 
 def _cmd_play(args) -> int:
-    from .player import Player, run_window, utterance_from_audio, utterance_from_text, utterance_from_timeline
-    from .rig import Rig
+    from ..live.player import Player, run_window, utterance_from_audio, utterance_from_text, utterance_from_timeline
+    from ..rig import Rig
 
     sources = [n for n, v in (("TEXT", args.text), ("--timeline", args.timeline)) if v is not None]
     if args.audio is not None and args.timeline is None:
@@ -153,7 +153,7 @@ def _cmd_play(args) -> int:
 
 def _stdin_reader(session, stop: threading.Event, exit_on_eof: bool, stream=None) -> None:
     """Say each line of ``stream``; at EOF, with ``exit_on_eof``, finish the queue and set ``stop``."""
-    from .kiosk import KioskError, QueueFull
+    from ..live.kiosk import KioskError, QueueFull
 
     stream = stream if stream is not None else sys.stdin
     if stream is None:  # no standard input at all (a service)
@@ -183,10 +183,10 @@ def _stdin_reader(session, stop: threading.Event, exit_on_eof: bool, stream=None
 
 
 def _cmd_kiosk(args) -> int:
-    from .audio_out import AudioOutput
-    from .kiosk import Face, KioskConfig, KioskSession, Recorder, run_window
-    from .kiosk_http import check_bind, make_server
-    from .rig import Rig
+    from ..live.audio_out import AudioOutput
+    from ..live.kiosk import Face, KioskConfig, KioskSession, Recorder, run_window
+    from ..live.kiosk_http import check_bind, make_server
+    from ..rig import Rig
 
     if (args.photo is None) == (args.camera is None):
         raise FacemapError("give a PHOTO or --camera N|VIDEO (one of them)")
@@ -198,13 +198,13 @@ def _cmd_kiosk(args) -> int:
                       seed=args.seed, idle=not args.no_idle)
     if not 1 <= args.fps <= 240:
         raise FacemapError(f"--fps must be 1-240, got {args.fps}")
-    from .speech import synthesize
+    from ..speech import synthesize
 
     synthesize("a", voice=cfg.voice, rate=cfg.rate)  # an unknown --voice fails now, before any device opens
 
     live = None
     if args.camera is not None:
-        from .camera import Camera, LiveFace
+        from ..live.camera import Camera, LiveFace
 
         live = LiveFace(Camera(args.camera))
         photo, fit = live.capture()
@@ -212,7 +212,7 @@ def _cmd_kiosk(args) -> int:
         photo, fit = load_face(args.photo, args.fit)
     face = Face(photo, fit, Rig(fit.wireframe))
 
-    from .video import output_size
+    from ..video import output_size
 
     size = args.size or output_size(fit, None, limit=(1280, 720))
     if args.record and (size[0] % 2 or size[1] % 2):
@@ -281,7 +281,7 @@ def _headless(session, stop: threading.Event, *, size, fps: float) -> None:
     """Offscreen: each frame drawn (not read back: nobody looks), a renderer per face."""
     from render.offscreen import OffscreenRenderer
 
-    from .kiosk import run_headless
+    from ..live.kiosk import run_headless
 
     renderers: dict[int, OffscreenRenderer] = {}
 
@@ -306,7 +306,7 @@ def _headless(session, stop: threading.Event, *, size, fps: float) -> None:
 
 
 def _cmd_edit(args) -> int:
-    from .editor import EditorWindow
+    from ..live.editor import EditorWindow
 
     photo, fit = load_face(args.photo, args.fit)
     with EditorWindow(photo, fit, args.output, size=args.size) as ed:

@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import FacemapError, FeatureError, ImageError, NoFaceFound
+from ..errors import FacemapError, FeatureError, ImageError, NoFaceFound
 
 __all__ = ["CameraError", "CameraConfig", "parse_source", "Camera", "LiveFace"]
 
@@ -120,7 +120,7 @@ class Camera:
             if not ok or frame is None:
                 raise CameraError(f"no frame from {'video ' if self.is_file else 'camera '}{self.source}")
             self.frames_read += 1
-        from .image import load_image
+        from ..image import load_image
 
         try:
             return load_image(frame)
@@ -147,7 +147,7 @@ class LiveFace:
     ----------
     camera : Camera
     fit_fn : callable, optional
-        ``fit(image) -> Fit``; ``facemap.fitting.fit`` by default.
+        ``fit(image) -> Fit``; ``facemap.mapping.fitting.fit`` by default.
     warn : callable taking str, optional
         Where "no face in this frame" goes (stderr by default).
     """
@@ -156,7 +156,7 @@ class LiveFace:
                  warn: Callable[[str], None] | None = None) -> None:
         self.camera = camera
         if fit_fn is None:
-            from .fitting import fit as fit_fn
+            from ..mapping.fitting import fit as fit_fn
         self._fit = fit_fn
         self._warn = warn or (lambda m: print(m, file=sys.stderr, flush=True))
         self._busy = threading.Lock()

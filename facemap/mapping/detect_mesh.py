@@ -1,7 +1,7 @@
 """Learned face detection and 468-point face mesh: MediaPipe's models run by OpenCV DNN.
 
 Two TensorFlow Lite networks from MediaPipe (fetched by
-``python scripts/fetch_models.py``, see :mod:`facemap.models`) are run with
+``python scripts/fetch_models.py``, see :mod:`facemap.mapping.models`) are run with
 ``cv2.dnn.readNetFromTFLite``; mediapipe itself is not needed.  The pre- and
 post-processing re-implements what MediaPipe's ``face_detection_short_range``
 and ``face_landmark_front`` graphs do around the networks:
@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .errors import NoFaceFound
+from ..errors import NoFaceFound
 from .mesh_ibug import N_MESH, ibug68_from_mesh
 from .models import model_path
 
@@ -129,7 +129,7 @@ class MeshResult:
     ----------
     points : ndarray of shape (468, 2), float32
         Mesh vertices ``(x, y)`` in image pixels (x right, y down), in
-        MediaPipe's vertex order (see :mod:`facemap.mesh_ibug` for named
+        MediaPipe's vertex order (see :mod:`facemap.mapping.mesh_ibug` for named
         groups).  Read-only.
     z : ndarray of shape (468,), float32
         Relative depth of each vertex in the same pixel scale as x; smaller
@@ -137,7 +137,7 @@ class MeshResult:
         plane), so only differences are meaningful.  Read-only.
     ibug68 : ndarray of shape (68, 2), float32
         The 68 iBUG 300-W landmarks derived from `points` by
-        :func:`facemap.mesh_ibug.ibug68_from_mesh`.  Read-only.
+        :func:`facemap.mapping.mesh_ibug.ibug68_from_mesh`.  Read-only.
     face_box : tuple of 4 float
         ``(x, y, w, h)`` BlazeFace box of this face, pixels.
     score : float
@@ -363,7 +363,7 @@ def detect_faces(image_bgr: np.ndarray, *, min_score: float = _DET_MIN_SCORE) ->
     ------
     ValueError
         `image_bgr` is not a uint8 BGR/grey image or `min_score` is not in (0, 1).
-    facemap.models.ModelsMissing
+    facemap.mapping.models.ModelsMissing
         The model files have not been fetched.
 
     References
@@ -536,7 +536,7 @@ def detect_mesh(image_bgr: np.ndarray, *, recrop: bool = True) -> MeshResult:
     facemap.errors.NoFaceFound
         BlazeFace finds no face, or the mesh net sees no face in any of the
         detected boxes.
-    facemap.models.ModelsMissing
+    facemap.mapping.models.ModelsMissing
         The model files have not been fetched.
 
     References

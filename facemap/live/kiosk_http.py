@@ -30,7 +30,7 @@ import threading
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
-from .errors import FacemapError
+from ..errors import FacemapError
 from .kiosk import KioskError, KioskSession
 
 __all__ = ["KioskServer", "BindError", "make_server", "check_bind", "is_loopback", "MAX_BODY"]

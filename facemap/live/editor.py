@@ -32,8 +32,8 @@ from typing import Callable
 
 import numpy as np
 
-from .fitfile import Fit, save_fit
-from .types import Wireframe, signed_areas
+from ..fitfile import Fit, save_fit
+from ..types import Wireframe, signed_areas
 
 __all__ = [
     "Letterbox",

@@ -44,7 +44,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import FacemapError
+from ..errors import FacemapError
 
 __all__ = [
     "Clock",
@@ -582,7 +582,7 @@ class AudioOutput:
         if a.ndim != 1 or a.dtype != np.int16:
             raise ValueError(f"samples must be int16 of shape (S,), got {a.dtype} {a.shape}")
         if int(sample_rate) != self.sample_rate:
-            from .speech.audio import resample
+            from ..speech.audio import resample
 
             a = resample(a, int(sample_rate), self.sample_rate)
         pb = AudioPlayback(self, np.ascontiguousarray(a))

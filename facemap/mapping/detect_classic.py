@@ -24,9 +24,9 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from .errors import FeatureError, NoFaceFound
+from ..errors import FeatureError, NoFaceFound
 from .features import check_face_geometry
-from .types import Features, Landmarks
+from ..types import Features, Landmarks
 
 WORK_SIDE = 640  # detection runs on the photo scaled so its longer side is at most this
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import FacemapError
+from ..errors import FacemapError
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -36,11 +36,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def _cmd_fit(args: argparse.Namespace) -> int:
     import cv2
 
-    from .fitting import fit, load_reference
-    from .fitfile import save_fit
-    from .files import write_atomic
-    from .image import load_image
-    from .overlay import draw_overlay
+    from ..mapping.fitting import fit, load_reference
+    from ..fitfile import save_fit
+    from ..files import write_atomic
+    from ..image import load_image
+    from ..overlay import draw_overlay
 
     img = load_image(args.photo)
     ref = load_reference(args.reference) if args.reference else None
@@ -65,7 +65,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 
 def _cmd_composite(args: argparse.Namespace) -> int:
-    from .composite import build_composite, save_composite
+    from ..mapping.composite import build_composite, save_composite
 
     c = build_composite(args.images, names=args.images, mirror=not args.no_mirror, detector=args.detector)
     save_composite(c, args.output)

@@ -1,6 +1,6 @@
 """``facemap play``: one utterance in a window, with sound, the mouth on the audio clock.
 
-Every frame asks the utterance's playback clock (``facemap.audio_out``) how
+Every frame asks the utterance's playback clock (``facemap.live.audio_out``) how
 much has been heard and draws ``rig.pose(track.sample(t_ms))`` -- so when the
 renderer is late a frame is skipped, never the sound, and the mouth is never
 more than one frame from what is heard.  Without a sound device the same
@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .audio_out import Output, WallOutput, WallPlayback
-from .errors import FacemapError
+from ..errors import FacemapError
 
 __all__ = [
     "Utterance",
@@ -67,7 +67,7 @@ class Utterance:
 
 
 def _track(timeline, *, end_ms: int, blinks: bool, idle: bool, seed: int, step_ms: int):
-    from .speech import control_track
+    from ..speech import control_track
 
     return control_track(timeline, step=step_ms, end=end_ms, blinks=blinks, idle=idle, seed=seed)
 
@@ -75,7 +75,7 @@ def _track(timeline, *, end_ms: int, blinks: bool, idle: bool, seed: int, step_m
 def utterance_from_text(text: str, *, voice: str = "en-us", rate: int = 175, blinks: bool = True,
                         idle: bool = True, seed: int = 0, step_ms: int = 10) -> Utterance:
     """Speak ``text`` with espeak-ng (``TextError``/``VoiceError`` on bad input)."""
-    from .speech import synthesize
+    from ..speech import synthesize
 
     sp = synthesize(text, voice=voice, rate=rate)
     tr = _track(sp.timeline, end_ms=sp.duration, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms)
@@ -85,7 +85,7 @@ def utterance_from_text(text: str, *, voice: str = "en-us", rate: int = 175, bli
 def utterance_from_audio(path: str | os.PathLike, transcript: str | None = None, *, blinks: bool = True,
                          idle: bool = True, seed: int = 0, step_ms: int = 10) -> Utterance:
     """A recording: aligned to ``transcript`` if given, else recognised (pocketsphinx)."""
-    from .speech import recognize_file
+    from ..speech import recognize_file
 
     sp = recognize_file(path, transcript)
     tr = _track(sp.timeline, end_ms=sp.duration, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms)
@@ -96,7 +96,7 @@ def utterance_from_timeline(path: str | os.PathLike, audio: str | os.PathLike | 
                             timeline_fps: float = 24.0, blinks: bool = True, idle: bool = True, seed: int = 0,
                             step_ms: int = 10) -> Utterance:
     """A timeline file (Rhubarb, Moho, Papagayo, TextGrid), with its sound file if given."""
-    from .speech import read_audio, read_timeline, samples_to_ms
+    from ..speech import read_audio, read_timeline, samples_to_ms
 
     tl = read_timeline(path, fps=timeline_fps)
     samples = rate = None

@@ -1,6 +1,6 @@
 """Where facemap's downloaded network files are, and whether they are the right ones.
 
-facemap's learned face detector and landmarker (``facemap.detect_mesh``) run
+facemap's learned face detector and landmarker (``facemap.mapping.detect_mesh``) run
 two of Google MediaPipe's TensorFlow Lite models through OpenCV's DNN module.
 The models are not in the repository: ``python scripts/fetch_models.py``
 takes them out of the MediaPipe wheel on PyPI (Apache-2.0) and puts them in
@@ -26,8 +26,8 @@ import os
 from pathlib import Path
 from typing import Mapping
 
-from ._paths import model_dir
-from .errors import FacemapError
+from .._paths import model_dir
+from ..errors import FacemapError
 
 __all__ = [
     "MODEL_FILES",

@@ -37,8 +37,8 @@ from typing import Callable
 import numpy as np
 
 from .audio_out import TimeSource
-from .controls import neutral
-from .errors import FacemapError
+from ..controls import neutral
+from ..errors import FacemapError
 
 __all__ = [
     "KioskConfig",
@@ -130,7 +130,7 @@ class KioskConfig:
     move_threshold: float = 0.02
 
     def __post_init__(self) -> None:
-        from .speech.tts import MAX_TEXT_CHARS, RATE_RANGE
+        from ..speech.tts import MAX_TEXT_CHARS, RATE_RANGE
 
         for name, lo, hi in (("max_queue", 1, 10000), ("max_text_chars", 1, MAX_TEXT_CHARS),
                              ("history", 1, 100000), ("track_step_ms", 1, 100)):
@@ -183,7 +183,7 @@ class Ambient:
             tr = self._cache.get(k)
             if tr is not None:
                 return tr
-        from .speech import Phoneme, PhonemeTimeline, control_track, idle_motion
+        from ..speech import Phoneme, PhonemeTimeline, control_track, idle_motion
 
         tl = PhonemeTimeline.from_tuples([(0, self.chunk_ms, Phoneme.SIL)])
         tr = control_track(tl, step=self.step_ms, blinks=True, idle=False, seed=self.seed + 7919 * k)
@@ -343,7 +343,7 @@ class KioskSession:
         self._src = time_source
         self._t0 = time_source()
         if synthesize is None:
-            from .speech import synthesize
+            from ..speech import synthesize
         self._synthesize = synthesize
         self.recorder = recorder
         self.on_event = on_event or (lambda name, info: None)
@@ -362,7 +362,7 @@ class KioskSession:
         self._ambient_asked = False
         self._idle = threading.Condition(self._lock)
         self.frames = 0
-        from .speech.visemes import MOUTH_INDEX
+        from ..speech.visemes import MOUTH_INDEX
 
         self._mouth = MOUTH_INDEX
         self._worker = threading.Thread(target=self._work, name="kiosk-tts", daemon=True)
@@ -375,7 +375,7 @@ class KioskSession:
         return self._src() - self._t0
 
     def _work(self) -> None:
-        from .speech.pipeline import control_track
+        from ..speech.pipeline import control_track
 
         while True:
             item = self._jobs.get()
@@ -417,7 +417,7 @@ class KioskSession:
             return voice
         if voice in self._voices_bad:
             raise BadRequest(self._voices_bad[voice])
-        from .speech.errors import VoiceError
+        from ..speech.errors import VoiceError
 
         try:
             self._synthesize("a", voice=voice, rate=self.config.rate)
@@ -445,7 +445,7 @@ class KioskSession:
         Unavailable
             The session is closing.
         """
-        from .speech.tts import RATE_RANGE
+        from ..speech.tts import RATE_RANGE
 
         cfg = self.config
         if not isinstance(text, str):
@@ -702,7 +702,7 @@ class Recorder:
     def add_audio(self, t_start: float, samples: np.ndarray, sample_rate: int) -> None:
         a = np.asarray(samples, dtype=np.int16)
         if int(sample_rate) != self.sample_rate:
-            from .speech.audio import resample
+            from ..speech.audio import resample
 
             a = resample(a, int(sample_rate), self.sample_rate)
         with self._lock:
@@ -735,7 +735,7 @@ class Recorder:
         renderer_factory : callable (photo, wireframe, size) -> renderer, optional
             Default ``render.offscreen.OffscreenRenderer``.
         """
-        from .export import write_mp4
+        from ..export import write_mp4
 
         if not self.frames:
             raise ValueError("nothing was recorded (no frames were drawn)")
