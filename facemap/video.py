@@ -1,7 +1,7 @@
 """Render an animated face to an MP4 file: the frame index is the clock.
 
-Frame ``i`` shows the controls at ``t = i * 1000 / fps`` ms (sampled from the
-control track), posed by the rig on the fitted wireframe and drawn by the
+Frame ``i`` shows the controls at ``t = round(i * 1000 / fps)`` ms (sampled from
+the control track), posed by the rig on the fitted wireframe and drawn by the
 offscreen renderer; ``facemap.export`` encodes the frames with the speech.
 """
 
@@ -82,7 +82,10 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     track : ControlTrack
         ``sample(t_ms) -> (C,)`` controls.
     duration_ms : float
-        Length of the video; ``ceil(duration_ms * fps / 1000)`` frames.
+        Length of the video; ``ceil(duration_ms * fps / 1000)`` frames.  For a
+        video at rest at both ends, make the track with
+        ``facemap.speech.rest.rest_ends`` and pass its ``duration_ms`` (and the
+        audio through ``pad_audio``).
     audio, sample_rate : optional mono int16 speech and its rate.
     progress : callable(done, total), optional
     times : RenderTimes, optional
@@ -94,7 +97,9 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
 
     size = output_size(fit, settings.size)
     n = frame_count(duration_ms, settings.fps)
-    t_ms = np.arange(n) * (1000.0 / settings.fps)
+    # Whole milliseconds, as ``facemap.speech.frame_times`` places a track's
+    # frames: frame i shows exactly the track's sample i, no interpolation.
+    t_ms = np.round(np.arange(n) * (1000.0 / settings.fps))
     controls = np.stack([track.sample(t) for t in t_ms]).astype(np.float32)
     rig = Rig(fit.wireframe)
     nodes = rig.pose_many(controls)

@@ -26,7 +26,11 @@ def _video_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-blinks", action="store_true", help="do not blink")
     p.add_argument("--no-idle", action="store_true", help="no idle head motion")
     p.add_argument("--seed", type=int, default=0, help="seed of blinks and idle motion")
-    p.add_argument("--cues", help="also write the mouth cues (.tsv, .json or .dat)")
+    p.add_argument("--cues", help="also write the mouth cues (.tsv, .json or .dat), timed as in the video")
+    p.add_argument("--lead-in", type=int, metavar="MS", help="rest before the speech, ms (default 100, "
+                   "at least two frames)")
+    p.add_argument("--tail", type=int, metavar="MS", help="rest after the mouth has settled, ms (default 200, "
+                   "at least two frames)")
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -83,12 +87,16 @@ def _face(args):
 def _render(args, face, timeline, audio, sample_rate, duration_ms) -> None:
     from tqdm import tqdm
 
-    from ..speech import control_track
+    from ..speech.rest import RestEnds, pad_audio, rest_ends
     from ..video import VideoSettings, render_video
 
     settings = VideoSettings(fps=args.fps, size=args.size, msaa=args.msaa)
-    track = control_track(timeline, fps=args.fps, end=int(np.ceil(duration_ms)), blinks=not args.no_blinks,
-                          idle=not args.no_idle, seed=args.seed)
+    # Rest at both ends: the speech starts after the lead-in, the video ends a tail after the mouth settles.
+    rested = rest_ends(timeline, fps=args.fps, audio_ms=duration_ms, rest=RestEnds(args.lead_in, args.tail),
+                       blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed)
+    track, timeline, duration_ms = rested.track, timeline.shifted(rested.lead_in), rested.duration_ms
+    if audio is not None:
+        audio = pad_audio(audio, sample_rate, rested.lead_in)
     bar = tqdm(total=None, unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
 
     def progress(done, total):
