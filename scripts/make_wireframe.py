@@ -217,38 +217,38 @@ def build() -> dict:
     b.groups["nose"] = nose + nose_extra
     b.add(glabella, "forehead", "glabella")
 
-    # --- mouth
-    outer = densify(t[48:60], closed=True)  # 24 points, ibug 48.. at even positions
+    # --- mouth: four nodes between landmarks on every lip contour (16 segments per inner lip,
+    # 24 per outer), so the lip edges the viewer watches are curves, not polylines
+    lip_per = 3
+    outer = densify(t[48:60], per=lip_per, closed=True)  # 48 points, ibug 48.. every 4th
     outer_idx = b.add(outer)
     for k, j in enumerate(range(48, 60)):
-        ib[j] = outer_idx[2 * k]
-    inner = densify(t[60:68], closed=True)  # 16 points
+        ib[j] = outer_idx[(lip_per + 1) * k]
+    inner = densify(t[60:68], per=lip_per, closed=True)  # 32 points
     inner_idx = b.add(inner)
     for k, j in enumerate(range(60, 68)):
-        ib[j] = inner_idx[2 * k]
+        ib[j] = inner_idx[(lip_per + 1) * k]
+    no, ni = len(outer_idx), len(inner_idx)
     # contour groups run from the image-left corner to the image-right corner
-    b.groups["upper_lip_outer"] = outer_idx[0:13]
-    b.groups["lower_lip_outer"] = [outer_idx[0]] + outer_idx[23:11:-1]
-    b.groups["upper_lip_inner"] = inner_idx[0:9]
-    b.groups["lower_lip_inner"] = [inner_idx[0]] + inner_idx[15:7:-1]
+    b.groups["upper_lip_outer"] = outer_idx[0:no // 2 + 1]
+    b.groups["lower_lip_outer"] = [outer_idx[0]] + outer_idx[no - 1:no // 2 - 1:-1]
+    b.groups["upper_lip_inner"] = inner_idx[0:ni // 2 + 1]
+    b.groups["lower_lip_inner"] = [inner_idx[0]] + inner_idx[ni - 1:ni // 2 - 1:-1]
     b.groups["mouth_corner_l"] = [outer_idx[0], inner_idx[0]]
-    b.groups["mouth_corner_r"] = [outer_idx[12], inner_idx[8]]
-    b.groups["mouth_corners"] = [outer_idx[0], outer_idx[12], inner_idx[0], inner_idx[8]]
+    b.groups["mouth_corner_r"] = [outer_idx[no // 2], inner_idx[ni // 2]]
+    b.groups["mouth_corners"] = [outer_idx[0], outer_idx[no // 2], inner_idx[0], inner_idx[ni // 2]]
     mc = t[48:60].mean(axis=0)
     mw = np.linalg.norm(t[54] - t[48])
-    peri = densify(t[48:60], closed=True)[::2]
-    peri = mc + (peri - mc) * np.array([1.25, 1.55])
+    peri = mc + (t[48:60] - mc) * np.array([1.25, 1.55])
     b.add(peri, "perioral")
     b.groups["lips"] = outer_idx + inner_idx
     b.groups["mouth_opening"] = list(inner_idx)
 
     # cavity: own nodes half way between the inner and outer contours, hidden at rest
-    outer_at_inner = densify(t[48:60], closed=True)[
-        [0, 2, 3, 5, 6, 8, 9, 11, 12, 14, 15, 17, 18, 20, 21, 23]
-    ]
+    outer_at_inner = outer[np.round(np.arange(ni) * no / ni).astype(int) % no]
     cav_ring = 0.5 * (inner + outer_at_inner)
-    cav_upper = b.add(cav_ring[0:9], "mouth_cavity", "mouth_cavity_upper")
-    cav_lower = b.add(cav_ring[9:16], "mouth_cavity", "mouth_cavity_lower")
+    cav_upper = b.add(cav_ring[0:ni // 2 + 1], "mouth_cavity", "mouth_cavity_upper")
+    cav_lower = b.add(cav_ring[ni // 2 + 1:], "mouth_cavity", "mouth_cavity_lower")
     cav_ctr = b.add(mc + [0, 0.02 * mw], "mouth_cavity", "mouth_cavity_center")
     cav_ring_idx = cav_upper + cav_lower
 

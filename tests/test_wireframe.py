@@ -34,7 +34,10 @@ def test_ibug_map_complete_and_on_contours():
     assert all(int(i) in jaw for i in wf.ibug68[0:17])
     assert set(wf.ibug68[36:42].tolist()) <= set(wf.group("eye_l_opening").tolist())
     assert set(wf.ibug68[42:48].tolist()) <= set(wf.group("eye_r_opening").tolist())
-    assert set(wf.ibug68[60:68].tolist()) == set(wf.group("mouth_opening")[::2].tolist())
+    assert set(wf.ibug68[60:68].tolist()) == set(wf.group("mouth_opening")[::4].tolist())
+    # curved lips: at least 16 segments along each inner lip, 24 along each outer one
+    assert len(wf.group("upper_lip_inner")) - 1 >= 16 and len(wf.group("lower_lip_inner")) - 1 >= 16
+    assert len(wf.group("upper_lip_outer")) - 1 >= 24 and len(wf.group("lower_lip_outer")) - 1 >= 24
     p = wf.ibug_points()
     assert p[36, 0] < p[39, 0] < p[42, 0] < p[45, 0]  # image-left eye first
 

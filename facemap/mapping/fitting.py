@@ -208,6 +208,9 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
         registered = True
         times["apply"] = _ms(t)
 
+    from .contours import curve_lips, unfold
+
+    nodes = unfold(curve_lips(nodes, ref.wireframe), ref.wireframe)
     wf = retile_surround(ref.wireframe.with_nodes(nodes.astype(np.float32)), w, h)
     times["total"] = _ms(t_all)
     return Fit(
