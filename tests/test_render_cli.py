@@ -84,3 +84,55 @@ def test_parse_size_and_atomic_write(tmp_path):
             parse_size(bad)
     p = write_image(tmp_path / "x.png", np.full((4, 6, 4), 200, np.uint8))
     assert read_rgb(p).shape == (4, 6, 3)
+
+
+def test_render_controls_override_the_pose(files, tmp_path, capsys):
+    from facemap.controls import controls
+    from facemap.rig import Rig
+    from render.offscreen import OffscreenRenderer
+
+    photo_path, fit, photo = files
+    base = ["render", str(photo_path), "--fit", str(fit), "--msaa", "0"]
+    out = {}
+    for name, extra in [("rest", []), ("jaw", ["--controls", "jaw_open=0.5"]),
+                        ("sealed", ["--controls", " jaw_open = 0.3 , lip_close=1 "]),
+                        ("smile0", ["--pose", "smile", "--controls", "smile=0"])]:
+        o = tmp_path / f"{name}.png"
+        assert main([*base, "-o", str(o), *extra]) == 0, name
+        out[name] = read_rgb(o).astype(int)
+    assert "jaw_open=0.3 lip_close=1" in capsys.readouterr().out
+    assert np.abs(out["jaw"] - out["rest"]).mean() > 0.3
+    # --pose gives the base vector, --controls overrides entries: smile with smile=0 is its lip_width alone
+    from facemap.fitfile import load_fit
+
+    wf = load_fit(fit).wireframe
+    with OffscreenRenderer(photo, wf, msaa=0) as r:
+        ref = cv2.cvtColor(r.render(Rig(wf).pose(controls(lip_width=0.4)))[..., :3], cv2.COLOR_RGB2BGR)
+        sealed = r.render(Rig(wf).pose(controls(jaw_open=0.3, lip_close=1.0)))[..., :3].astype(int)
+    assert np.abs(out["smile0"] - cv2.cvtColor(ref, cv2.COLOR_BGR2RGB).astype(int)).max() <= 1
+    assert np.abs(out["sealed"] - sealed).max() <= 1
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("jaw_opn=0.3", "unknown control 'jaw_opn'; known: jaw_open, lip_width"),
+    ("jaw_open", "'jaw_open' is not NAME=VALUE"),
+    ("jaw_open=", "'jaw_open=' is not NAME=VALUE"),
+    ("jaw_open=0.3,,lip_close=1", "'' is not NAME=VALUE"),
+    ("", "--controls is empty"),
+    ("jaw_open=wide", "jaw_open='wide' is not a number; jaw_open takes 0 to 1"),
+    ("jaw_open=nan", "jaw_open='nan' is not a number; jaw_open takes 0 to 1"),
+    ("lip_close=inf", "lip_close='inf' is not a number; lip_close takes 0 to 1"),
+    ("jaw_open=1.5", "jaw_open=1.5 is out of range; jaw_open takes 0 to 1"),
+    ("lip_width=-2", "lip_width=-2 is out of range; lip_width takes -1 to 1"),
+    ("head_roll=45", "head_roll=45 is out of range; head_roll takes -30 to 30"),
+    ("smile=1,smile=0", "smile is given twice"),
+])
+def test_render_controls_errors(files, tmp_path, capsys, spec, message):
+    photo_path, fit, _ = files
+    o = tmp_path / "bad.png"
+    assert main(["render", str(photo_path), "--fit", str(fit), "-o", str(o), "--controls", spec]) == 1
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert err.strip().count("\n") == 0, err  # one line
+    assert not o.exists()
+    assert not [f for f in tmp_path.iterdir() if f.name.startswith(".")]

@@ -1,7 +1,10 @@
 """``facemap render`` and ``facemap view``: the renderer's subcommands.
 
-``facemap render PHOTO [--fit fit.json] -o frame.png [--size WxH] [--pose NAME] [--wireframe]``
-    One posed frame to an image file (written atomically: temp file + rename).
+``facemap render PHOTO [--fit fit.json] -o frame.png [--size WxH] [--pose NAME] [--controls N=V,...] [--wireframe]``
+    One posed frame to an image file (written atomically: temp file + rename);
+    ``--controls`` overrides entries of the ``--pose`` vector by name.
+``facemap sheet PHOTO [--fit fit.json] -o sheet.png [--size WxH]``
+    The contact sheet (``facemap.sheet``): the face in every mouth shape, blink and smile.
 ``facemap view PHOTO [--fit fit.json] [--size WxH]``
     The face in a window (W: wireframe, 1-4: poses, Esc/Q: quit).
 
@@ -17,11 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from facemap.cli.args import parse_size
+from facemap.controls import CONTROL_NAMES, CONTROLS
 from facemap.errors import FacemapError
 
 from render.errors import RenderError
 
-__all__ = ["add_commands", "parse_size", "load_photo_and_wireframe", "write_image"]
+__all__ = ["add_commands", "parse_size", "parse_controls", "load_photo_and_wireframe", "write_image"]
 
 _POSE_NAMES = ("rest", "jaw-open", "smile", "blink")
 
@@ -36,11 +40,27 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("-o", "--output", required=True, help="image to write (.png, .jpg, ...)")
     r.add_argument("--size", type=parse_size, help="output size WxH (default: the photo's); letterboxed")
     r.add_argument("--pose", choices=_POSE_NAMES, default="rest", help="pose to render (default: rest)")
+    r.add_argument("--controls", metavar="NAME=VALUE,...",
+                   help="set controls by name over the --pose, e.g. jaw_open=0.3,lip_close=1 (names and ranges: "
+                        + ", ".join(f"{k} {lo:g}..{hi:g}" for k, (_, lo, hi) in CONTROLS.items()) + ")")
     r.add_argument("--wireframe", action="store_true", help="draw the mesh over the face")
     r.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
     r.add_argument("--backend", choices=("egl", "osmesa", "glfw"), help="OpenGL context (default: $FACEMAP_GL "
                    "or the first that works)")
     r.set_defaults(func=_cmd_render)
+
+    c = sub.add_parser("sheet", help="contact sheet: the face in every mouth shape, blink and smile",
+                       description="Render the photo's fitted face, cropped, in each Rhubarb mouth shape (A-H, X), "
+                                   "blinking and smiling, with the photo and its landmarks, labelled, on one image. "
+                                   "Check a fit with it before deploying a face.")
+    c.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
+    c.add_argument("--fit", help="fit.json from 'facemap fit' (default: fit the photo now)")
+    c.add_argument("-o", "--output", required=True, help="image to write (.png; .jpg also works)")
+    c.add_argument("--size", type=parse_size, help="sheet size WxH (default: 240-pixel-wide cells)")
+    c.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
+    c.add_argument("--backend", choices=("egl", "osmesa", "glfw"), help="OpenGL context (default: $FACEMAP_GL "
+                   "or the first that works)")
+    c.set_defaults(func=_cmd_sheet)
 
     v = sub.add_parser("view", help="show the fitted face in a window",
                        description="Show the photo's face in a window. Keys: W wireframe, 1-4 poses "
@@ -59,6 +79,38 @@ def load_photo_and_wireframe(photo_path: str, fit_path: str | None):
 
     photo, fit = load_photo_and_fit(photo_path, fit_path)
     return photo, fit.wireframe
+
+
+def parse_controls(text: str) -> dict[str, float]:
+    """``"jaw_open=0.3,lip_close=1"`` -> ``{"jaw_open": 0.3, "lip_close": 1.0}``, checked.
+
+    Names are those of ``facemap.controls.CONTROLS``; each value must be a
+    finite number inside the control's range.  Any other input raises
+    ``FacemapError`` with a one-line message naming the control and its range.
+    """
+    out: dict[str, float] = {}
+    pairs = [p.strip() for p in str(text).split(",")]
+    if not any(pairs):
+        raise FacemapError("--controls is empty; give NAME=VALUE pairs, e.g. jaw_open=0.3,lip_close=1")
+    for pair in pairs:
+        name, eq, value = (v.strip() for v in pair.partition("="))
+        if not eq or not name or not value:
+            raise FacemapError(f"--controls: {pair!r} is not NAME=VALUE (e.g. jaw_open=0.3)")
+        if name not in CONTROLS:
+            raise FacemapError(f"--controls: unknown control {name!r}; known: {', '.join(CONTROLS)}")
+        _, lo, hi = CONTROLS[name]
+        try:
+            x = float(value)
+        except ValueError:
+            x = None
+        if x is None or not np.isfinite(x):
+            raise FacemapError(f"--controls: {name}={value!r} is not a number; {name} takes {lo:g} to {hi:g}")
+        if not lo <= x <= hi:
+            raise FacemapError(f"--controls: {name}={value} is out of range; {name} takes {lo:g} to {hi:g}")
+        if name in out:
+            raise FacemapError(f"--controls: {name} is given twice")
+        out[name] = x
+    return out
 
 
 def write_image(path: str | os.PathLike, rgba: np.ndarray) -> Path:
@@ -84,14 +136,36 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     from render.offscreen import OffscreenRenderer
 
+    overrides = parse_controls(args.controls) if args.controls is not None else {}  # before any slow work
     photo, wf = load_photo_and_wireframe(args.photo, args.fit)
-    nodes = Rig(wf).pose(POSES[args.pose]) if args.pose != "rest" else None
+    vec = POSES[args.pose].copy()
+    for name, x in overrides.items():
+        vec[CONTROL_NAMES.index(name)] = x
+    nodes = Rig(wf).pose(vec) if args.pose != "rest" or overrides else None
     with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend) as r:
         rgba = r.render(nodes, overlay=args.wireframe)
         out = write_image(args.output, rgba)
         w, h = r.size
         backend = r.backend
-    print(f"rendered {args.pose} {w}x{h} ({backend}) -> {out}")
+    what = args.pose + "".join(f" {k}={v:g}" for k, v in overrides.items())
+    print(f"rendered {what} {w}x{h} ({backend}) -> {out}")
+    return 0
+
+
+def _cmd_sheet(args: argparse.Namespace) -> int:
+    from facemap.files import load_photo_and_fit
+    from facemap.sheet import contact_sheet
+
+    ext = Path(args.output).suffix.lower()
+    if ext not in (".png", ".jpg", ".jpeg"):
+        raise FacemapError(f"{args.output}: a sheet is written as .png (or .jpg), not {ext or 'no extension'!r}")
+    photo, fit = load_photo_and_fit(args.photo, args.fit)
+    try:
+        rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
+    except ValueError as e:
+        raise FacemapError(str(e)) from None
+    out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]))
+    print(f"wrote contact sheet {rgb.shape[1]}x{rgb.shape[0]} -> {out}")
     return 0
 
 
