@@ -5,7 +5,10 @@ The frame index is the clock: frame ``i`` shows the face at
 frames and the audio is padded with silence to exactly that length, so the
 two streams' durations agree within one frame.  Output goes to a temporary
 file beside the target and is renamed into place only when ffmpeg succeeds:
-a failed export leaves nothing half-written.
+a failed export leaves nothing half-written, and the file gets the mode a
+normal write would (``0o666`` less the umask).  The container is the one the
+extension names: ``.mp4``, ``.m4v``, ``.mov`` or ``.mkv`` (all hold H.264 +
+AAC); any other extension is refused (``check_video_path``).
 """
 
 from __future__ import annotations
@@ -13,7 +16,6 @@ from __future__ import annotations
 import math
 import os
 import subprocess
-import tempfile
 import threading
 import wave
 from pathlib import Path
@@ -35,6 +37,21 @@ def ffmpeg_exe() -> str:
     return imageio_ffmpeg.get_ffmpeg_exe()
 
 
+#: Extension -> ffmpeg muxer of the containers that hold H.264 video with AAC sound.
+CONTAINERS = {".mp4": "mp4", ".m4v": "mp4", ".mov": "mov", ".mkv": "matroska"}
+
+
+def check_video_path(path: str | os.PathLike) -> str:
+    """The ffmpeg muxer for ``path``'s extension, or ``ExportError`` naming the ones there are."""
+    ext = Path(path).suffix.lower()
+    fmt = CONTAINERS.get(ext)
+    if fmt is None:
+        what = f"a {ext} file" if ext else "a file without an extension"
+        raise ExportError(f"{path}: cannot write {what}; the video is H.264 + AAC, so name it "
+                          f"{', '.join(CONTAINERS)}")
+    return fmt
+
+
 def frame_count(duration_ms: float, fps: float) -> int:
     """Frames needed to cover ``duration_ms`` at ``fps`` (at least one)."""
     return max(1, math.ceil(duration_ms * fps / 1000.0 - 1e-9))
@@ -48,7 +65,7 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
 
     Parameters
     ----------
-    path : output .mp4
+    path : output .mp4 (or .m4v, .mov, .mkv: the container follows the extension)
     frames : iterable of ndarray of shape (H, W, 4) or (H, W, 3), uint8, top row first
     fps : frames per second
     size : (W, H); both must be even (yuv420p)
@@ -67,10 +84,11 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         raise ValueError(f"MP4 (yuv420p) needs an even width and height, got {w}x{h}")
     if fps <= 0 or n_frames < 1:
         raise ValueError("fps must be positive and n_frames at least 1")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".export-", suffix=".mp4", dir=path.parent)
-    os.close(fd)
+    from .files import check_output, temp_beside
+
+    muxer = check_video_path(path)
+    path = check_output(path)
+    tmp = temp_beside(path)
     wav_tmp = None
     try:
         cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y"]
@@ -88,19 +106,20 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
             need = round(n_frames / fps * sample_rate)
             a = np.asarray(audio, dtype=np.int16).reshape(-1)
             a = np.pad(a, (0, max(0, need - len(a))))[:need]
-            fdw, wav_tmp = tempfile.mkstemp(prefix=".export-", suffix=".wav", dir=path.parent)
-            os.close(fdw)
-            with wave.open(wav_tmp, "wb") as wf:
+            wav_tmp = temp_beside(path, suffix=".wav")
+            with wave.open(str(wav_tmp), "wb") as wf:
                 wf.setnchannels(1)
                 wf.setsampwidth(2)
                 wf.setframerate(int(sample_rate))
                 wf.writeframes(a.tobytes())
-            cmd += ["-i", wav_tmp]
+            cmd += ["-i", str(wav_tmp)]
         cmd += ["-map", "0:v:0"]
         if audio is not None:
             cmd += ["-map", "1:a:0", "-c:a", "aac", "-b:a", "128k"]
-        cmd += ["-c:v", "libx264", "-preset", preset, "-crf", str(crf), "-pix_fmt", "yuv420p", "-threads", str(threads),
-                "-movflags", "+faststart", "-f", "mp4", tmp]
+        cmd += ["-c:v", "libx264", "-preset", preset, "-crf", str(crf), "-pix_fmt", "yuv420p", "-threads", str(threads)]
+        if muxer in ("mp4", "mov"):
+            cmd += ["-movflags", "+faststart"]
+        cmd += ["-f", muxer, str(tmp)]
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         err_chunks: list[bytes] = []
         reader = threading.Thread(target=lambda: err_chunks.append(proc.stderr.read()), daemon=True)

@@ -12,20 +12,102 @@ from pathlib import Path
 from .errors import FacemapError
 
 
-def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+class OutputError(FacemapError):
+    """An output path that cannot be written: its directory is missing, or it is a directory."""
 
-    A reader never sees a half-written file, and a failure leaves no file at all.
+
+# Directories the command line was told it may create (``--mkdir``); see ``allow_mkdir``.
+_MKDIR_OK: set[Path] = set()
+
+
+def allow_mkdir(path: str | os.PathLike | None) -> None:
+    """Let the writers create the missing directories above ``path`` (the CLI's ``--mkdir``).
+
+    ``None`` forgets every permission given so far (each CLI run starts afresh).
+    """
+    if path is None:
+        _MKDIR_OK.clear()
+    else:
+        _MKDIR_OK.add(Path(os.path.abspath(path)).parent)
+
+
+def check_output(path: str | os.PathLike, *, mkdir: bool = False, directory: bool = False) -> Path:
+    """``path`` if a file (or, with ``directory``, a folder) can be written there, else ``OutputError``.
+
+    A missing parent directory is an error (as with ``cp`` and ffmpeg) unless
+    ``mkdir`` (or ``allow_mkdir`` was given this path): then it is created.
+    Nothing is created for a path that is refused.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
+    if str(path) in ("", "."):
+        raise OutputError("the output path is empty")
+    parent = path.parent
+    if parent.exists():
+        if not parent.is_dir():
+            raise OutputError(f"{path}: {parent} is not a directory")
+    elif mkdir or Path(os.path.abspath(path)).parent in _MKDIR_OK:
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"{path}: cannot create the directory {parent} ({e.strerror or e})") from None
+    else:
+        raise OutputError(f"{path}: the directory {parent} does not exist (create it, or give --mkdir)")
+    if not directory and path.is_dir():
+        raise OutputError(f"{path}: is a directory")
+    if directory and path.exists() and not path.is_dir():
+        raise OutputError(f"{path}: exists and is not a directory")
+    return path
+
+
+def file_mode() -> int:
+    """The mode a plain ``open(path, "w")`` would give a new file: ``0o666`` less the umask."""
+    umask = None
+    try:  # Linux >= 4.7 reports it without changing it (os.umask would race other threads)
+        with open("/proc/self/status", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    umask = int(line.split()[1], 8)
+                    break
+    except (OSError, ValueError):
+        pass
+    if umask is None:
+        umask = os.umask(0o022)
+        os.umask(umask)
+    return 0o666 & ~umask
+
+
+def temp_beside(path: str | os.PathLike, suffix: str | None = None) -> Path:
+    """A new empty temporary file in ``path``'s folder, with a normal file's mode (not mkstemp's 0600).
+
+    For writers that rename their result into place: once renamed it is
+    readable as any file the user makes (a web server, another user).
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix if suffix is None else suffix,
+                               dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as f:
+        os.fchmod(fd, file_mode())
+    finally:
+        os.close(fd)
+    return Path(tmp)
+
+
+def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = False) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+
+    A reader never sees a half-written file, and a failure leaves no file at
+    all.  The file gets the mode a normal write would give it (``0o666`` less
+    the umask).  A missing directory is an ``OutputError`` unless ``mkdir``
+    (see ``check_output``).
+    """
+    path = check_output(path, mkdir=mkdir)
+    tmp = temp_beside(path)
+    try:
+        with open(tmp, "wb") as f:
             f.write(data.encode("utf-8") if isinstance(data, str) else data)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
@@ -63,4 +145,5 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
     return photo, fit
 
 
-__all__ = ["write_atomic", "load_photo_and_fit"]
+__all__ = ["OutputError", "allow_mkdir", "check_output", "file_mode", "temp_beside", "write_atomic",
+           "load_photo_and_fit"]

@@ -220,6 +220,7 @@ def test_border_ring_is_not_editable_and_folds_are_found(fit_obj):
 def test_editor_state_drag_undo_save(fit_obj, tmp_path):
     msgs = []
     out = tmp_path / "sub" / "fixed.json"
+    out.parent.mkdir()  # writers do not make missing directories (the CLI's --mkdir does)
     st = EditorState(fit_obj, (1024, 768), out_path=out, on_message=msgs.append)  # scale 1.5, bars left/right
     i = int(fit_obj.wireframe.ibug68[30])  # nose tip
     p_img = fit_obj.wireframe.nodes[i].astype(np.float64)

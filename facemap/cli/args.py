@@ -32,3 +32,14 @@ def read_text_arg(arg: str | None) -> str | None:
         return p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise FacemapError(f"{p}: cannot read text ({e})") from None
+
+
+def video_path(text: str) -> str:
+    """An output video path whose extension names a container for H.264 + AAC (argparse type)."""
+    from ..export import ExportError, check_video_path
+
+    try:
+        check_video_path(text)
+    except ExportError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text

@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .args import parse_size, read_text_arg
+from .args import parse_size, read_text_arg, video_path
 from ..errors import FacemapError
 
 
 def _video_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", required=True, help="MP4 file to write")
+    p.add_argument("-o", "--output", required=True, type=video_path,
+                   help="video to write: .mp4 (or .mov, .mkv, .m4v), H.264 + AAC")
     p.add_argument("--fit", help="fit.json for the photo (default: fit it now)")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     p.add_argument("--size", type=parse_size, help="video size WxH (default: the photo's, up to 1920x1080)")
@@ -26,7 +27,8 @@ def _video_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-blinks", action="store_true", help="do not blink")
     p.add_argument("--no-idle", action="store_true", help="no idle head motion")
     p.add_argument("--seed", type=int, default=0, help="seed of blinks and idle motion")
-    p.add_argument("--cues", help="also write the mouth cues (.tsv, .json or .dat), timed as in the video")
+    p.add_argument("--cues", type=cues_path,
+                   help="also write the mouth cues (.tsv, .json or .dat), timed as in the video")
     p.add_argument("--lead-in", type=int, metavar="MS", help="rest before the speech, ms (default 100, "
                    "at least two frames)")
     p.add_argument("--tail", type=int, metavar="MS", help="rest after the mouth has settled, ms (default 200, "
@@ -67,14 +69,28 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                        description="Write the mouth cues of TEXT (text to speech) or of --audio "
                                    "(recognition, or alignment with --text) as Rhubarb TSV/JSON/XML, Moho .dat, "
                                    "Papagayo .pgo or TextGrid, chosen by the output's extension.")
-    p.add_argument("text", nargs="?", help="text to speak (or @FILE)")
+    p.add_argument("text", nargs="?", help="text to speak (or @FILE); with --audio, its transcript")
     p.add_argument("--audio", help="recording to analyse instead of a text")
+    p.add_argument("--text", dest="transcript", help="what --audio says (aligns instead of recognising; or @FILE)")
     p.add_argument("--voice", default="en-us")
     p.add_argument("--rate", type=int, default=175)
-    p.add_argument("-o", "--output", required=True, help="cues file (.tsv .json .xml .dat .pgo .TextGrid)")
+    p.add_argument("-o", "--output", required=True, type=cues_path,
+                   help="cues file (.tsv .json .xml .dat .pgo .TextGrid)")
     p.add_argument("--fps", type=float, default=24.0, help="frame rate of .dat/.pgo output")
     p.set_defaults(func=_cmd_phonemes)
 
+
+
+def cues_path(text: str) -> str:
+    """An output timeline path whose extension names a format (argparse type)."""
+    from ..speech import detect_format
+
+    try:
+        detect_format(Path(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text}: cannot tell the timeline format from the extension; "
+                                         "name it .tsv, .xml, .json, .dat, .pgo or .TextGrid") from None
+    return text
 
 
 def _face(args):
@@ -153,8 +169,13 @@ def _cmd_phonemes(args) -> int:
 
     if args.text is None and args.audio is None:
         raise FacemapError("give a TEXT to speak or --audio WAV to analyse")
+    if args.transcript is not None and args.audio is None:
+        raise FacemapError("--text is the transcript of --audio; to speak a text give it as TEXT")
+    if args.transcript is not None and args.text is not None:
+        raise FacemapError("give the transcript of --audio once: as --text or as TEXT, not both")
     if args.audio:
-        speech = recognize_file(args.audio, read_text_arg(args.text))
+        transcript = args.transcript if args.transcript is not None else args.text
+        speech = recognize_file(args.audio, read_text_arg(transcript))
     else:
         speech = synthesize(read_text_arg(args.text), voice=args.voice, rate=args.rate)
     _write_cues(args.output, speech.timeline, fps=args.fps, sound_file=args.audio or "")

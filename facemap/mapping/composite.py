@@ -26,6 +26,8 @@ import numpy as np
 from .affine import AxisAffine
 from .detect import detect
 from .features import features_from_ibug68
+from ..errors import FeatureError, ImageError, NoFaceFound
+from ..files import check_output
 from ..image import load_image
 from ..types import Wireframe
 from ..warp import ThinPlateSpline, warp_mesh
@@ -81,12 +83,19 @@ def build_composite(images: Sequence, *, names: Sequence[str] | None = None, mir
     tpl = default_wireframe()
     faces, placed, srcs = [], [], []
     for img, name in zip(images, names):
-        bgr = load_image(img)
+        try:
+            bgr = load_image(img)
+        except ImageError as e:
+            msg = str(e)
+            raise ImageError(msg if isinstance(img, (str, os.PathLike)) else f"{name}: {msg}") from None
         variants = [(bgr, name)]
         if mirror:
             variants.append((np.ascontiguousarray(bgr[:, ::-1]), f"{name} (mirrored)"))
         for im, nm in variants:
-            nodes = place_template(im, detector=detector)
+            try:
+                nodes = place_template(im, detector=detector)
+            except (NoFaceFound, FeatureError) as e:
+                raise type(e)(f"{name}: {e}") from None  # which of the photos it was
             faces.append(im)
             placed.append(nodes)
             srcs.append(nm)
@@ -115,8 +124,7 @@ def save_composite(c: Composite, directory: str | os.PathLike) -> Path:
     Written into a temporary directory first and moved into place, so a
     failure leaves nothing half-written.
     """
-    d = Path(directory)
-    d.parent.mkdir(parents=True, exist_ok=True)
+    d = check_output(directory, directory=True)  # a missing parent is an error (the CLI's --mkdir)
     tmp = Path(tempfile.mkdtemp(prefix=".composite-", dir=d.parent))
     try:
         if not cv2.imwrite(str(tmp / "face.png"), c.image):

@@ -322,7 +322,8 @@ def synthesize(
     Raises
     ------
     TextError
-        If ``text`` is empty, whitespace, or longer than ``MAX_TEXT_CHARS``.
+        If ``text`` is empty, whitespace, longer than ``MAX_TEXT_CHARS``, or
+        has nothing to say (punctuation only: all silence).
     VoiceError
         If the voice is unknown (the message names it) or rate/pitch are out
         of range.
@@ -333,7 +334,11 @@ def synthesize(
     audio, sr, events = _synth(text, voice, rate, pitch, ipa)
     if audio.size == 0:
         raise TextError(f"espeak-ng produced no audio for {text[:40]!r}")
-    return Speech(audio, sr, _timeline(events, audio.size, sr, ipa))
+    timeline = _timeline(events, audio.size, sr, ipa)
+    if all(it.value.is_silence for it in timeline):
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        raise TextError(f"text {shown!r} has nothing to say: no word or symbol espeak-ng can speak")
+    return Speech(audio, sr, timeline)
 
 
 def phonemize(text: str, *, voice: str = DEFAULT_VOICE) -> tuple[Phoneme, ...]:
