@@ -113,15 +113,20 @@ def parse_controls(text: str) -> dict[str, float]:
     return out
 
 
-def write_image(path: str | os.PathLike, rgba: np.ndarray) -> Path:
-    """Write an (H, W, 4) RGBA frame to ``path`` atomically; the format follows the extension."""
+def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: int | None = None) -> Path:
+    """Write an (H, W, 4) RGBA frame to ``path`` atomically; the format follows the extension.
+
+    ``png_compression`` (0-9) trades a PNG's size for encoding time (OpenCV's default otherwise).
+    """
     import cv2
 
     path = Path(path)
     ext = path.suffix.lower() or ".png"
     bgr = cv2.cvtColor(np.ascontiguousarray(rgba), cv2.COLOR_RGBA2BGR)
+    params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)] if png_compression is not None and ext == ".png" \
+        else []
     try:
-        ok, buf = cv2.imencode(ext, bgr)
+        ok, buf = cv2.imencode(ext, bgr, params)
     except cv2.error:
         ok = False
     if not ok:
@@ -164,7 +169,7 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
         rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
     except ValueError as e:
         raise FacemapError(str(e)) from None
-    out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]))
+    out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]), png_compression=9)
     print(f"wrote contact sheet {rgb.shape[1]}x{rgb.shape[0]} -> {out}")
     return 0
 
