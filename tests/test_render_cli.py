@@ -32,8 +32,8 @@ def read_rgb(path) -> np.ndarray:
 
 def test_render_rest_and_poses(files, tmp_path, capsys):
     photo_path, fit, photo = files
-    out = tmp_path / "out" / "rest.png"
-    assert main(["render", str(photo_path), "--fit", str(fit), "-o", str(out), "--msaa", "0"]) == 0
+    out = tmp_path / "out" / "rest.png"  # in a directory --mkdir makes
+    assert main(["render", str(photo_path), "--fit", str(fit), "-o", str(out), "--msaa", "0", "--mkdir"]) == 0
     rest = read_rgb(out)
     assert rest.shape == (256, 256, 3)
     assert np.abs(rest.astype(int) - cv2.cvtColor(photo, cv2.COLOR_BGR2RGB)).mean() <= 2.0
