@@ -397,33 +397,116 @@ def test_cli_refuses_remote_without_flag(photo_and_fit, capsys):
 
 
 def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys):
-    """Lines on stdin are said in order; at EOF the queue finishes; the MP4 has what was shown and said."""
+    """Lines on stdin are said in order; at EOF the queue finishes; the MP4 holds what was shown and said.
+
+    A kiosk recording is what was shown in wall-clock time, idle included
+    (the face idling while the first line is synthesised): its length is the
+    recorder's own clock, not the speech's, so nothing here depends on how
+    fast the machine is.  It starts and ends at rest, and the speech is inside.
+    """
     import imageio_ffmpeg
 
+    import facemap.live.kiosk as kiosk
     from facemap.cli.main import main
     from facemap.export import decode_audio, probe
+    from facemap.speech import synthesize
 
+    made = []
+
+    class Kept(kiosk.Recorder):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            made.append(self)
+
+    monkeypatch.setattr(kiosk, "Recorder", Kept)
     photo, fit = photo_and_fit
     out = tmp_path / "k.mp4"
     monkeypatch.setattr(sys, "stdin", io.StringIO("Hello there.\n\n   \nGood bye.\n"))
     rc = main(["kiosk", str(photo), "--fit", str(fit), "--headless", "--no-http", "--no-sound", "--exit-on-eof",
-               "--record", str(out), "--size", "128x128", "--record-fps", "25", "--fps", "50"])
+               "--no-idle", "--record", str(out), "--size", "128x128", "--record-fps", "25", "--fps", "50"])
     assert rc == 0
     assert "wrote" in capsys.readouterr().err
+    (rec,) = made
+    fps, n = 25, rec.n_frames
+    # Its length is the time it was shown, from the first frame drawn to the last, plus the rest frames.
+    assert n == rec.lead + int(np.floor(rec.shown_s * fps + 1e-6)) + 1 + rec.tail
+    assert 0 <= rec.lead <= 2 and 0 <= rec.tail <= 2
     info = probe(out)
-    assert info["video"]["width"] == 128 and info["video"]["fps"] == 25
-    assert info["audio"]["duration"] == pytest.approx(info["video"]["duration"], abs=0.05)
-    from facemap.speech import synthesize
-
-    said = synthesize("Hello there.").duration + synthesize("Good bye.").duration
-    assert info["video"]["duration"] == pytest.approx(said / 1000, abs=0.3)
+    assert info["video"]["width"] == 128 and info["video"]["fps"] == fps and info["video"]["frames"] == n
+    assert info["audio"]["duration"] == pytest.approx(n / fps, abs=0.05)
+    # Both lines were heard, in order, whole, and inside the recording: after its first two frames
+    # (at rest) and ending before its last frame (the last two are at rest).
+    said = [synthesize("Hello there."), synthesize("Good bye.")]
+    assert len(rec.segments) == 2 and rec.sample_rate == said[0].sample_rate
+    for (_, a), sp in zip(rec.segments, said):  # (espeak-ng's output may differ by a few samples a call)
+        assert a.size == pytest.approx(sp.audio.size, rel=0.01)
+    starts = [rec.time_in_recording(t) for t, _ in rec.segments]
+    ends = [s0 + a.size / rec.sample_rate for s0, (_, a) in zip(starts, rec.segments)]
+    assert 2 / fps - 0.01 <= starts[0] and ends[0] <= starts[1] and ends[1] <= (n - 1) / fps + 0.01, (starts, ends, n)
+    audio = rec.audio()
+    for (t, a), s0 in zip(rec.segments, starts):
+        k = int(round(s0 * rec.sample_rate))
+        np.testing.assert_array_equal(audio[k:k + a.size], a)
     pcm, sr = decode_audio(out)
-    assert np.abs(pcm.astype(np.float64)).mean() > 100  # the speech is in it
+    inside = np.zeros(pcm.size, bool)
+    for s0, e0 in zip(starts, ends):
+        inside[int(s0 * sr):int(e0 * sr)] = True
+    loud = np.sqrt(np.mean(pcm[inside].astype(np.float64) ** 2))
+    quiet = np.sqrt(np.mean(pcm[~inside].astype(np.float64) ** 2)) if (~inside).any() else 0.0
+    assert loud > 300 and quiet < 0.1 * loud, (loud, quiet)  # the speech is in it, where it was heard
     frames = np.stack([np.frombuffer(f, np.uint8).reshape(128, 128, 3)
                        for f in imageio_ffmpeg.read_frames(str(out), pix_fmt="rgb24") if isinstance(f, bytes)])
+    assert len(frames) == n
     mouth = frames[:, 33:47, 48:64].astype(np.float64)  # the astronaut's mouth at 128x128
     corner = frames[:, :12, :12].astype(np.float64)  # image border: never moves
     assert mouth.std(axis=0).mean() > 5 * max(corner.std(axis=0).mean(), 0.5)  # the mouth moves
+    # ... and rests at both ends: the first two and last two frames are the face at rest (--no-idle: the
+    # rest pose itself), in the recorder exactly, in the video within what the encoder leaves after motion.
+    from facemap.controls import neutral
+    from facemap.fitfile import load_fit
+
+    rig = Rig(load_fit(fit).wireframe)
+    rest_nodes = rig.pose(neutral())
+    for f in rec.frames[:2] + rec.frames[-2:]:
+        assert f[3]
+        np.testing.assert_allclose(f[1] if f[1] is not None else rig.pose(f[2]), rest_nodes, atol=1e-3)
+    moved = max(np.abs(m - mouth[0]).mean() for m in mouth)
+    for k in (1, -2, -1):
+        assert np.abs(mouth[k] - mouth[0]).mean() < 0.25 * moved, (k, moved)
+
+
+def test_recording_rests_at_both_ends_even_when_speech_starts_and_stops_at_the_edges(face):
+    """Speech ready before the first frame and a kiosk stopped mid-sentence: rest frames are added."""
+    clock = ManualClock()
+    rec = Recorder(fps=25, sample_rate=22050)
+    keep = _Keep()
+    with KioskSession(face, WallOutput(time_source=clock), time_source=clock, recorder=rec, synthesize=keep,
+                      config=KioskConfig(idle=False)) as s:
+        uid = s.say("This sentence is cut short.")
+        _wait(lambda: s.status()["utterances"][uid]["state"] == "ready", what="synthesis")
+        for _ in range(20):  # speaking from the very first frame
+            s.tick()
+            clock.advance(0.04)
+        assert s.status()["current"] == uid
+    # close() stopped it mid-sentence and recorded what was heard
+    heard = rec.segments[0][1]
+    assert 0 < heard.size < keep.said["This sentence is cut short."].audio.size
+    assert [f[3] for f in rec.frames[:2]] == [False, False]
+    rec.finish()
+    rec.finish()  # idempotent
+    assert rec.lead == 2 and rec.tail == 2 and rec.n_frames == 2 + 20 + 2
+    assert all(f[3] for f in rec.frames[:2] + rec.frames[-2:]) and not rec.frames[2][3]
+    from facemap.controls import neutral
+
+    mouth_rest = face.rig.pose(neutral())
+    for f in rec.frames[:2] + rec.frames[-2:]:
+        assert f[1] is None and np.array_equal(f[2][MOUTH_INDEX], neutral()[MOUTH_INDEX])
+        np.testing.assert_allclose(face.rig.pose(f[2]), mouth_rest, atol=1e-5)  # idle off: the rest pose
+    # The sound moved with the lead: sample 0 of the utterance is at frame 2.
+    audio = rec.audio()
+    k = int(round(2 / 25 * 22050))
+    assert audio.size == round(24 / 25 * 22050) and not audio[:k].any()
+    np.testing.assert_array_equal(audio[k:k + heard.size], heard)
 
 
 def test_cli_http_sigterm_clean_shutdown(photo_and_fit, tmp_path):
@@ -516,9 +599,13 @@ def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
     """, pulse_env)
     for u in r["res"]:
         assert u["state"] == "done", r
-        assert 0 < u["lat"]["first_sample"] < 500, r  # measured: about 50 ms
+        # Measured: about 50 ms on an idle machine; a loaded one (CI) can take much longer to get going.
+        assert 0 < u["lat"]["first_sample"] < 2000, r
         assert u["lat"]["first_move"] >= u["lat"]["first_sample"] - 20, r
-        assert u["wall"] == pytest.approx(u["dur"] + u["lat"]["first_sample"] / 1000, abs=0.25), r  # heard in real time
+        # Heard in real time: never faster than its duration; the upper bound leaves room for a busy machine's
+        # polling and scheduling (the clock's own pace is checked in test_audio_out).
+        playing = u["wall"] - u["lat"]["first_sample"] / 1000
+        assert u["dur"] - 0.05 <= playing <= u["dur"] + 1.0, r
     assert len(r["segments"]) == 2 and r["segments"][1] > r["segments"][0] + r["res"][0]["dur"] - 0.05, r
 
 

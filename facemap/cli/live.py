@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from .args import parse_size, read_text_arg
+from .args import parse_size, read_text_arg, video_path
 from ..errors import FacemapError
 
 __all__ = ["add_commands", "load_face"]
@@ -66,7 +66,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     k.add_argument("--allow-remote", action="store_true", help="allow a --host other machines can reach")
     k.add_argument("--no-http", action="store_true", help="standard input only")
     k.add_argument("--headless", action="store_true", help="no window: render offscreen (sound still plays)")
-    k.add_argument("--record", help="write what was shown and said to this MP4 at the end")
+    k.add_argument("--record", type=video_path,
+                   help="write what was shown (idle included, in wall-clock time) and said to this MP4 at the end")
     k.add_argument("--record-fps", type=float, default=25.0, help="frame rate of --record (default 25)")
     k.add_argument("--size", type=parse_size, help="window / recording size WxH (default: the photo's, up to 1280x720)")
     k.add_argument("--fps", type=float, default=30.0, help="frames per second drawn (default 30)")

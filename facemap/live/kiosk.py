@@ -17,10 +17,12 @@ from the speech layer's passes run on the session's own time, so they flow on
 across utterance boundaries; an utterance only drives the mouth controls.
 
 ``Recorder`` keeps what was shown (the node positions of each frame at a
-fixed rate, a few kB a frame rather than megabytes of pixels) and said (the
-samples played, placed at the session time they were heard) and, at the
-end, renders the frames offscreen and muxes them with the sound through
-``facemap.export``.  ``run_headless`` is the window-less render loop.
+fixed rate, a few kB a frame rather than megabytes of pixels), idle included,
+in wall-clock time, and what was said (the samples played, placed at the
+session time they were heard) and, at the end, renders the frames offscreen
+and muxes them with the sound through ``facemap.export``; the recording
+starts and ends with the face at rest for at least two frames.
+``run_headless`` is the window-less render loop.
 """
 
 from __future__ import annotations
@@ -431,13 +433,27 @@ class KioskSession:
         self._voices_ok.add(voice)
         return voice
 
+    def _check_sayable(self, text: str, voice: str, rate: int) -> None:
+        """``BadRequest`` for a text with nothing to say (punctuation only: espeak-ng says nothing).
+
+        Only texts without a letter or digit get here (they are short to
+        synthesise); espeak-ng names some symbols ("#" is "hash"), so ask it.
+        """
+        from ..speech.errors import TextError
+
+        try:
+            self._synthesize(text, voice=voice, rate=rate)
+        except TextError as e:
+            raise BadRequest(" ".join(str(e).split())) from None
+
     def say(self, text, voice: str | None = None, *, rate: int | None = None, source: str = "api") -> str:
         """Queue ``text``; returns its id (``"u1"``, ``"u2"`` ...).
 
         Raises
         ------
         BadRequest
-            Text not a string, empty or whitespace; unknown voice; bad rate.
+            Text not a string, empty, whitespace or with nothing to say
+            (punctuation only); unknown voice; bad rate.
         TooLarge
             Text over ``max_text_chars``.
         QueueFull
@@ -460,6 +476,8 @@ class KioskSession:
         if isinstance(rate, bool) or not isinstance(rate, int) or not RATE_RANGE[0] <= rate <= RATE_RANGE[1]:
             raise BadRequest(f"rate must be an integer {RATE_RANGE[0]}-{RATE_RANGE[1]} (words per minute), got {rate!r}")
         voice = self.check_voice(cfg.voice if voice is None else voice)
+        if not any(ch.isalnum() for ch in text):
+            self._check_sayable(text, voice, rate)
         with self._lock:
             if self._closed:
                 raise Unavailable("the kiosk is shutting down")
@@ -675,29 +693,72 @@ class KioskSession:
 class Recorder:
     """Collects a session's frames (as node positions) and sound, writes an MP4 at the end.
 
+    What a recording holds: what was shown, in wall-clock (session) time,
+    from the first frame drawn to the last -- idle included: the face idling
+    while the first line is synthesised, the pauses between lines.  Frame
+    ``k`` shows the newest pose drawn at or before ``k / fps`` seconds after
+    the first one; each utterance's sound is placed at the session time its
+    first sample was heard.  So the recording lasts as long as the kiosk ran
+    (``lead + floor(shown_s * fps) + 1 + tail`` frames), however fast the
+    machine drew.
+
+    It starts and ends with the face at rest (mouth closed, no utterance) for
+    at least ``REST_FRAMES`` frames: ``finish`` (called by ``write``) puts
+    rest frames before the first frame if speech began within the first
+    ``REST_FRAMES`` (``lead``; the sound moves with them), and adds rest
+    frames after the last one if it was not at rest (a kiosk stopped in the
+    middle of a sentence; ``tail``).
+
     Parameters
     ----------
     fps : float
-        Frame rate of the recording; frame ``k`` shows the newest pose drawn
-        at or before session time ``k / fps``.
+        Frame rate of the recording.
     sample_rate : int
         Rate of the recorded sound, Hz (segments at other rates are resampled).
     """
+
+    #: Frames at rest at each end of a recording, at least.
+    REST_FRAMES = 2
 
     def __init__(self, fps: float = 25.0, sample_rate: int = 22050) -> None:
         if not (np.isfinite(fps) and 1 <= fps <= 120):
             raise ValueError(f"record fps must be 1-120, got {fps}")
         self.fps = float(fps)
         self.sample_rate = int(sample_rate)
-        self.frames: list[tuple[int, np.ndarray]] = []  # (face index, nodes (N, 2))
+        # (face index, nodes (N, 2) or None: pose ``controls`` at write time, controls (C,), at rest)
+        self.frames: list[tuple[int, np.ndarray | None, np.ndarray, bool]] = []
         self.segments: list[tuple[float, np.ndarray]] = []  # (session start s, int16 samples at sample_rate)
+        self.first_t: float | None = None  # session time of the first frame drawn
+        self.last_t: float | None = None  # ... and of the last
+        self.lead = 0  # rest frames put before the first frame drawn (finish)
+        self.tail = 0  # rest frames put after the last one (finish)
         self._lock = threading.Lock()
 
+    @staticmethod
+    def _rest_of(entry) -> tuple:
+        """The same frame with the mouth at rest (posed at write time)."""
+        from ..speech.visemes import MOUTH_INDEX
+
+        face, _, c, _ = entry
+        c = c.copy()
+        c[MOUTH_INDEX] = neutral()[MOUTH_INDEX]
+        return (face, None, c, True)
+
     def add_frame(self, fs: FrameState) -> None:
+        """Record the frame drawn at session time ``fs.t`` (the idle face counts as at rest)."""
+        entry = (fs.face, fs.nodes, np.asarray(fs.controls, np.float32), fs.utterance is None)
         with self._lock:
-            # Fixed rate: repeat the pose for frames the loop skipped, drop extra draws.
-            while len(self.frames) <= fs.t * self.fps:
-                self.frames.append((fs.face, fs.nodes))
+            if self.first_t is None:
+                self.first_t = fs.t
+            if self.last_t is not None and fs.t < self.last_t:
+                return  # the session clock never runs back; ignore a stale draw
+            self.last_t = fs.t
+            k = self.lead + int(np.floor((fs.t - self.first_t) * self.fps + 1e-6))
+            # Fixed rate: slots the loop skipped keep the pose shown then; extra draws in one slot: the first.
+            while self.frames and len(self.frames) < k:
+                self.frames.append(self.frames[-1])
+            if len(self.frames) == k:
+                self.frames.append(entry)
 
     def add_audio(self, t_start: float, samples: np.ndarray, sample_rate: int) -> None:
         a = np.asarray(samples, dtype=np.int16)
@@ -708,16 +769,43 @@ class Recorder:
         with self._lock:
             self.segments.append((float(t_start), a))
 
+    def finish(self) -> None:
+        """Rest frames at both ends (see the class docstring); idempotent, ``write`` calls it."""
+        n = self.REST_FRAMES
+        with self._lock:
+            if not self.frames:
+                return
+            head = next((i for i, f in enumerate(self.frames) if not f[3]), len(self.frames))
+            if head < n:
+                first_moving = self.frames[head]
+                self.frames[:0] = [self._rest_of(first_moving)] * (n - head)
+                self.lead += n - head
+            end = next((i for i, f in enumerate(reversed(self.frames)) if not f[3]), len(self.frames))
+            if end < n:
+                self.frames.extend([self._rest_of(self.frames[-1])] * (n - end))
+                self.tail += n - end
+
     @property
     def n_frames(self) -> int:
         return len(self.frames)
+
+    @property
+    def shown_s(self) -> float:
+        """Session seconds from the first frame drawn to the last (the recorder's own wall clock)."""
+        return 0.0 if self.first_t is None else self.last_t - self.first_t
+
+    def time_in_recording(self, t: float) -> float:
+        """Where session time ``t`` (seconds) falls in the recording, seconds from its start."""
+        return t - (self.first_t or 0.0) + self.lead / self.fps
 
     def audio(self) -> np.ndarray:
         """The recording's sound, int16 (S,), as long as its frames."""
         n = int(round(self.n_frames / self.fps * self.sample_rate))
         out = np.zeros(n, np.int32)
         for t0, a in self.segments:
-            s = max(0, int(round(t0 * self.sample_rate)))
+            s = int(round(self.time_in_recording(t0) * self.sample_rate))
+            if s < 0:  # heard before the first frame was drawn: keep what falls inside
+                a, s = a[-s:], 0
             e = min(n, s + a.size)
             if e > s:
                 out[s:e] += a[: e - s]
@@ -739,6 +827,7 @@ class Recorder:
 
         if not self.frames:
             raise ValueError("nothing was recorded (no frames were drawn)")
+        self.finish()
         if renderer_factory is None:
             from render.offscreen import OffscreenRenderer
 
@@ -751,12 +840,12 @@ class Recorder:
         def gen():
             cache: dict[int, object] = {}
             try:
-                for face_idx, nodes in frames:
+                for face_idx, nodes, c, _ in frames:
                     r = cache.get(face_idx)
                     if r is None:
                         f = faces[face_idx]
                         r = cache[face_idx] = renderer_factory(f.photo, f.fit.wireframe, size)
-                    yield r.render(nodes)
+                    yield r.render(nodes if nodes is not None else faces[face_idx].rig.pose(c))
             finally:
                 for r in cache.values():
                     close = getattr(r, "close", None) or getattr(r, "release", None)
