@@ -79,6 +79,21 @@ _DET_NMS_IOU = 0.3
 # be surer: 0.75 keeps real faces (0.8-0.95 seen) and drops such patterns
 # (about 0.55).
 _DET_MIN_SCORE_TILED = 0.75
+# The multi-scale window pass: the finest windows show the smallest face
+# searched for with its outer eye corners this many input pixels apart (the
+# net scores faces >= 0.89 from 12 on, the six development faces measured);
+# detections reaching more than this fraction of a window past its inner
+# edge are cut faces.
+_WIN_MIN_EYE = 14.0
+_WIN_EDGE_TOL = 0.02
+# Whole-image detections whose box spans fewer input pixels than this are
+# detected again in a window _REFINE_ZOOM times their box (so spanning about
+# 32 input pixels).
+_REFINE_BELOW = 20.0
+_REFINE_ZOOM = 4.0
+#: Default smallest face :func:`detect_faces` searches for: outer-eye-corner
+#: distance, pixels.
+MIN_EYE_DISTANCE = 40.0
 
 # --- Face Mesh: options of MediaPipe's face_landmark_front graph.
 _MESH_SIZE = 192
@@ -323,9 +338,15 @@ def _detect_window(image: np.ndarray, x0: int, y0: int, x1: int, y1: int, min_sc
     return boxes, kps, score
 
 
-def _tiles(h: int, w: int) -> list[tuple[int, int, int, int]]:
-    """Overlapping square windows of half the long side, half a window apart."""
-    t = max(1, int(np.ceil(max(h, w) / 2)))
+def _tiles(h: int, w: int, side: int) -> list[tuple[int, int, int, int]]:
+    """Square windows ``(x0, y0, x1, y1)`` of `side` pixels, half a window apart.
+
+    The windows cover the ``h x w`` photo; neighbours overlap by about half a
+    window, so any region up to half a window across lies wholly inside one.
+    Windows are clipped to the photo (a photo narrower than `side` gets
+    windows of its full width).
+    """
+    t = max(1, int(side))
 
     def starts(n: int) -> list[int]:
         if n <= t:
@@ -336,55 +357,55 @@ def _tiles(h: int, w: int) -> list[tuple[int, int, int, int]]:
     return [(x, y, min(w, x + t), min(h, y + t)) for y in starts(h) for x in starts(w)]
 
 
-def detect_faces(image_bgr: np.ndarray, *, min_score: float = _DET_MIN_SCORE) -> list[FaceBox]:
-    """Find faces with BlazeFace (short range).
+def _window_sides(h: int, w: int, min_eye_distance: float) -> list[int]:
+    """Window sides of the multi-scale pass, coarse to fine; empty if none is needed.
 
-    The whole image is letterboxed to the net's 128 x 128 input.  The
-    short-range model is trained for faces that fill a good part of the
-    frame (selfies, portraits) and misses faces smaller than about a tenth of
-    the image's long side, so when the whole-image pass finds nothing the
-    detector is run again on overlapping windows of half the long side
-    (3 x 3 for a square photo, with the stricter threshold
-    ``max(min_score, 0.75)``), which finds faces down to about a fifteenth.
-
-    Parameters
-    ----------
-    image_bgr : ndarray of shape (H, W, 3), uint8
-        The photo in OpenCV's BGR channel order ((H, W) grey is also accepted).
-    min_score : float, optional
-        Detection confidence threshold in (0, 1); 0.5 is MediaPipe's.
-
-    Returns
-    -------
-    list of FaceBox
-        Faces in image pixels, largest box first; empty if there are none.
-
-    Raises
-    ------
-    ValueError
-        `image_bgr` is not a uint8 BGR/grey image or `min_score` is not in (0, 1).
-    facemap.mapping.models.ModelsMissing
-        The model files have not been fetched.
-
-    References
-    ----------
-    Bazarevsky et al. 2019, "BlazeFace: Sub-millisecond Neural Face Detection
-    on Mobile GPUs", arXiv:1907.05047.
+    The finest window shows a face with outer eye corners `min_eye_distance`
+    apart at :data:`_WIN_MIN_EYE` input pixels; the sides between the photo's
+    long side and that one are spaced geometrically, at most 2x apart (each
+    side finds eye distances over a range of about 5x, so successive levels
+    overlap).
     """
-    image = _check_image(image_bgr)
-    if not 0.0 < float(min_score) < 1.0:
-        raise ValueError(f"min_score must be in (0, 1), got {min_score}")
-    h, w = image.shape[:2]
-    boxes, kps, score = _detect_window(image, 0, 0, w, h, min_score)
-    if score.size == 0:
-        strict = max(float(min_score), _DET_MIN_SCORE_TILED)
-        found = [_detect_window(image, *win, strict) for win in _tiles(h, w)]
-        boxes = np.concatenate([f[0] for f in found])
-        kps = np.concatenate([f[1] for f in found])
-        score = np.concatenate([f[2] for f in found])
+    long_side = max(h, w)
+    finest = min_eye_distance * _DET_SIZE / _WIN_MIN_EYE
+    if finest >= long_side:
+        return []  # the whole-image pass already sees such faces large enough
+    finest = max(finest, _DET_SIZE / 2)  # below that each window is upscaled > 2x: no new detail
+    n = max(1, int(np.ceil(np.log2(long_side / finest) - 1e-9)))
+    return [max(1, round(long_side * (finest / long_side) ** (k / n))) for k in range(1, n + 1)]
+
+
+def _windows(h: int, w: int, min_eye_distance: float) -> list[tuple[int, int, int, int]]:
+    """All windows ``(x0, y0, x1, y1)`` of the multi-scale pass, coarse to fine."""
+    return [win for side in _window_sides(h, w, min_eye_distance) for win in _tiles(h, w, side)]
+
+
+def _inside_window(boxes: np.ndarray, win: tuple[int, int, int, int], h: int, w: int) -> np.ndarray:
+    """(N,) bool: boxes (N, 4) not cut by an edge of `win` that lies inside the photo.
+
+    A face cut by a window's edge is whole in a neighbouring window (they
+    overlap by half) or large enough for a coarser level, and the net's box
+    for a half face is a poor box: such detections are dropped.
+    """
+    x0, y0, x1, y1 = win
+    tol = _WIN_EDGE_TOL * max(x1 - x0, y1 - y0)
+    ok = np.ones(len(boxes), bool)
+    if x0 > 0:
+        ok &= boxes[:, 0] >= x0 - tol
+    if y0 > 0:
+        ok &= boxes[:, 1] >= y0 - tol
+    if x1 < w:
+        ok &= boxes[:, 2] <= x1 + tol
+    if y1 < h:
+        ok &= boxes[:, 3] <= y1 + tol
+    return ok
+
+
+def _faces_from(boxes: np.ndarray, kps: np.ndarray, score: np.ndarray) -> list[FaceBox]:
+    """Weighted NMS in photo pixels, then FaceBoxes, largest first."""
     faces = []
-    # Suppression in image pixels, so that windows' duplicates merge too
-    # (IoU does not depend on the scale).
+    # Suppression in image pixels, so that windows' and levels' duplicates
+    # merge too (IoU does not depend on the scale).
     for b, k, s in _weighted_nms(boxes, kps, score, _DET_NMS_IOU):
         if b[2] <= b[0] or b[3] <= b[1]:
             continue
@@ -397,6 +418,131 @@ def detect_faces(image_bgr: np.ndarray, *, min_score: float = _DET_MIN_SCORE) ->
         )
     faces.sort(key=lambda f: -f.area)
     return faces
+
+
+def _refined(image: np.ndarray, face: FaceBox, min_score: float) -> FaceBox:
+    """`face` detected again in a window :data:`_REFINE_ZOOM` times its box, centred on it.
+
+    The best detection there that overlaps `face` (IoU > 0.3) replaces it;
+    `face` is kept if there is none.
+    """
+    h, w = image.shape[:2]
+    x, y, bw, bh = face.box
+    half = 0.5 * _REFINE_ZOOM * max(bw, bh)
+    cx, cy = x + bw / 2, y + bh / 2
+    win = (max(0, int(cx - half)), max(0, int(cy - half)), min(w, int(np.ceil(cx + half))), min(h, int(np.ceil(cy + half))))
+    if win[2] - win[0] < 8 or win[3] - win[1] < 8:
+        return face
+    near = [f for f in _faces_from(*_detect_window(image, *win, min_score))
+            if _iou(np.array([x, y, x + bw, y + bh]), np.array([[f.box[0], f.box[1], f.box[0] + f.box[2], f.box[1] + f.box[3]]]))[0] > _DET_NMS_IOU]
+    return max(near, key=lambda f: f.score) if near else face
+
+
+def _whole_pass(image: np.ndarray, min_score: float) -> list[FaceBox]:
+    h, w = image.shape[:2]
+    faces = _faces_from(*_detect_window(image, 0, 0, w, h, min_score))
+    # A face that spans few of the net's input pixels gets a coarse box and
+    # eye keypoints (seen: 140 px for a 105 px face, the eye line 12 degrees
+    # off), which the mesh does not always recover from: look again, closer.
+    small = _REFINE_BELOW * max(h, w) / _DET_SIZE
+    faces = [_refined(image, f, min_score) if max(f.box[2], f.box[3]) < small else f for f in faces]
+    faces.sort(key=lambda f: -f.area)
+    return faces
+
+
+def _window_pass(image: np.ndarray, min_score: float, min_eye_distance: float) -> list[FaceBox]:
+    h, w = image.shape[:2]
+    strict = max(float(min_score), _DET_MIN_SCORE_TILED)
+    found = []
+    for win in _windows(h, w, min_eye_distance):
+        b, k, s = _detect_window(image, *win, strict)
+        keep = _inside_window(b, win, h, w)
+        found.append((b[keep], k[keep], s[keep]))
+    if not found:
+        return []
+    return _faces_from(*(np.concatenate([f[i] for f in found]) for i in range(3)))
+
+
+def _face_lists(image: np.ndarray, min_score: float, min_eye_distance: float):
+    """Candidate face lists, in the order to try them (a lazy generator).
+
+    A whole-image pass with a sure detection (score >= 0.75, all portraits
+    score 0.88-0.97) is tried alone.  Otherwise the window pass follows, and
+    a weak whole-image detection is kept only as the last resort: at 0.5-0.75
+    it is as often a box around a small face and its surroundings as a face.
+    """
+    whole = _whole_pass(image, min_score)
+    sure = any(f.score >= max(float(min_score), _DET_MIN_SCORE_TILED) for f in whole)
+    if sure:
+        yield whole
+    yield _window_pass(image, min_score, min_eye_distance)
+    if whole and not sure:
+        yield whole
+
+
+def _check_args(min_score: float, min_eye_distance: float) -> None:
+    if not 0.0 < float(min_score) < 1.0:
+        raise ValueError(f"min_score must be in (0, 1), got {min_score}")
+    if not float(min_eye_distance) > 0.0:
+        raise ValueError(f"min_eye_distance must be > 0 pixels, got {min_eye_distance}")
+
+
+def detect_faces(
+    image_bgr: np.ndarray, *, min_score: float = _DET_MIN_SCORE, min_eye_distance: float = MIN_EYE_DISTANCE
+) -> list[FaceBox]:
+    """Find faces with BlazeFace (short range), small ones too.
+
+    The whole image is letterboxed to the net's 128 x 128 input first.  The
+    short-range model is trained for faces that fill a good part of the
+    frame (selfies, portraits): it finds a face whose outer eye corners are
+    at least about 12 of its input pixels apart, a tenth of the photo's long
+    side.  When that pass finds no sure face (score >= 0.75; portraits score
+    0.88-0.97), the photo is searched again at several scales, in overlapping square windows (half a window apart, each
+    letterboxed to 128 x 128), from half the long side down to windows in
+    which a face `min_eye_distance` wide spans 14 input pixels, with the
+    stricter threshold ``max(min_score, 0.75)``; detections cut by a
+    window's inner edge are dropped and the rest are merged across windows
+    and scales by weighted non-maximum suppression in photo pixels.  Weak
+    whole-image detections are returned only when the windows find nothing:
+    they are often a box around a small face and its surroundings.  For a
+    1024 x 817 photo that is 26 windows at 2 scales, about 27 times the cost
+    of the whole-image pass (which alone is all a portrait costs); the count
+    grows with the photo's area over ``min_eye_distance ** 2``.
+
+    Parameters
+    ----------
+    image_bgr : ndarray of shape (H, W, 3), uint8
+        The photo in OpenCV's BGR channel order ((H, W) grey is also accepted).
+    min_score : float, optional
+        Detection confidence threshold in (0, 1); 0.5 is MediaPipe's.
+    min_eye_distance : float, optional
+        Smallest face searched for: distance of the outer eye corners,
+        photo pixels (default 40).
+
+    Returns
+    -------
+    list of FaceBox
+        Faces in image pixels, largest box first; empty if there are none.
+
+    Raises
+    ------
+    ValueError
+        `image_bgr` is not a uint8 BGR/grey image, `min_score` is not in
+        (0, 1) or `min_eye_distance` is not positive.
+    facemap.mapping.models.ModelsMissing
+        The model files have not been fetched.
+
+    References
+    ----------
+    Bazarevsky et al. 2019, "BlazeFace: Sub-millisecond Neural Face Detection
+    on Mobile GPUs", arXiv:1907.05047.
+    """
+    image = _check_image(image_bgr)
+    _check_args(min_score, min_eye_distance)
+    for faces in _face_lists(image, min_score, min_eye_distance):
+        if faces:
+            return faces
+    return []
 
 
 # ---------------------------------------------------------------------------
@@ -508,11 +654,24 @@ def _mesh_once(image: np.ndarray, roi: _Roi) -> tuple[np.ndarray, np.ndarray, fl
     return xy, z, score
 
 
-def detect_mesh(image_bgr: np.ndarray, *, recrop: bool = True) -> MeshResult:
+def _first_confirmed(image: np.ndarray, faces: list[FaceBox]):
+    """The largest of `faces` the mesh net confirms: (face, xy, z, score), or None."""
+    for face in faces:
+        xy, z, score = _mesh_once(image, _roi_from_detection(face))
+        if score >= _MESH_MIN_SCORE:
+            return face, xy, z, score
+    return None
+
+
+def detect_mesh(
+    image_bgr: np.ndarray, *, recrop: bool = True, min_eye_distance: float = MIN_EYE_DISTANCE
+) -> MeshResult:
     """Detect the largest face and fit MediaPipe's 468-point Face Mesh to it.
 
     Faces are tried largest first (see :func:`detect_faces`); the first whose
-    crop the mesh net scores as a face (presence >= 0.5) is returned.
+    crop the mesh net scores as a face (presence >= 0.5) is returned.  When
+    the whole-image pass finds faces but the mesh confirms none, the
+    multi-scale window pass is tried as well.
 
     Parameters
     ----------
@@ -522,17 +681,22 @@ def detect_mesh(image_bgr: np.ndarray, *, recrop: bool = True) -> MeshResult:
         Run the mesh a second time on a crop computed from the first mesh
         (default).  This costs one more mesh pass (a few ms) and makes the
         result depend much less on the detector's coarse box.
+    min_eye_distance : float, optional
+        Smallest face searched for: distance of the outer eye corners, photo
+        pixels (default 40; see :func:`detect_faces`).
 
     Returns
     -------
     MeshResult
         Mesh points (468, 2) and depth (468,) in image pixels, the 68 iBUG
-        landmarks, the detector box and scores.
+        landmarks, the detector box and scores; ``n_faces`` counts the
+        detections of the pass that found the face.
 
     Raises
     ------
     ValueError
-        `image_bgr` is not a uint8 BGR/grey image.
+        `image_bgr` is not a uint8 BGR/grey image or `min_eye_distance` is not
+        positive.
     facemap.errors.NoFaceFound
         BlazeFace finds no face, or the mesh net sees no face in any of the
         detected boxes.
@@ -545,24 +709,28 @@ def detect_mesh(image_bgr: np.ndarray, *, recrop: bool = True) -> MeshResult:
     Video on Mobile GPUs", arXiv:1907.06724.
     """
     image = _check_image(image_bgr)
-    faces = detect_faces(image)
-    if not faces:
-        h, w = image.shape[:2]
-        raise NoFaceFound(
-            f"no face found in the {w}x{h} image; use a photo where one frontal face "
-            "fills a good part of the frame"
-        )
+    _check_args(_DET_MIN_SCORE, min_eye_distance)
     # The largest face the mesh net confirms: the detector's box alone can be
     # a face-like pattern, the mesh's presence score is a second opinion.
-    for face in faces:
-        xy, z, score = _mesh_once(image, _roi_from_detection(face))
-        if score >= _MESH_MIN_SCORE:
+    tried: list[FaceBox] = []
+    hit = None
+    for faces in _face_lists(image, _DET_MIN_SCORE, min_eye_distance):
+        hit = _first_confirmed(image, faces)
+        if hit is not None:
             break
-    else:
+        tried += [f for f in faces if f not in tried]
+    if hit is None:
+        h, w = image.shape[:2]
+        if not tried:
+            raise NoFaceFound(
+                f"no face found in the {w}x{h} image (searched down to faces with the outer eye "
+                f"corners {min_eye_distance:.0f} px apart); use a photo with a frontal face"
+            )
         raise NoFaceFound(
-            f"{len(faces)} face-like region(s) detected (best confidence {max(f.score for f in faces):.2f}) "
+            f"{len(tried)} face-like region(s) detected (best confidence {max(f.score for f in tried):.2f}) "
             "but the face mesh does not see a face in any; use a clearer frontal photo"
         )
+    face, xy, z, score = hit
     if recrop:
         xy2, z2, score2 = _mesh_once(image, _roi_from_mesh(xy))
         # Keep the first pass should the re-crop's presence score drop.
