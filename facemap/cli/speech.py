@@ -11,8 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from .args import parse_size, read_text_arg, video_path
 from ..errors import FacemapError
 
