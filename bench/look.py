@@ -11,8 +11,15 @@ For each face (fitted with the default fit, rendered at the photo's size):
 * ``dark@J``: share of the mouth box (outer lips + 0.1 eye distances) darker
   than 0.6x the photo at ``lip_close=1, jaw_open=J`` (J = 0, 0.3, 0.6, 1):
   cavity leaking through closed lips (target 0).
+* ``cavity_px``: most pixels of the mouth interior visible at ``lip_close=1``
+  over those jaw values, from two renders with flat interior probes (exact;
+  target 0).  ``dark`` also counts lip and skin pixels that moved to where
+  the photo was brighter, so on a photo with its mouth open it is not a leak.
 * ``cont``: mean change of the mouth box between rest and ``jaw_open=0.001``
-  (target at most 0.05/255: no layer switches on abruptly).
+  (target at most 0.05/255: no layer switches on abruptly) and ``cont4`` at
+  ``jaw_open=0.004``: a continuous frame changes about 4x as much at 4x the
+  motion (sub-pixel resampling of the moving skin); a layer that switched on
+  would show as a jump already at 0.001.
 * ``area``/``aniso``: worst skin-triangle area ratio (min and max) and
   anisotropy at ``jaw_open=1`` with the lips' other controls at their corners.
 
@@ -76,11 +83,17 @@ def measure(photo: np.ndarray) -> dict:
         for j in JAW_TEETH:
             img = r.render(rig.pose(controls(jaw_open=j)))
             out[f"teeth@{j}"] = round(Q.mean_abs_diff(rest, img, teeth), 2)
+        leak = 0
         for j in JAW_DARK:
-            img = r.render(rig.pose(controls(jaw_open=j, lip_close=1.0)))
+            pose = rig.pose(controls(jaw_open=j, lip_close=1.0))
+            img = r.render(pose)
             out[f"dark@{j}"] = round(Q.dark_fraction(img, rgb, box), 5)
+            leak = max(leak, int(Q.interior_pixels(r, pose).sum()))
+        out["cavity_px"] = leak
         img = r.render(rig.pose(controls(jaw_open=0.001)))
         out["cont"] = round(Q.mean_abs_diff(rest, img, box), 4)
+        img = r.render(rig.pose(controls(jaw_open=0.004)))
+        out["cont4"] = round(Q.mean_abs_diff(rest, img, box), 4)
     skin = np.vstack([wf.layer("skin"), wf.layer("surround")])
     worst_lo, worst_hi, worst_an = np.inf, 0.0, 0.0
     for lld in (0.0, 1.0):
@@ -98,7 +111,7 @@ def main() -> None:
     ap.add_argument("--faces", type=Path, default=ROOT.parent / "shared" / "faces")
     args = ap.parse_args()
     rows = {name: measure(img) for name, img in load_faces(args.faces)}
-    cols = ["open"] + [f"teeth@{j}" for j in JAW_TEETH] + [f"dark@{j}" for j in JAW_DARK] + ["cont", "area_min",
+    cols = ["open"] + [f"teeth@{j}" for j in JAW_TEETH] + [f"dark@{j}" for j in JAW_DARK] + ["cavity_px", "cont", "cont4", "area_min",
                                                                                              "area_max", "aniso"]
     print(f"{'face':<14}" + "".join(f"{c:>11}" for c in cols))
     for name, r in rows.items():
@@ -107,6 +120,7 @@ def main() -> None:
     worst = {
         "teeth_max_open_faces": max((max(r[f"teeth@{j}"] for j in JAW_TEETH) for r in open_faces), default=None),
         "dark_max": max(max(r[f"dark@{j}"] for j in JAW_DARK) for r in rows.values()),
+        "cavity_px_max": max(r["cavity_px"] for r in rows.values()),
         "cont_max": max(r["cont"] for r in rows.values()),
         "area_min": min(r["area_min"] for r in rows.values()),
         "area_max": max(r["area_max"] for r in rows.values()),

@@ -14,7 +14,7 @@ import numpy as np
 
 from .types import Wireframe, signed_areas
 
-__all__ = ["polygon_mask", "upper_teeth_mask", "mouth_box_mask", "mean_abs_diff", "dark_fraction",
+__all__ = ["interior_pixels", "polygon_mask", "upper_teeth_mask", "mouth_box_mask", "mean_abs_diff", "dark_fraction",
            "stretch", "mouth_opening"]
 
 
@@ -100,3 +100,13 @@ def stretch(rest: np.ndarray, posed: np.ndarray, triangles: np.ndarray) -> tuple
     s = np.linalg.svd(a, compute_uv=False)
     area = signed_areas(q, t) / signed_areas(r, t)
     return area, s[:, 0] / np.maximum(s[:, 1], 1e-12)
+
+
+def interior_pixels(renderer, nodes: np.ndarray) -> np.ndarray:
+    """(H, W) bool: where the mouth interior shows in a frame, from two renders with flat probes.
+
+    ``renderer`` is a :class:`render.offscreen.OffscreenRenderer`.
+    """
+    a = renderer.render(nodes, interior_probe=(1.0, 0.0, 0.0)).copy()
+    b = renderer.render(nodes, interior_probe=(0.0, 1.0, 0.0))
+    return np.any(a[..., :3] != b[..., :3], axis=-1)

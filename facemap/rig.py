@@ -9,7 +9,9 @@ product plus three cheap nonlinear terms:
 * ``lip_close`` moves the inner upper and lower lip contours onto each other.
   How far they must travel depends on what the other controls did to the gap,
   so its field is bilinear: ``lip_close * Phi @ gap(controls)``, with the gap
-  itself linear in the controls.  The gap is exactly zero at ``lip_close=1``.
+  itself linear in the controls.  At ``lip_close=1`` the lips do not just
+  touch: they press ``lip_seal`` past each other, so no pixel of the mouth
+  interior can show between two coincident edges.
 * ``head_dx``, ``head_dy``, ``head_roll`` move the whole face rigidly, falling
   off smoothly across the surround to the border ring, which never moves.
 
@@ -131,6 +133,9 @@ class RigConfig:
         Fraction of the lid edge's travel that the second lid row follows, in [0, 1].
     head_roll_pivot : float
         Head roll pivot below the eye line (along v), inter-ocular units.
+    lip_seal : float
+        How far the inner lip contours pass each other at ``lip_close=1``
+        (pressed lips), inter-ocular units.
     min_area_ratio : float
         Smallest allowed ratio of a skin triangle's posed to rest area when the
         jaw and head amplitudes are limited for a cramped photo, in (0, 1): the
@@ -150,6 +155,7 @@ class RigConfig:
     blink_lower_share: float = 0.15
     lid_row2_follow: float = 0.5
     head_roll_pivot: float = 0.7
+    lip_seal: float = 0.004
     min_area_ratio: float = 0.2
 
     def __post_init__(self) -> None:
@@ -157,6 +163,8 @@ class RigConfig:
             v = getattr(self, f.name)
             if not isinstance(v, (int, float)) or not np.isfinite(v):
                 raise ValueError(f"RigConfig.{f.name} must be a finite number, got {v!r}")
+        if not 0.0 <= self.lip_seal <= 0.05:
+            raise ValueError(f"RigConfig.lip_seal must be in [0, 0.05] inter-ocular units, got {self.lip_seal}")
         for name in ("jaw_drop", "lip_width", "round_in", "round_protrude", "upper_raise", "lower_drop",
                      "smile_out", "smile_up"):
             v = getattr(self, name)
@@ -244,6 +252,10 @@ class Rig:
         phi[g.cavity] = cav @ phi
         self._phi = phi.astype(np.float32)
         self._pairs_up, self._pairs_lo = g.lip_pairs
+        # pressed lips: closing aims past contact by lip_seal along the face's downward axis,
+        # tapering to nothing at the corners, where the lips are thin and meet anyway
+        taper = 1.0 - self._s[self._pairs_up] ** 2
+        self._seal = (cfg.lip_seal * fr.scale * taper[:, None] * fr.v[None, :]).astype(np.float32)
 
         self._bases_full = img
         self._head_w = self._head_weights()
@@ -294,7 +306,7 @@ class Rig:
         p = (c @ self._bases).reshape(f, self._n, 2)
         p += self.rest
         # lip_close: close the gap left by everything else (bilinear term).
-        gap = p[:, self._pairs_lo] - p[:, self._pairs_up]  # (F, P, 2)
+        gap = p[:, self._pairs_lo] - p[:, self._pairs_up] + self._seal  # (F, P, 2)
         p += c[:, _I["lip_close"], None, None] * np.einsum("np,fpd->fnd", self._phi, gap)
         return self._apply_head(p, c)
 

@@ -122,13 +122,14 @@ class OffscreenRenderer:
         """Rest-pose node positions (N, 2), photo pixels."""
         return self.renderer.mesh.rest
 
-    def draw(self, nodes: np.ndarray | None = None, *, overlay: bool | None = None) -> None:
+    def draw(self, nodes: np.ndarray | None = None, *, overlay: bool | None = None,
+             interior_probe: tuple[float, float, float] | None = None) -> None:
         """Draw a frame into the target without reading it back (see :meth:`read`)."""
         if self._closed:
             raise RenderError("OffscreenRenderer is closed")
         self._gl.make_current()
         self.renderer.draw(self._draw_fbo, nodes, size=self.size, srgb_target=True,
-                           overlay=self.overlay if overlay is None else overlay)
+                           overlay=self.overlay if overlay is None else overlay, interior_probe=interior_probe)
         if self.msaa:
             self.ctx.copy_framebuffer(self._fbo, self._draw_fbo)
 
@@ -145,7 +146,7 @@ class OffscreenRenderer:
         return buf
 
     def render(self, nodes: np.ndarray | None = None, *, overlay: bool | None = None,
-               out: np.ndarray | None = None) -> np.ndarray:
+               out: np.ndarray | None = None, interior_probe: tuple[float, float, float] | None = None) -> np.ndarray:
         """Draw the face posed at ``nodes`` and read it back.
 
         Parameters
@@ -156,6 +157,8 @@ class OffscreenRenderer:
             Wireframe lines over the face (default: the constructor's choice).
         out : ndarray of shape (H, W, 4), uint8, optional
             Where to read the frame into.
+        interior_probe : (r, g, b), optional
+            Paint the mouth interior flat (see :meth:`render.renderer.Renderer.draw`).
 
         Returns
         -------
@@ -163,7 +166,7 @@ class OffscreenRenderer:
             RGBA, top row first (the photo's orientation).  Without ``out``
             this is a buffer reused by the next call: copy it to keep it.
         """
-        self.draw(nodes, overlay=overlay)
+        self.draw(nodes, overlay=overlay, interior_probe=interior_probe)
         return self.read(out)
 
     def finish(self) -> None:

@@ -4,33 +4,32 @@ Per photo (once): the photo as an sRGB, mipmapped texture (sRGB8_ALPHA8, so
 filtering happens in linear light; mipmaps used when the output is smaller than
 the photo, see :func:`photo_filter`); the teeth textures; one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
-layer group.  Per frame: the node positions go into one dynamic vertex buffer
-(N x 2 float32, written in place) and two draw calls paint, back to front,
-the mouth interior (cavity, upper and lower teeth) and the photo-textured
-layers (eyeballs, then the skin with the surround).
+layer group; the mouth interior's mask and colours measured on the photo
+(:mod:`render.mouth`).  Per frame: the node positions go into one dynamic
+vertex buffer (N x 2 float32, written in place) and two draw calls paint, back
+to front, the mouth interior (on the cavity triangles: cavity, tongue, teeth
+from the photo or synthesized) and the photo-textured layers (eyeballs, then
+the skin with the surround).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import cv2
 import moderngl
 import numpy as np
 
-from facemap._paths import ASSETS
 from facemap.types import Wireframe
 
 from .errors import RenderError
 from .mesh import MeshData, View, build_mesh, view
+from .mouth import MouthLook, mouth_look
 from .programs import load_program
 
-__all__ = ["Renderer", "TEXTURES", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
+__all__ = ["Renderer", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
 
 GL_SRGB8_ALPHA8 = 0x8C43
 GL_FRAMEBUFFER_SRGB = 0x8DB9
-TEXTURES = ASSETS / "textures"
-_TEETH = {"upper_teeth": "teeth_upper.png", "lower_teeth": "teeth_lower.png"}
 
 # Overlay colours, linear RGB.
 _EDGE_COLOURS = {"skin": (0.05, 0.85, 0.15), "inner": (0.95, 0.45, 0.02)}
@@ -64,19 +63,6 @@ def photo_to_rgba(photo: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(a, cv2.COLOR_BGR2RGBA)
 
 
-def _load_texture_rgba(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise RenderError(f"{path}: missing or unreadable texture (regenerate with: python scripts/make_textures.py)")
-    if img.ndim == 2:
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGBA)
-    elif img.shape[2] == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGBA)
-    else:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA)
-    return np.ascontiguousarray(img)
-
-
 class Renderer:
     """Draws one photo's face, posed by node positions, into any framebuffer.
 
@@ -91,9 +77,6 @@ class Renderer:
         Fitted to the photo (pixels); its nodes are the rest pose and give the
         texture coordinates.  The surround should reach the image border
         (:func:`facemap.wireframe.retile_surround`) so the skin covers the frame.
-    textures : path, optional
-        Directory with ``teeth_upper.png`` and ``teeth_lower.png``
-        (default ``assets/textures``).
 
     Notes
     -----
@@ -101,8 +84,7 @@ class Renderer:
     node positions and a few uniforms.  Call :meth:`release` when done.
     """
 
-    def __init__(self, ctx: moderngl.Context, photo: np.ndarray, wireframe: Wireframe, *,
-                 textures: str | Path | None = None) -> None:
+    def __init__(self, ctx: moderngl.Context, photo: np.ndarray, wireframe: Wireframe) -> None:
         self.ctx = ctx
         rgba = photo_to_rgba(photo)
         h, w = rgba.shape[:2]
@@ -111,9 +93,10 @@ class Renderer:
         if max(w, h) > limit:
             raise RenderError(f"photo {w}x{h} exceeds this GL's texture size limit {limit}")
         self.mesh: MeshData = build_mesh(wireframe, (w, h))
+        self.mouth: MouthLook = mouth_look(np.asarray(photo), wireframe)
         self._objects: list = []
         try:
-            self._build(rgba, Path(textures) if textures is not None else TEXTURES)
+            self._build(rgba)
         except BaseException:
             self.release()
             raise
@@ -122,7 +105,7 @@ class Renderer:
         self._objects.append(obj)
         return obj
 
-    def _build(self, rgba: np.ndarray, tex_dir: Path) -> None:
+    def _build(self, rgba: np.ndarray) -> None:
         ctx, m, keep = self.ctx, self.mesh, self._keep
         w, h = self.image_size
         self.photo = keep(ctx.texture((w, h), 4, rgba.tobytes(), internal_format=GL_SRGB8_ALPHA8))
@@ -130,22 +113,27 @@ class Renderer:
         self.photo.filter = photo_filter(1.0)
         self._photo_filter = self.photo.filter
         self.photo.repeat_x = self.photo.repeat_y = False  # the border ring may reach past the image edge
-        self.teeth = {}
-        for layer, fname in _TEETH.items():
-            t = _load_texture_rgba(tex_dir / fname)
-            tex = keep(ctx.texture((t.shape[1], t.shape[0]), 4, t.tobytes(), internal_format=GL_SRGB8_ALPHA8))
-            tex.build_mipmaps()
-            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            tex.repeat_x = tex.repeat_y = False
-            self.teeth[layer] = tex
+        mo = self.mouth
+        bx, by, bw, bh = mo.box
+        self.mouth_mask = keep(ctx.texture((bw, bh), 4, np.ascontiguousarray(mo.mask).tobytes(), alignment=1))
+        self.mouth_mask.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self.mouth_mask.repeat_x = self.mouth_mask.repeat_y = False
 
         self.prog_face = keep(load_program(ctx, "face"))
         self.prog_mouth = keep(load_program(ctx, "mouth"))
         self.prog_lines = keep(load_program(ctx, "lines"))
         for p in (self.prog_face, self.prog_mouth):
             p["u_photo"].value = 0
-        self.prog_mouth["u_teeth_upper"].value = 1
-        self.prog_mouth["u_teeth_lower"].value = 2
+        pm = self.prog_mouth
+        pm["u_mask"].value = 1
+        pm["u_mask_box"].value = (float(bx), float(by), float(bw), float(bh))
+        pm["u_photo_size"].value = (float(w), float(h))
+        pm["u_origin"].value = tuple(float(v) for v in mo.origin)
+        pm["u_axes"].value = tuple(float(v) for v in mo.axes.T.ravel())  # GL matrices are column-major
+        pm["u_unit"].value = float(mo.unit)
+        pm["u_mid"].value = tuple(float(v) for v in mo.mid)
+        pm["u_lip_colour"].value = tuple(float(v) for v in mo.colours["lip"])
+        pm["u_teeth_colour"].value = tuple(float(v) for v in mo.colours["teeth"])
 
         # Two draw calls a frame (a software GL pays per call): the mouth interior in one, the
         # photo-textured layers in the other, each index buffer in painter's order.
@@ -153,12 +141,14 @@ class Renderer:
         self._pos = keep(ctx.buffer(reserve=n * 8, dynamic=True))
         self._pos.write(m.rest.tobytes())
         self._static = keep(ctx.buffer(np.hstack([m.uv, m.aux, m.part[:, None]]).astype(np.float32).tobytes()))
-        mouth = np.vstack([m.triangles[k] for k in ("cavity", "upper_teeth", "lower_teeth")])
+        # the interior is drawn on the cavity fan, which rides on the lips and so always covers
+        # their opening; the teeth groups are rigid reference nodes for the shader's maps
+        mouth = m.triangles["cavity"]
         photo = np.vstack([m.triangles[k] for k in ("eyeballs", "skin")])
         self._vaos: dict[str, moderngl.VertexArray] = {}
         self._counts: dict[str, int] = {}
         for name, prog, tris, static in (
-                ("mouth", self.prog_mouth, mouth, [(self._static, "2f 2f 1f", "in_uv", "in_aux", "in_part")]),
+                ("mouth", self.prog_mouth, mouth, []),
                 ("photo", self.prog_face, photo, [(self._static, "2f 12x", "in_uv")])):
             ibo = keep(ctx.buffer(np.ascontiguousarray(tris, np.uint32).tobytes()))
             self._vaos[name] = keep(ctx.vertex_array(prog, [(self._pos, "2f", "in_pos")] + static,
@@ -181,7 +171,8 @@ class Renderer:
 
     def draw(self, target: moderngl.Framebuffer, nodes: np.ndarray | None = None, *,
              size: tuple[int, int] | None = None, on_screen: bool = False, srgb_target: bool = True,
-             overlay: bool = False, clear: bool | None = None) -> None:
+             overlay: bool = False, clear: bool | None = None,
+             interior_probe: tuple[float, float, float] | None = None) -> None:
         """Draw the face posed at ``nodes`` into ``target``.
 
         Parameters
@@ -203,6 +194,9 @@ class Renderer:
             Draw the mesh edges over the face.
         clear : bool, optional
             Clear to black first; default: only when letterbox bars show.
+        interior_probe : (r, g, b), optional
+            Paint the mouth interior in this flat linear colour: two frames with
+            different probes differ exactly where the interior shows.
         """
         ctx, m = self.ctx, self.mesh
         if nodes is None:
@@ -241,9 +235,20 @@ class Renderer:
         if filt != self._photo_filter:
             self.photo.filter = self._photo_filter = filt
         self.photo.use(0)
-        self.teeth["upper_teeth"].use(1)
-        self.teeth["lower_teeth"].use(2)
-        self.prog_mouth["u_photo_mix"].value = m.photo_mix(pos)
+        self.mouth_mask.use(1)
+        self.prog_mouth["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
+            *(float(v) for v in interior_probe), 1.0)
+        # a closed photo's lip seam gives way to the synthetic interior over the lips' first
+        # 0.02 eye distances of parting: smoothly (zero slope at rest), so a frame is a
+        # continuous function of the controls and a tiny motion changes next to nothing
+        x = 1.0 - m.photo_mix(pos, fade=0.02)
+        self.prog_mouth["u_seam_fade"].value = x * x * (3.0 - 2.0 * x)
+        for name, value in self.mouth.frame_uniforms(pos).items():
+            uni = self.prog_mouth[name]
+            if isinstance(value, np.ndarray):
+                uni.write(value.tobytes())
+            else:
+                uni.value = value
         self._vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
         self._vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
         if overlay:

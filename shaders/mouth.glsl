@@ -1,60 +1,152 @@
-// The mouth interior, drawn before the skin in one call: the cavity and the
-// upper and lower teeth (textures from assets/textures/), told apart by a
-// per-node part code (render/mesh.py: 1 cavity, 2 upper teeth, 3 lower teeth).
-//
-// At rest the lips' opening shows the photo's own mouth (u_photo_mix = 1);
-// once the lips part or move, the synthetic interior takes over, so an open
-// jaw never shows stretched lip pixels.
+// The mouth interior, drawn on the cavity triangles before the skin (render/mouth.py
+// explains the layers and computes every uniform).  Back to front: cavity, tongue and
+// lower teeth (on the jaw), upper teeth (on the skull).  The teeth layers show the
+// photo's own mouth where the photo has it open (u_mask.r) and synthetic teeth and
+// gums elsewhere, tinted from the photo; all colours are linear light.
 #include "common.glsl"
 
 #ifdef VERTEX_SHADER
 in vec2 in_pos;  // image pixels
-in vec2 in_uv;   // rest position / photo size
-in vec2 in_aux;  // cavity: position in the cavity (ring at |a| ~ 1, +y to the chin); teeth: texture uv
-in float in_part;
-out vec2 v_uv;
-out vec2 v_aux;
-flat out int v_part;
+out vec2 v_pix;
 
 void main() {
-    v_uv = in_uv;
-    v_aux = in_aux;
-    v_part = int(in_part + 0.5);
+    v_pix = in_pos;
     gl_Position = to_clip(in_pos);
 }
 #endif
 
 #ifdef FRAGMENT_SHADER
+#define LIP_POINTS 17
 uniform sampler2D u_photo;
-uniform sampler2D u_teeth_upper;
-uniform sampler2D u_teeth_lower;
-uniform float u_photo_mix;  // 1: the photo's own mouth, 0: synthetic interior
-in vec2 v_uv;
-in vec2 v_aux;
-flat in int v_part;
+uniform sampler2D u_mask;          // r: photo's opening, g: upper share, b: lower share, a: closed seam
+uniform float u_seam_fade;         // 0 at rest .. 1 once the lips have parted
+uniform vec4 u_mask_box;           // x0, y0, w, h of u_mask in photo pixels
+uniform vec2 u_photo_size;         // photo width, height in pixels
+uniform mat3 u_to_rest_upper;      // posed pixel -> rest pixel, upper teeth (skull)
+uniform mat3 u_to_rest_lower;      // posed pixel -> rest pixel, lower teeth (jaw)
+uniform vec2 u_origin;             // mouth units: m = u_axes * (rest - u_origin) / u_unit
+uniform mat2 u_axes;
+uniform float u_unit;
+uniform vec3 u_mid;                // rest meeting line of the lips: y = c0 + c1 x + c2 x^2
+uniform vec2 u_lip_upper[LIP_POINTS];  // posed inner lips in the skull's frame, mouth units
+uniform vec2 u_lip_lower[LIP_POINTS];
+uniform vec3 u_lip_colour;
+uniform vec3 u_teeth_colour;
+uniform vec4 u_probe;              // a > 0: paint the whole interior this flat colour (tests, coverage)
+in vec2 v_pix;
 out vec4 f_color;
 
-// Linear-light colours.
-const vec3 WALL = vec3(0.10, 0.020, 0.018);    // mouth wall next to the lips
-const vec3 THROAT = vec3(0.004, 0.001, 0.001); // back of the mouth
-const vec3 TONGUE = vec3(0.22, 0.045, 0.045);
+vec2 mouth_units(vec2 rest) { return u_axes * (rest - u_origin) / u_unit; }
 
-vec3 cavity(vec2 a) {
-    // darker toward the back/centre of the opening
-    float r = length(a * vec2(1.0, 1.3));
-    vec3 c = mix(THROAT, WALL, smoothstep(0.1, 1.05, r));
-    // a tongue hint: a dome rising from the lower cavity, lit on top
-    vec2 q = (a - vec2(0.0, 0.95)) / vec2(0.72, 0.62);
-    float t = 1.0 - length(q);
-    vec3 tongue = TONGUE * (0.35 + 0.65 * smoothstep(-0.2, 0.9, -q.y));
-    return mix(c, tongue, smoothstep(0.0, 0.15, t));
+float lip_y(vec2 pts[LIP_POINTS], float x) {
+    // y of a corner-to-corner polyline at x (clamped beyond the corners)
+    float y = pts[0].y;
+    if (x <= pts[0].x) return pts[0].y;
+    for (int i = 1; i < LIP_POINTS; ++i) {
+        if (x <= pts[i].x) {
+            float t = (x - pts[i - 1].x) / max(pts[i].x - pts[i - 1].x, 1e-6);
+            return mix(pts[i - 1].y, pts[i].y, clamp(t, 0.0, 1.0));
+        }
+        y = pts[i].y;
+    }
+    return y;
+}
+
+// A row of teeth: (coverage of the teeth band, brightness across the teeth) at mouth position m.
+// `edges` are the tooth boundaries from the midline out, in mouth units.
+float tooth_shade(float ax, float e0, float e1, float e2, float e3, float e4, out float f, out float w) {
+    float a = 0.0, b = e0; w = e0;
+    if (ax > e0) { a = e0; b = e1; }
+    if (ax > e1) { a = e1; b = e2; }
+    if (ax > e2) { a = e2; b = e3; }
+    if (ax > e3) { a = e3; b = e4; }
+    w = b - a;
+    f = clamp((ax - a) / max(w, 1e-4), 0.0, 1.0);  // 0..1 across this tooth
+    float c = abs(2.0 * f - 1.0);
+    return 1.0 - 0.45 * c * c * c;                    // rounded: darker at the sides
+}
+
+vec4 over(vec4 front, vec4 back) {  // premultiplied-free "front over back", alpha in .a
+    float a = front.a + back.a * (1.0 - front.a);
+    vec3 c = (front.rgb * front.a + back.rgb * back.a * (1.0 - front.a)) / max(a, 1e-5);
+    return vec4(c, a);
+}
+
+// One teeth layer: where the photo's mouth is open (mask.x) its own pixels, in this layer's
+// share (mask.y); elsewhere the synthetic row, with its coverage times syn_allowed.
+vec4 layer(vec3 syn, float syn_cover, float syn_allowed, vec2 rest, vec2 mask) {
+    float a_photo = mask.x * mask.y;
+    float a_syn = syn_allowed * syn_cover;
+    float a = a_photo + a_syn;
+    vec3 c = (a_photo * texture(u_photo, rest / u_photo_size).rgb + a_syn * syn) / max(a, 1e-5);
+    return vec4(c, a);
+}
+
+vec3 mask_at(vec2 rest) {
+    vec2 t = (rest - u_mask_box.xy) / u_mask_box.zw;
+    if (any(lessThan(t, vec2(0.0))) || any(greaterThan(t, vec2(1.0)))) return vec3(0.0, 1.0, 1.0);
+    vec4 m = texture(u_mask, t);
+    return vec3(m.r * (1.0 - m.a * u_seam_fade), m.g, m.b);
 }
 
 void main() {
-    vec3 synth = (v_part == 1) ? cavity(v_aux)
-               : (v_part == 2) ? texture(u_teeth_upper, v_aux).rgb
-               : texture(u_teeth_lower, v_aux).rgb;
-    vec3 photo = texture(u_photo, v_uv).rgb;
-    f_color = output_color(mix(synth, photo, u_photo_mix));
+    vec2 ru = (u_to_rest_upper * vec3(v_pix, 1.0)).xy;
+    vec2 rl = (u_to_rest_lower * vec3(v_pix, 1.0)).xy;
+    vec2 mu = mouth_units(ru);
+    vec2 ml = mouth_units(rl);
+    float px = fwidth(mu.y) + 1e-4;  // one output pixel in mouth units, for anti-aliased edges
+
+    float mid_u = u_mid.x + u_mid.y * mu.x + u_mid.z * mu.x * mu.x;
+    float mid_l = u_mid.x + u_mid.y * ml.x + u_mid.z * ml.x * ml.x;
+    float axu = abs(mu.x), axl = abs(ml.x);
+    vec3 lip = u_lip_colour, teeth = u_teeth_colour;
+
+    // depth: the interior darkens towards the corners (the cheeks shade it) ...
+    float corner_u = 1.0 - 0.6 * smoothstep(0.45, 1.05, axu);
+    float corner_l = 1.0 - 0.6 * smoothstep(0.45, 1.05, axl);
+    // ... and under the upper lip, above the lower lip
+    float du = mu.y - lip_y(u_lip_upper, mu.x);
+    float dl = lip_y(u_lip_lower, mu.x) - mu.y;
+    float shade = (1.0 - 0.45 * exp(-max(du, 0.0) / 0.07)) * (1.0 - 0.25 * exp(-max(dl, 0.0) / 0.06));
+
+    // cavity: dark, a little lighter near the lips, darkest at the back
+    float open_h = max(du + dl, 1e-3);
+    float depth = clamp(min(du, dl) / (0.35 * open_h + 0.03), 0.0, 1.0);
+    vec4 col = vec4(lip * mix(0.12, 0.012, sqrt(depth)) * corner_u, 1.0);
+
+    // tongue (on the jaw), behind the lower teeth
+    float tongue_top = mid_l + 0.03 + 0.45 * ml.x * ml.x;
+    float t_in = smoothstep(tongue_top - px, tongue_top + px, ml.y) * (1.0 - smoothstep(0.8, 0.95, axl));
+    float t_light = mix(0.75, 0.35, smoothstep(0.0, 0.35, ml.y - tongue_top));
+    col = over(vec4(lip * 0.75 * t_light * corner_l, t_in), col);
+
+    // lower teeth (on the jaw): edge a little behind the upper edge, gums below
+    float f, w;
+    float e_l = mid_l - 0.02 - 0.07 * ml.x * ml.x;
+    float sh_l = tooth_shade(axl, 0.24, 0.47, 0.68, 0.86, 1.02, f, w);
+    float edge_l = e_l + 0.03 * pow(abs(2.0 * f - 1.0), 2.0);
+    float band_l = smoothstep(edge_l - px, edge_l + px, ml.y) * (1.0 - smoothstep(0.86, 1.0, axl));
+    float gum_l = smoothstep(e_l + 0.30 - px, e_l + 0.30 + px, ml.y);
+    float gap_l = 1.0 - 0.5 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
+    vec3 syn_l = mix(teeth * sh_l * gap_l, lip * 0.8, gum_l) * corner_l;
+    // synthetic lower teeth wherever the photo shows no lower part: they may sit behind its upper teeth
+    vec2 k_l = mask_at(rl).rb;
+    col = over(layer(syn_l, band_l, 1.0 - k_l.x * k_l.y, rl, k_l), col);
+
+    // upper teeth (on the skull): incisal edge just below the lips' meeting line, rising
+    // towards the corners; gums above the crowns
+    float e_u = mid_u + 0.12 - 0.10 * mu.x * mu.x;
+    float sh_u = tooth_shade(axu, 0.34, 0.58, 0.77, 0.92, 1.05, f, w);
+    float edge_u = e_u - 0.035 * pow(abs(2.0 * f - 1.0), 2.0);
+    float band_u = (1.0 - smoothstep(edge_u - px, edge_u + px, mu.y)) * (1.0 - smoothstep(0.9, 1.05, axu));
+    float gum_u = 1.0 - smoothstep(e_u - 0.42 - px, e_u - 0.42 + px, mu.y);
+    float gap_u = 1.0 - 0.5 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
+    vec3 syn_u = mix(teeth * sh_u * gap_u, lip * 0.8, gum_u) * corner_u;
+    // the synthetic layers get the lip shadows (the photo's own pixels have theirs)
+    col.rgb *= shade;
+    // synthetic upper teeth only outside the photo's opening and above its split (its own teeth end there)
+    vec2 k_u = mask_at(ru).rg;
+    col = over(layer(syn_u * shade, band_u, (1.0 - k_u.x) * k_u.y, ru, k_u), col);
+    f_color = output_color(u_probe.a > 0.0 ? u_probe.rgb : col.rgb);
 }
 #endif

@@ -80,15 +80,19 @@ def test_named_poses(rig):
     np.testing.assert_array_equal(POSES["rest"], neutral())
 
 
-def test_lip_close_leaves_no_gap_whatever_the_jaw_does(rig):
+def test_lip_close_presses_the_lips_past_each_other_whatever_the_jaw_does(rig):
     wf = rig.wireframe
-    up, lo = wf.group("upper_lip_inner"), wf.group("lower_lip_inner")
+    up, lo = wf.group("upper_lip_inner")[1:-1], wf.group("lower_lip_inner")[1:-1]
     c = random_controls(300, 3)
     c[:, CONTROL_NAMES.index("lip_close")] = 1.0
     c[::3, CONTROL_NAMES.index("jaw_open")] = 1.0
     p = rig.pose_many(c)
-    gap = np.linalg.norm(p[:, lo] - p[:, up], axis=2)
-    assert gap.max() < 1e-3, gap.max()
+    # the lower inner lip ends lip_seal above the upper one (along the face's v axis): sealed
+    along_v = (p[:, lo] - p[:, up]) @ rig.frame.v
+    s = rig._s[up]  # position along the lips, -1 .. 1 corner to corner
+    seal = rig.config.lip_seal * rig.frame.scale * (1 - s**2)
+    assert seal.min() > 0
+    np.testing.assert_allclose(along_v, -np.broadcast_to(seal, along_v.shape), atol=0.03)  # px; head roll turns v a little
     # and an open jaw with relaxed lips does leave a gap
     open_ = rig.pose(controls(jaw_open=1.0))
     assert np.linalg.norm(open_[lo] - open_[up], axis=1).max() > 0.2 * rig.frame.scale
