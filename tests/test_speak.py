@@ -117,7 +117,8 @@ def test_cli_speak_lipsync_animate_phonemes(tmp_path, speech):
     r = _cli("lipsync", photo, str(wav), "--text", "Bob bought a map, and papa made a big pot of hot apple mash.",
              "-o", str(tmp_path / "ls.mp4"), "--fit", str(fitj), "--size", "128x128")
     assert r.returncode == 0, r.stderr
-    assert abs(probe(tmp_path / "ls.mp4")["audio"]["duration"] - speech.duration / 1000) < 0.1
+    # the speech plus the rest lead-in (100 ms) and tail (200 ms, after the mouth settles)
+    assert probe(tmp_path / "ls.mp4")["audio"]["duration"] >= speech.duration / 1000 + 0.28
 
     tsv = tmp_path / "cues.tsv"
     r = _cli("phonemes", "--audio", str(wav), "-o", str(tsv))
@@ -127,7 +128,11 @@ def test_cli_speak_lipsync_animate_phonemes(tmp_path, speech):
     r = _cli("animate", photo, "--timeline", str(tsv), "--audio", str(wav), "-o", str(tmp_path / "an.mp4"),
              "--fit", str(fitj), "--size", "128x128")
     assert r.returncode == 0, r.stderr
-    assert probe(tmp_path / "an.mp4")["video"]["frames"] == frame_count(speech.duration, 30)
+    from facemap.speech import read_timeline
+    from facemap.speech.rest import rest_ends
+
+    expect = rest_ends(read_timeline(tsv), fps=30, audio_ms=speech.duration).n_frames
+    assert probe(tmp_path / "an.mp4")["video"]["frames"] == expect
 
 
 def test_cli_bad_speech_inputs(tmp_path):
