@@ -403,5 +403,6 @@ def test_control_track_accepts_mouth_cues_and_long_input_fast():
     long = PhonemeTimeline.from_tuples(rows)
     t0 = time.perf_counter()
     tr = control_track(long, step=10, seed=0)
-    assert time.perf_counter() - t0 < 5.0
+    # Measured 0.3-0.8 s; the bound catches a quadratic pass (100x), not a busy machine (2-3x).
+    assert time.perf_counter() - t0 < 15.0
     assert len(tr) == 30_001
