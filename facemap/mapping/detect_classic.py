@@ -28,7 +28,18 @@ from ..errors import FeatureError, NoFaceFound
 from .features import check_face_geometry
 from ..types import Features, Landmarks
 
-WORK_SIDE = 640  # detection runs on the photo scaled so its longer side is at most this
+WORK_SIDE = 640  # the first detection pass runs on the photo scaled so its longer side is at most this
+#: Default smallest face searched for: outer-eye-corner distance, photo pixels.
+MIN_EYE_DISTANCE = 40.0
+# The Haar face box (frontalface_default and alt2) is 1.55-2.4 outer-eye
+# distances wide (median 1.95; the six development faces at 40-90 px), and
+# the cascades find boxes reliably from about 30 px (their window is 24).
+_BOX_PER_EYE = 1.5
+_FINE_MIN_BOX = 30.0
+_CASCADE_WINDOW = 24
+# When the first pass's largest face is less than this times its smallest
+# box, faces too small for it may be there too: the second pass runs as well.
+_ALSO_FINE_BELOW = 1.5
 
 
 @lru_cache(maxsize=None)
@@ -39,20 +50,85 @@ def _cascade(name: str) -> cv2.CascadeClassifier:
     return c
 
 
-def detect_face_boxes(gray: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """Face boxes (x, y, w, h) in ``gray``'s pixels, largest first."""
+def _first_pass_min_side(gray_shape: tuple[int, ...]) -> int:
+    return max(_CASCADE_WINDOW, int(0.12 * min(gray_shape[:2])))
+
+
+def _cascade_boxes(eq: np.ndarray, name: str, neighbours: int, factor: float, lo: int, hi: int | None) -> list:
+    kw = {"minSize": (lo, lo)}
+    if hi is not None:
+        kw["maxSize"] = (int(hi), int(hi))
+    faces = _cascade(name).detectMultiScale(eq, scaleFactor=factor, minNeighbors=neighbours, **kw)
+    return [tuple(int(v) for v in f) for f in faces]
+
+
+def _default_boxes(eq: np.ndarray, lo: int, hi: int | None) -> list:
+    return _cascade_boxes(eq, "haarcascade_frontalface_default.xml", 6, 1.08, lo, hi)
+
+
+def _alt2_boxes(eq: np.ndarray, lo: int, hi: int | None) -> list:
+    return _cascade_boxes(eq, "haarcascade_frontalface_alt2.xml", 3, 1.05, lo, hi)
+
+
+def _confirmed(eq: np.ndarray, box) -> bool:
+    """Whether the second cascade (alt2) also sees a face of about `box`'s size there.
+
+    The default cascade finds faces the more reliably, alt2 has the fewer
+    false detections in clutter (none in 48 cluttered scenes where the
+    default cascade had 33), so a default box is confirmed by running alt2
+    on the box's neighbourhood alone (cheap) for faces 0.7-1.45 its size.
+    """
+    x, y, w, h = box
+    H, W = eq.shape[:2]
+    x0, y0, x1, y1 = max(0, x - w // 2), max(0, y - h // 2), min(W, x + w + w // 2), min(H, y + h + h // 2)
+    lo = max(_CASCADE_WINDOW, int(0.7 * w))
+    if x1 - x0 < lo or y1 - y0 < lo:
+        return False
+    near = _alt2_boxes(eq[y0:y1, x0:x1], lo, int(np.ceil(1.45 * w)))
+    return any(_iou(box, (bx + x0, by + y0, bw, bh)) >= 0.3 for bx, by, bw, bh in near)
+
+
+def _search(gray: np.ndarray, lo: int, hi: int | None) -> tuple[list, bool]:
+    """Face boxes of `gray` with sides from `lo` to `hi` px and whether they are confirmed.
+
+    The default cascade's boxes that alt2 confirms (see :func:`_confirmed`);
+    else alt2's own boxes over the whole range; else, unconfirmed, the
+    default cascade's boxes.  Largest first, overlaps (IoU >= 0.3) dropped.
+    """
     eq = cv2.equalizeHist(gray)
-    min_side = max(24, int(0.12 * min(gray.shape)))
-    faces = _cascade("haarcascade_frontalface_default.xml").detectMultiScale(
-        eq, scaleFactor=1.08, minNeighbors=6, minSize=(min_side, min_side)
-    )
-    if len(faces) == 0:
-        faces = _cascade("haarcascade_frontalface_alt2.xml").detectMultiScale(
-            eq, scaleFactor=1.05, minNeighbors=3, minSize=(min_side, min_side)
-        )
-    boxes = [tuple(int(v) for v in f) for f in faces]
-    boxes = _suppress(boxes)
-    return sorted(boxes, key=lambda b: -b[2] * b[3])
+    found = _default_boxes(eq, lo, hi)
+    boxes = [b for b in found if _confirmed(eq, b)]
+    if not boxes:
+        boxes = _alt2_boxes(eq, lo, hi)
+    ok = bool(boxes)
+    if not ok:
+        boxes = found
+    return sorted(_suppress(boxes), key=lambda b: -b[2] * b[3]), ok
+
+
+def detect_face_boxes(
+    gray: np.ndarray, *, min_side: int | None = None, max_side: int | None = None
+) -> list[tuple[int, int, int, int]]:
+    """Frontal face boxes found by OpenCV's Haar cascades.
+
+    Parameters
+    ----------
+    gray : ndarray of shape (H, W), uint8
+        The (scaled) photo in grey.
+    min_side, max_side : int, optional
+        Smallest and largest box side searched, pixels of `gray`; by default
+        from ``max(24, 0.12 * min(H, W))`` up.
+
+    Returns
+    -------
+    list of tuple of 4 int
+        ``(x, y, w, h)`` in `gray`'s pixels, largest first, boxes overlapping
+        a larger one by IoU >= 0.3 dropped: the frontalface_default boxes
+        that the alt2 cascade confirms, else alt2's boxes, else the
+        unconfirmed default boxes.
+    """
+    lo = _first_pass_min_side(gray.shape) if min_side is None else max(_CASCADE_WINDOW, int(min_side))
+    return _search(gray, lo, max_side)[0]
 
 
 def _suppress(boxes):
@@ -72,33 +148,135 @@ def _iou(a, b):
     return inter / float(aw * ah + bw * bh - inter)
 
 
-def detect_classic(image_bgr: np.ndarray) -> Landmarks:
+def _scaled(image_bgr: np.ndarray, s: float) -> np.ndarray:
+    if s == 1:
+        return image_bgr
+    h0, w0 = image_bgr.shape[:2]
+    size = (max(1, round(w0 * s)), max(1, round(h0 * s)))
+    return cv2.resize(image_bgr, size, interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
+
+
+def _fine_pass(image_bgr: np.ndarray, s: float, gray: np.ndarray, min_eye_distance: float):
+    """Boxes too small for the first pass: ``(boxes, confirmed, scale)``.
+
+    Boxes are in pixels of the photo scaled by `scale`: the first pass's
+    scale `s`, or larger (an upscaled copy where the photo is small) when at
+    `s` the smallest face, ``_BOX_PER_EYE * min_eye_distance`` wide, would
+    span fewer than 30 pixels.  Only boxes from that size up to a little
+    above the first pass's smallest are searched.  No boxes when the first
+    pass already covered such faces.
+    """
+    smallest = _BOX_PER_EYE * min_eye_distance  # photo pixels
+    covered = _first_pass_min_side(gray.shape) / s  # the first pass's smallest box, photo pixels
+    if smallest >= covered:
+        return [], False, s
+    s2 = max(s, _FINE_MIN_BOX / smallest)
+    g2 = gray if s2 == s else cv2.cvtColor(_scaled(image_bgr, s2), cv2.COLOR_BGR2GRAY)
+    lo = max(_CASCADE_WINDOW, int(0.9 * smallest * s2))
+    hi = int(np.ceil(1.25 * covered * s2))
+    boxes, ok = _search(g2, lo, hi)
+    return boxes, ok, s2
+
+
+def _first_features(image_bgr: np.ndarray, boxes: list, s: float, sf: float):
+    """Features of the first of `boxes` (in the photo scaled by `s`) that holds a face's.
+
+    They are located in the photo scaled by `sf`.  Returns ``(points (5, 2)
+    in photo pixels, confidences (5,), face box (x, y, w, h) in photo
+    pixels)``; raises the first box's FeatureError if none holds them.
+    """
+    src = _scaled(image_bgr, sf)
+    src_gray = cv2.cvtColor(src, cv2.COLOR_BGR2GRAY)
+    first_error = None
+    for b in boxes:
+        try:
+            pts, conf = _features_in_box(src, src_gray, tuple(v * sf / s for v in b), sf)
+        except FeatureError as e:
+            first_error = first_error or e
+            continue
+        return pts, conf, tuple(np.array(b) / s)
+    raise first_error
+
+
+def detect_classic(image_bgr: np.ndarray, *, min_eye_distance: float = MIN_EYE_DISTANCE) -> Landmarks:
     """Detect both eyes, both brows and the mouth on the largest face.
+
+    The Haar cascades first search the photo scaled to at most 640 pixels
+    (WORK_SIDE) for faces at least 0.12 of its short side, which is all a
+    portrait costs.  Boxes of the frontalface_default cascade count when
+    the alt2 cascade, run on the box's neighbourhood, confirms them (see
+    :func:`detect_face_boxes`).  If that pass confirms no face, a second one
+    searches the faces smaller than that, down to outer eye corners
+    `min_eye_distance` apart (at the same scale, or upscaled where such a
+    face would span fewer than 30 pixels), and locates the features in the
+    full-resolution photo; it also runs, and its faces are counted too, when
+    the largest face of the first pass is less than 1.5 times that pass's
+    smallest box.  Unconfirmed boxes are used only when neither
+    pass confirms any.  Boxes are tried largest first until one holds a
+    face's features.
 
     Parameters
     ----------
     image_bgr : ndarray of shape (H, W, 3), uint8
+        The photo in OpenCV's BGR channel order.
+    min_eye_distance : float, optional
+        Smallest face searched for: distance of the outer eye corners, photo
+        pixels (default 40).
 
     Returns
     -------
     Landmarks
-        ``features`` in image pixels with confidences; ``scheme="classic"``.
+        ``features`` in image pixels with confidences; ``scheme="classic"``;
+        ``n_faces`` counts the boxes of the pass used.
 
     Raises
     ------
+    ValueError
+        `min_eye_distance` is not positive.
     NoFaceFound
         No frontal face in the photo.
     FeatureError
-        The features found contradict the geometry of a face.
+        The features found contradict the geometry of a face, in every box.
     """
+    if not float(min_eye_distance) > 0:
+        raise ValueError(f"min_eye_distance must be > 0 pixels, got {min_eye_distance}")
     h0, w0 = image_bgr.shape[:2]
     s = min(1.0, WORK_SIDE / max(h0, w0))
-    small = cv2.resize(image_bgr, (round(w0 * s), round(h0 * s)), interpolation=cv2.INTER_AREA) if s < 1 else image_bgr
+    small = _scaled(image_bgr, s)
     gray = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
-    boxes = detect_face_boxes(gray)
+    min_side = _first_pass_min_side(gray.shape)
+    boxes, ok = _search(gray, min_side, None)
+    s_box = sf = s
+    near_limit = ok and max(b[2] for b in boxes) < _ALSO_FINE_BELOW * min_side
+    if not ok or near_limit:
+        fine, fine_ok, s2 = _fine_pass(image_bgr, s, gray, min_eye_distance)
+        if near_limit and fine_ok:
+            # The largest face is near the first pass's smallest, so smaller
+            # ones may be there unseen: count them too.
+            k = s / s2
+            merged = _suppress(boxes + [tuple(v * k for v in b) for b in fine])
+            boxes, sf = sorted(merged, key=lambda b: -b[2] * b[3]), max(1.0, s2)
+        elif not ok and (fine_ok or (fine and not boxes)):
+            # Small faces: features from the full-resolution photo (or the
+            # upscaled one), where the eyes span more than a few pixels.
+            boxes, s_box, sf = fine, s2, max(1.0, s2)
     if not boxes:
         raise NoFaceFound("no frontal face found in the photo")
-    x, y, w, h = boxes[0]
+    pts_img, conf, face_box = _first_features(image_bgr, boxes, s_box, sf)
+    notes = ()
+    if len(boxes) > 1:
+        notes = (f"{len(boxes)} faces found; using the largest",)
+    feats = Features(points=pts_img, confidence=conf, face_box=face_box)
+    return Landmarks(features=feats, scheme="classic", n_faces=len(boxes), notes=notes)
+
+
+def _features_in_box(small: np.ndarray, gray: np.ndarray, box, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Features (5, 2) in photo pixels and confidences (5,) for face `box` of `gray`.
+
+    `small` and `gray` are the photo scaled by `s` (BGR and grey); `box` is
+    ``(x, y, w, h)`` in their pixels.
+    """
+    x, y, w, h = box
     # Work on the face alone at a fixed size so every threshold is in face units.
     side = 200
     pad = 0.15
@@ -121,12 +299,7 @@ def detect_classic(image_bgr: np.ndarray) -> Landmarks:
     # pixel-centre convention (+0.5), then the photo's scale
     inv = cv2.invertAffineTransform(M)
     pts_small = pts @ inv[:, :2].T + inv[:, 2]
-    pts_img = (pts_small + 0.5) / s
-    notes = ()
-    if len(boxes) > 1:
-        notes = (f"{len(boxes)} faces found; using the largest",)
-    feats = Features(points=pts_img, confidence=conf, face_box=tuple(np.array([x, y, w, h]) / s))
-    return Landmarks(features=feats, scheme="classic", n_faces=len(boxes), notes=notes)
+    return (pts_small + 0.5) / s, conf
 
 
 def _is_gray(bgr: np.ndarray) -> bool:

@@ -91,6 +91,10 @@ _WIN_EDGE_TOL = 0.02
 # 32 input pixels).
 _REFINE_BELOW = 20.0
 _REFINE_ZOOM = 4.0
+# When the largest whole-image face spans fewer input pixels than this
+# (the pass sees faces down to about 10; portraits span 18-53), smaller
+# faces may be there unseen and the window pass runs as well.
+_ALSO_WINDOWS_BELOW = 15.0
 #: Default smallest face :func:`detect_faces` searches for: outer-eye-corner
 #: distance, pixels.
 MIN_EYE_DISTANCE = 40.0
@@ -372,7 +376,7 @@ def _window_sides(h: int, w: int, min_eye_distance: float) -> list[int]:
         return []  # the whole-image pass already sees such faces large enough
     finest = max(finest, _DET_SIZE / 2)  # below that each window is upscaled > 2x: no new detail
     n = max(1, int(np.ceil(np.log2(long_side / finest) - 1e-9)))
-    return [max(1, round(long_side * (finest / long_side) ** (k / n))) for k in range(1, n + 1)]
+    return [max(1, int(long_side * (finest / long_side) ** (k / n))) for k in range(1, n + 1)]
 
 
 def _windows(h: int, w: int, min_eye_distance: float) -> list[tuple[int, int, int, int]]:
@@ -420,6 +424,11 @@ def _faces_from(boxes: np.ndarray, kps: np.ndarray, score: np.ndarray) -> list[F
     return faces
 
 
+def _xyxy(face: FaceBox) -> np.ndarray:
+    x, y, w, h = face.box
+    return np.array([x, y, x + w, y + h])
+
+
 def _refined(image: np.ndarray, face: FaceBox, min_score: float) -> FaceBox:
     """`face` detected again in a window :data:`_REFINE_ZOOM` times its box, centred on it.
 
@@ -434,7 +443,7 @@ def _refined(image: np.ndarray, face: FaceBox, min_score: float) -> FaceBox:
     if win[2] - win[0] < 8 or win[3] - win[1] < 8:
         return face
     near = [f for f in _faces_from(*_detect_window(image, *win, min_score))
-            if _iou(np.array([x, y, x + bw, y + bh]), np.array([[f.box[0], f.box[1], f.box[0] + f.box[2], f.box[1] + f.box[3]]]))[0] > _DET_NMS_IOU]
+            if _iou(_xyxy(face), _xyxy(f)[None])[0] > _DET_NMS_IOU]
     return max(near, key=lambda f: f.score) if near else face
 
 
@@ -467,15 +476,28 @@ def _face_lists(image: np.ndarray, min_score: float, min_eye_distance: float):
     """Candidate face lists, in the order to try them (a lazy generator).
 
     A whole-image pass with a sure detection (score >= 0.75, all portraits
-    score 0.88-0.97) is tried alone.  Otherwise the window pass follows, and
+    score 0.88-0.97) is tried alone, unless its largest box spans fewer than
+    :data:`_ALSO_WINDOWS_BELOW` input pixels: then the window pass's faces
+    join it.  Otherwise the window pass follows, and
     a weak whole-image detection is kept only as the last resort: at 0.5-0.75
     it is as often a box around a small face and its surroundings as a face.
     """
     whole = _whole_pass(image, min_score)
     sure = any(f.score >= max(float(min_score), _DET_MIN_SCORE_TILED) for f in whole)
-    if sure:
+    h, w = image.shape[:2]
+    if sure and max(max(f.box[2], f.box[3]) for f in whole) >= _ALSO_WINDOWS_BELOW * max(h, w) / _DET_SIZE:
         yield whole
-    yield _window_pass(image, min_score, min_eye_distance)
+        yield _window_pass(image, min_score, min_eye_distance)
+    elif sure:
+        # The largest face is near the smallest the whole-image pass sees, so
+        # smaller ones may be there unseen: count them with the windows' faces
+        # (a face both passes found is the windows' one).
+        win = _window_pass(image, min_score, min_eye_distance)
+        boxes = [_xyxy(f) for f in win]
+        alone = [f for f in whole if not boxes or _iou(_xyxy(f), np.array(boxes)).max() <= _DET_NMS_IOU]
+        yield sorted(win + alone, key=lambda f: -f.area)
+    else:
+        yield _window_pass(image, min_score, min_eye_distance)
     if whole and not sure:
         yield whole
 
@@ -497,7 +519,9 @@ def detect_faces(
     frame (selfies, portraits): it finds a face whose outer eye corners are
     at least about 12 of its input pixels apart, a tenth of the photo's long
     side.  When that pass finds no sure face (score >= 0.75; portraits score
-    0.88-0.97), the photo is searched again at several scales, in overlapping square windows (half a window apart, each
+    0.88-0.97), or only faces whose box spans fewer than 15 input pixels
+    (so that smaller ones may be there unseen; these faces are kept too),
+    the photo is searched again at several scales, in overlapping square windows (half a window apart, each
     letterboxed to 128 x 128), from half the long side down to windows in
     which a face `min_eye_distance` wide spans 14 input pixels, with the
     stricter threshold ``max(min_score, 0.75)``; detections cut by a
