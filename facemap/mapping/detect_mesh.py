@@ -439,7 +439,8 @@ def _refined(image: np.ndarray, face: FaceBox, min_score: float) -> FaceBox:
     x, y, bw, bh = face.box
     half = 0.5 * _REFINE_ZOOM * max(bw, bh)
     cx, cy = x + bw / 2, y + bh / 2
-    win = (max(0, int(cx - half)), max(0, int(cy - half)), min(w, int(np.ceil(cx + half))), min(h, int(np.ceil(cy + half))))
+    win = (max(0, int(cx - half)), max(0, int(cy - half)),
+           min(w, int(np.ceil(cx + half))), min(h, int(np.ceil(cy + half))))
     if win[2] - win[0] < 8 or win[3] - win[1] < 8:
         return face
     near = [f for f in _faces_from(*_detect_window(image, *win, min_score))
