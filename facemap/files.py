@@ -133,9 +133,13 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
             raise FacemapError(f"{fit_path} was fitted to a {fit.width}x{fit.height} photo, but {photo_path} "
                                f"is {w}x{h}")
     else:
+        from .errors import FeatureError, NoFaceFound
         from .mapping.fitting import fit as fit_photo
 
-        fit = fit_photo(photo)
+        try:
+            fit = fit_photo(photo)
+        except (NoFaceFound, FeatureError) as e:
+            raise type(e)(f"{photo_path}: {e}") from None
         if not quiet:
             for n in fit.notes:
                 print(f"facemap: note: {n}", file=sys.stderr)

@@ -121,7 +121,9 @@ def load_fit(path: str | os.PathLike) -> Fit:
         d = json.loads(path.read_text())
     except FileNotFoundError:
         raise FitFileError(f"{path}: no such fit file") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+    except OSError as e:
+        raise FitFileError(f"{path}: cannot read the fit file ({e.strerror or e})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise FitFileError(f"{path}: not a JSON fit file ({e})") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise FitFileError(f"{path}: not a facemap fit file (format must be {FORMAT!r})")
@@ -136,10 +138,18 @@ def load_fit(path: str | os.PathLike) -> Fit:
             ibug68=np.asarray(d["ibug68_nodes"], dtype=np.int32),
         )
         feats = np.asarray([d["features"][n] for n in FEATURE_NAMES], dtype=np.float32)
+        width, height = int(d["width"]), int(d["height"])
+    except (KeyError, TypeError, ValueError, OverflowError) as e:
+        raise FitFileError(f"{path}: malformed fit file ({type(e).__name__}: {e})") from None
+    if not (0 < width <= 100_000 and 0 < height <= 100_000):
+        raise FitFileError(f"{path}: photo size {width}x{height} is out of range")
+    if not np.all(np.isfinite(feats)):
+        raise FitFileError(f"{path}: a feature position is not finite")
+    try:
         return Fit(
             wireframe=wf,
-            width=int(d["width"]),
-            height=int(d["height"]),
+            width=width,
+            height=height,
             features=feats,
             detector=str(d.get("detector", "classic")),
             init=str(d.get("init", "affine")),

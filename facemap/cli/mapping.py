@@ -42,10 +42,15 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from ..image import load_image
     from ..overlay import draw_overlay
 
+    from ..errors import FeatureError, NoFaceFound
+
     img = load_image(args.photo)
     ref = load_reference(args.reference) if args.reference else None
-    f = fit(img, detector=args.detector, init=args.init, register=not args.no_register) if ref is None else \
-        fit(img, reference=ref, detector=args.detector, init=args.init, register=not args.no_register)
+    try:
+        f = fit(img, detector=args.detector, init=args.init, register=not args.no_register) if ref is None else \
+            fit(img, reference=ref, detector=args.detector, init=args.init, register=not args.no_register)
+    except (NoFaceFound, FeatureError) as e:
+        raise type(e)(f"{args.photo}: {e}") from None
     for note in f.notes:
         print(f"facemap: note: {note}", file=sys.stderr)
     overlay = None

@@ -165,10 +165,10 @@ def _cmd_animate(args) -> int:
 def _cmd_phonemes(args) -> int:
     from ..speech import recognize_file, synthesize
 
-    if args.text is None and args.audio is None:
-        raise FacemapError("give a TEXT to speak or --audio WAV to analyse")
     if args.transcript is not None and args.audio is None:
         raise FacemapError("--text is the transcript of --audio; to speak a text give it as TEXT")
+    if args.text is None and args.audio is None:
+        raise FacemapError("give a TEXT to speak or --audio WAV to analyse")
     if args.transcript is not None and args.text is not None:
         raise FacemapError("give the transcript of --audio once: as --text or as TEXT, not both")
     if args.audio:

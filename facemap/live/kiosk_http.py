@@ -135,6 +135,9 @@ class _Handler(BaseHTTPRequestHandler):
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             self._error(HTTPStatus.BAD_REQUEST, f"body is not valid JSON ({e})")
             return _FAILED
+        except RecursionError:
+            self._error(HTTPStatus.BAD_REQUEST, "body is not valid JSON (nested too deeply)")
+            return _FAILED
         if not isinstance(obj, dict):
             self._error(HTTPStatus.BAD_REQUEST, f"body must be a JSON object, got {type(obj).__name__}")
             return _FAILED

@@ -22,7 +22,14 @@ import numpy as np
 from .errors import AudioError
 from .timeline import PhonemeTimeline, samples_to_ms
 
+#: Longest recording read, seconds (a lip-sync of more is a job for several files).
+MAX_AUDIO_SECONDS = 600
+#: Sample rates accepted, Hz (telephone 8 kHz up to studio 384 kHz).
+RATE_LIMITS = (4000, 384000)
+
 __all__ = [
+    "MAX_AUDIO_SECONDS",
+    "RATE_LIMITS",
     "Speech",
     "read_audio",
     "write_wav",
@@ -156,17 +163,40 @@ def read_audio(path: str | os.PathLike) -> tuple[np.ndarray, int]:
     if not p.is_file():
         raise AudioError(f"{p}: no such audio file")
     if p.suffix.lower() in (".wav", ".wave"):
+        _check_wav_header(p)
         samples, rate = _read_wav(p)
     else:
         samples, rate = _read_ffmpeg(p)
     if samples.size == 0:
         raise AudioError(f"{p}: the file holds no audio samples")
+    _check_length(p, samples.size, rate)
     return samples, rate
 
 
-def _read_wav(p: Path) -> tuple[np.ndarray, int]:
+def _check_length(p: Path, n: int, rate: int) -> None:
+    if not RATE_LIMITS[0] <= rate <= RATE_LIMITS[1]:
+        raise AudioError(f"{p}: sample rate {rate} Hz is out of range ({RATE_LIMITS[0]}-{RATE_LIMITS[1]} Hz)")
+    if n > MAX_AUDIO_SECONDS * rate:
+        raise AudioError(f"{p}: {n / rate / 60:.1f} minutes of audio, over the limit of "
+                         f"{MAX_AUDIO_SECONDS // 60} minutes; split the recording")
+
+
+def _check_wav_header(p: Path) -> None:
+    """Refuse a WAV whose header says it is too long or at an odd rate, before reading its samples."""
     try:
-        return _wave_bytes(p.read_bytes())
+        with wave.open(str(p), "rb") as w:
+            n, rate = w.getnframes(), w.getframerate()
+    except (wave.Error, EOFError, ValueError, OSError):
+        return  # not a plain PCM header: the readers below say what is wrong
+    _check_length(p, n, rate)
+
+
+def _read_wav(p: Path) -> tuple[np.ndarray, int]:
+    data = p.read_bytes()
+    if not data:
+        raise AudioError(f"{p}: the file is empty")
+    try:
+        return _wave_bytes(data)
     except (wave.Error, EOFError, ValueError) as first:
         try:
             # Float or WAVE_FORMAT_EXTENSIBLE files: wave refuses, scipy reads them.
@@ -175,7 +205,8 @@ def _read_wav(p: Path) -> tuple[np.ndarray, int]:
             rate, data = wavfile.read(str(p))
             return to_mono_int16(data), int(rate)
         except Exception as second:  # noqa: BLE001 - any failure here means "not a WAV we can read"
-            raise AudioError(f"{p}: not a readable WAV file ({first}; {second})") from None
+            why = str(first) or type(first).__name__
+            raise AudioError(f"{p}: not a readable WAV file ({why}; {second})") from None
 
 
 def _wave_bytes(data: bytes) -> tuple[np.ndarray, int]:

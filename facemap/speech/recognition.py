@@ -270,8 +270,11 @@ def recognize_file(path: str | os.PathLike, transcript: str | None = None, *, se
         If it is silent.
     """
     audio, rate = read_audio(path)
-    if transcript is None:
-        tl = recognize(audio, rate, seed=seed)
-    else:
-        tl = align(audio, rate, transcript, seed=seed)
+    try:
+        if transcript is None:
+            tl = recognize(audio, rate, seed=seed)
+        else:
+            tl = align(audio, rate, transcript, seed=seed)
+    except (NoSpeechError, AlignmentError) as e:
+        raise type(e)(f"{path}: {e}") from None  # which recording it was
     return Speech(audio, rate, tl)
