@@ -14,8 +14,8 @@ A face counts as found when the detector's largest face has its eyes within
 centres of the six eye landmarks of each eye.
 
 Measured (``bench/detect_recall.py --seeds 3``): the mesh detector finds
-every face at 40, 60, 90 and 140 px; the classic one 72 % at 40 px, 94 % at
-60 px, all from 90 px (see ``CLASSIC_MIN_RECALL``).
+every face at 40, 60, 90 and 140 px; the classic one 94 % at 40 and 60 px,
+all from 90 px (see ``CLASSIC_MIN_RECALL``).
 
 The helpers come before the imports of the code under test so that
 ``bench/detect_recall.py`` can import them alone.
@@ -221,14 +221,15 @@ from facemap.mapping.detect import detect  # noqa: E402
 from facemap.mapping.models import MODEL_FILES, ModelsMissing, model_path  # noqa: E402
 
 # What the classic detector honestly reaches.  bench/detect_recall.py
-# --seeds 3 (18 faces per size): 40 px 13/18, 60 px 17/18, 90 and 140 px
-# 18/18; the misses at 40-60 px are faces the Haar pass finds but whose eyes
+# --seeds 3 (18 faces per size): 40 px 17/18, 60 px 17/18, 90 and 140 px
+# 18/18 (before the multi-scale Haar pass: 6, 14, 16 and 17 of 18).  Its
+# misses are a face the Haar pass does not find and faces it finds whose eyes
 # the projections place wrongly (a turned head's ear taken for an eye, a box
-# off-centre).  The mesh detector: 18/18 at every size.  Tested here on this
-# set (seed 0) at 40 px, where the second Haar pass matters (60 px, 5/6 here,
-# is left to the bench to keep this test fast); 90 and 140 px
-# go through the first pass, as portraits do.
-CLASSIC_MIN_RECALL = {40: 3 / 6}
+# off-centre).  The mesh detector: 18/18 at every size (before: 15, 17, 18,
+# 18).  Tested here on this set (seed 0) at 40 px, where the second Haar
+# pass matters, with one miss of six allowed; 60 px is left to the bench to
+# keep this test fast; 90 and 140 px go through the first pass, as portraits do.
+CLASSIC_MIN_RECALL = {40: 5 / 6}
 
 
 def require_models() -> None:
