@@ -88,7 +88,9 @@ def xvfb_display():
     if exe is None:
         pytest.skip("Xvfb not installed (apt install xvfb)")
     n = _free_display()
-    proc = subprocess.Popen([exe, f":{n}", "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
+    # -noreset: by default the server resets when its last client disconnects (each window test's
+    # glfw.terminate), and a connection made during the reset fails -- often on a busy machine.
+    proc = subprocess.Popen([exe, f":{n}", "-screen", "0", "1920x1080x24", "-nolisten", "tcp", "-noreset"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=_die_with_parent)
     sock = Path(f"/tmp/.X11-unix/X{n}")
     deadline = time.monotonic() + 10.0
