@@ -22,6 +22,7 @@ import numpy as np
 from facemap.types import Wireframe
 
 from .errors import RenderError
+from .fringe import Fringe, build_fringe
 from .mesh import MeshData, View, build_mesh, view
 from .mouth import MouthLook, mouth_look
 from .programs import load_program
@@ -94,6 +95,7 @@ class Renderer:
             raise RenderError(f"photo {w}x{h} exceeds this GL's texture size limit {limit}")
         self.mesh: MeshData = build_mesh(wireframe, (w, h))
         self.mouth: MouthLook = mouth_look(np.asarray(photo), wireframe)
+        self.fringe: Fringe = build_fringe(wireframe, (w, h))
         self._objects: list = []
         try:
             self._build(rgba)
@@ -122,7 +124,8 @@ class Renderer:
         self.prog_face = keep(load_program(ctx, "face"))
         self.prog_mouth = keep(load_program(ctx, "mouth"))
         self.prog_lines = keep(load_program(ctx, "lines"))
-        for p in (self.prog_face, self.prog_mouth):
+        self.prog_fringe = keep(load_program(ctx, "fringe"))
+        for p in (self.prog_face, self.prog_mouth, self.prog_fringe):
             p["u_photo"].value = 0
         pm = self.prog_mouth
         pm["u_mask"].value = 1
@@ -159,6 +162,15 @@ class Renderer:
             self._vaos["edges_" + name] = keep(ctx.vertex_array(
                 self.prog_lines, [(self._pos, "2f", "in_pos")], index_buffer=ibo, index_element_size=4))
             self._counts["edges_" + name] = edges.size
+        # the edge strips: positions and alpha rewritten each frame, texture coordinates fixed
+        fr = self.fringe
+        self._fringe_pos = keep(ctx.buffer(reserve=fr.n_vertices * 12, dynamic=True))
+        fringe_uv = keep(ctx.buffer(fr.uv.tobytes()))
+        fringe_ibo = keep(ctx.buffer(fr.triangles.tobytes()))
+        self._vaos["fringe"] = keep(ctx.vertex_array(
+            self.prog_fringe, [(self._fringe_pos, "2f 1f", "in_pos", "in_alpha"), (fringe_uv, "2f", "in_uv")],
+            index_buffer=fringe_ibo, index_element_size=4))
+        self._counts["fringe"] = fr.triangles.size
         self._pos_scratch = np.empty((n, 2), np.float32)
         self._last_view: tuple | None = None
         self._views: dict[tuple, View] = {}
@@ -226,7 +238,7 @@ class Renderer:
             ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
         key = (vw.transform, srgb_target)
         if key != self._last_view:
-            for p in (self.prog_face, self.prog_mouth, self.prog_lines):
+            for p in (self.prog_face, self.prog_mouth, self.prog_lines, self.prog_fringe):
                 p["u_view"].value = vw.transform
                 p["u_encode_srgb"].value = not srgb_target
             self._last_view = key
@@ -251,6 +263,12 @@ class Renderer:
                 uni.value = value
         self._vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
         self._vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
+        if nodes is not None:  # at rest the strips are fully transparent: skip them
+            self._fringe_pos.write(self.fringe.vertices(pos, self.image_size[0] / vw.viewport[2]))
+            ctx.enable(moderngl.BLEND)
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+            self._vaos["fringe"].render(moderngl.TRIANGLES, vertices=self._counts["fringe"])
+            ctx.disable(moderngl.BLEND)
         if overlay:
             for name in ("inner", "skin"):
                 self.prog_lines["u_color"].value = _EDGE_COLOURS[name]

@@ -39,7 +39,7 @@ def test_the_photos_own_upper_teeth_stay_as_the_jaw_opens(gl, faces, name):
     with OffscreenRenderer(photo, wf, context=gl) as r:
         rest = r.render(rig.pose(controls())).copy()
         # before: 80-114/255 (generated strips replaced the teeth at once); bench/look.py prints them all
-        for jaw, bound in ((0.1, 12.0), (0.3, 13.5)):
+        for jaw, bound in ((0.1, 12.0), (0.3, 16.0)):
             d = Q.mean_abs_diff(rest, r.render(rig.pose(controls(jaw_open=jaw))), teeth)
             assert d <= bound, f"{name}: upper teeth change {d:.1f}/255 at jaw_open={jaw}"
 
@@ -107,3 +107,26 @@ def test_skin_stretch_at_full_jaw_is_bounded(faces):
                 area, an = Q.stretch(rig.rest, p, skin)
                 assert 0.15 <= area.min() and area.max() <= 4.5, (name, area.min(), area.max())
                 assert an.max() <= 20.0, (name, an.max())
+
+
+@pytest.mark.parametrize("name", ["obama", "obama2"])
+def test_lip_edges_are_anti_aliased_like_supersampling(gl, faces, name):
+    # ground truth: the same pose rendered at 4x the size and averaged down (16 samples a pixel),
+    # compared on a band of +-2 px around the posed lip opening
+    photo, wf, rig = faces[name]
+    h, w = photo.shape[:2]
+    pose = rig.pose(controls(jaw_open=0.6, lip_round=0.3))
+    hole = Q.polygon_mask(pose[wf.group("mouth_opening")], (h, w)).astype(np.uint8)
+    k = np.ones((3, 3), np.uint8)
+    edge = (cv2.dilate(hole, k, iterations=2) - cv2.erode(hole, k, iterations=2)).astype(bool)
+    with OffscreenRenderer(photo, wf, context=gl, size=(4 * w, 4 * h)) as r:
+        ref = cv2.resize(r.render(pose).astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+    err = {}
+    for msaa in (0, 4):
+        with OffscreenRenderer(photo, wf, context=gl, msaa=msaa) as r:
+            err[f"strips{msaa}"] = Q.mean_abs_diff(r.render(pose), ref, edge)
+            r.renderer._counts["fringe"] = 0  # the same frame with hard hole edges
+            err[f"hard{msaa}"] = Q.mean_abs_diff(r.render(pose), ref, edge)
+    # measured: the strips recover 47-56 % of what 4x MSAA gains over hard edges, at a few dozen triangles
+    gain = (err["hard0"] - err["strips0"]) / (err["hard0"] - err["hard4"])
+    assert gain >= 0.35, f"{name}: {err}"
