@@ -63,7 +63,7 @@ float tooth_shade(float ax, float e0, float e1, float e2, float e3, float e4, ou
     w = b - a;
     f = clamp((ax - a) / max(w, 1e-4), 0.0, 1.0);  // 0..1 across this tooth
     float c = abs(2.0 * f - 1.0);
-    return 1.0 - 0.45 * c * c * c;                    // rounded: darker at the sides
+    return 1.0 - 0.3 * c * c * c;                     // rounded: darker at the sides
 }
 
 vec4 over(vec4 front, vec4 back) {  // premultiplied-free "front over back", alpha in .a
@@ -115,9 +115,9 @@ void main() {
     vec4 col = vec4(lip * mix(0.12, 0.012, sqrt(depth)) * corner_u, 1.0);
 
     // tongue (on the jaw), behind the lower teeth
-    float tongue_top = mid_l + 0.03 + 0.45 * ml.x * ml.x;
+    float tongue_top = mid_l - 0.08 + 0.55 * ml.x * ml.x;  // its back shows above the lower teeth
     float t_in = smoothstep(tongue_top - px, tongue_top + px, ml.y) * (1.0 - smoothstep(0.8, 0.95, axl));
-    float t_light = mix(0.75, 0.35, smoothstep(0.0, 0.35, ml.y - tongue_top));
+    float t_light = mix(0.55, 0.25, smoothstep(0.0, 0.3, ml.y - tongue_top));
     col = over(vec4(lip * 0.75 * t_light * corner_l, t_in), col);
 
     // lower teeth (on the jaw): edge a little behind the upper edge, gums below
@@ -127,7 +127,7 @@ void main() {
     float edge_l = e_l + 0.03 * pow(abs(2.0 * f - 1.0), 2.0);
     float band_l = smoothstep(edge_l - px, edge_l + px, ml.y) * (1.0 - smoothstep(0.86, 1.0, axl));
     float gum_l = smoothstep(e_l + 0.30 - px, e_l + 0.30 + px, ml.y);
-    float gap_l = 1.0 - 0.5 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
+    float gap_l = 1.0 - 0.3 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
     vec3 syn_l = mix(teeth * sh_l * gap_l, lip * 0.8, gum_l) * corner_l;
     // synthetic lower teeth wherever the photo shows no lower part: they may sit behind its upper teeth
     vec2 k_l = mask_at(rl).rb;
@@ -140,7 +140,7 @@ void main() {
     float edge_u = e_u - 0.035 * pow(abs(2.0 * f - 1.0), 2.0);
     float band_u = (1.0 - smoothstep(edge_u - px, edge_u + px, mu.y)) * (1.0 - smoothstep(0.9, 1.05, axu));
     float gum_u = 1.0 - smoothstep(e_u - 0.42 - px, e_u - 0.42 + px, mu.y);
-    float gap_u = 1.0 - 0.5 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
+    float gap_u = 1.0 - 0.35 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
     vec3 syn_u = mix(teeth * sh_u * gap_u, lip * 0.8, gum_u) * corner_u;
     // the synthetic layers get the lip shadows (the photo's own pixels have theirs)
     col.rgb *= shade;
