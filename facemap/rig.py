@@ -110,7 +110,17 @@ class RigConfig:
     Attributes
     ----------
     jaw_drop : float
-        Chin drop at ``jaw_open=1``.
+        Forward part of the chin's travel at ``jaw_open=1``: the jaw turns by the
+        angle ``theta`` with ``sin(theta) * jaw_depth_chin = jaw_drop``.  Seen from
+        the front the chin drops by a little less (``jaw_drop`` minus its rise on
+        the arc, ``(1 - cos(theta))`` times its height below the pivot).
+    jaw_pivot : float
+        Height of the jaw joints' axis (in front of the ears) below the eye line.
+    jaw_depth_chin, jaw_depth_angle : float
+        Depth of the mandible in front of the joints' axis at the chin and at the
+        jaw angles (iBUG 4/12); in between a parabola across the face (a U seen
+        from above).  Each jaw-borne node drops by ``depth * sin(theta)`` minus its
+        rise on the arc, so the jaw angles move much less than the chin.
     corner_follow : float
         Fraction of the jaw drop that the mouth corners follow, in [0, 1].
     lip_width : float
@@ -143,6 +153,9 @@ class RigConfig:
     """
 
     jaw_drop: float = 0.35
+    jaw_pivot: float = 0.3
+    jaw_depth_chin: float = 1.0
+    jaw_depth_angle: float = 0.15
     corner_follow: float = 0.4
     lip_width: float = 0.07
     round_in: float = 0.09
@@ -173,6 +186,12 @@ class RigConfig:
         for name in ("corner_follow", "close_upper_share", "lid_row2_follow"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"RigConfig.{name} must be in [0, 1], got {getattr(self, name)}")
+        if not 0.0 < self.jaw_depth_chin <= 3.0 or not self.jaw_drop < self.jaw_depth_chin:
+            raise ValueError(f"RigConfig.jaw_depth_chin must be in (jaw_drop, 3], got {self.jaw_depth_chin}")
+        if not 0.0 <= self.jaw_depth_angle <= self.jaw_depth_chin:
+            raise ValueError(f"RigConfig.jaw_depth_angle must be in [0, jaw_depth_chin], got {self.jaw_depth_angle}")
+        if not -0.5 <= self.jaw_pivot <= 1.0:
+            raise ValueError(f"RigConfig.jaw_pivot must be in [-0.5, 1] inter-ocular units, got {self.jaw_pivot}")
         if not 0.0 <= self.blink_lower_share < 1.0:
             raise ValueError(f"RigConfig.blink_lower_share must be in [0, 1), got {self.blink_lower_share}")
         if not 0.0 < self.min_area_ratio < 1.0:
@@ -236,7 +255,7 @@ class Rig:
         self._peri = 0.75  # share of the lips' travel the perioral ring takes in the lip controls
 
         bases = np.zeros((N_CONTROLS, n, 2))
-        bases[_I["jaw_open"]] = self._jaw_field()
+        bases[_I["jaw_open"]], jaw_arc = self._jaw_field()
         for name, fn in (("lip_width", self._lip_width_field), ("lip_round", self._lip_round_field),
                          ("upper_lip_raise", self._upper_raise_field), ("lower_lip_drop", self._lower_drop_field),
                          ("smile", self._smile_field)):
@@ -249,6 +268,9 @@ class Rig:
         cav = self._cavity_map()  # (n_cav_nodes, N)
         img = fr.to_image(bases)  # (C, N, 2) pixels
         img[:, g.cavity] = np.einsum("cn,knd->kcd", cav, img)
+        jaw_arc = fr.to_image(jaw_arc)  # (N, 2) pixels at jaw_open=1, scaled by jaw_open**2
+        jaw_arc[g.cavity] = cav @ jaw_arc
+        self._jaw_arc_full = jaw_arc
         phi[g.cavity] = cav @ phi
         self._phi = phi.astype(np.float32)
         self._pairs_up, self._pairs_lo = g.lip_pairs
@@ -305,6 +327,11 @@ class Rig:
         f = c.shape[0]
         p = (c @ self._bases).reshape(f, self._n, 2)
         p += self.rest
+        # the jaw turns on an arc: each jaw-borne node rises by (1 - cos(theta)) times its height
+        # below the pivot, ~ jaw_open**2 (sin(theta) is linear in jaw_open)
+        jaw = c[:, _I["jaw_open"]]
+        if np.any(jaw):
+            p += (jaw * jaw)[:, None, None] * self._jaw_arc
         # lip_close: close the gap left by everything else (bilinear term).
         gap = p[:, self._pairs_lo] - p[:, self._pairs_up] + self._seal  # (F, P, 2)
         p += c[:, _I["lip_close"], None, None] * np.einsum("np,fpd->fnd", self._phi, gap)
@@ -414,26 +441,101 @@ class Rig:
         fixed = np.setdiff1d(np.flatnonzero(self._skin), free)
         return free, fixed
 
-    def _jaw_field(self) -> np.ndarray:
-        cfg, g, f0 = self.config, self._groups, self._f0
-        j, c = cfg.jaw_drop, cfg.corner_follow
-        v_chin = float(f0[g.jaw, 1].max())
-        cons = self._lip_cons(
-            lambda s, t: (0.0, j * c * s * s),
-            lambda s, t: (0.0, j * (1.0 - (1.0 - c) * s * s)),
-            lambda s, t: (0.0, j * c * s * s),
-            lambda s, t: (0.0, j * (1.0 - (1.0 - c) * s * s)),
-        )
-        # the jaw line drops with the mandible: most at the chin, none at or above the nose line
-        wj = _smoothstep(self._v_nose, v_chin, f0[g.jaw, 1])
+    def _jaw_field(self) -> tuple[np.ndarray, np.ndarray]:
+        """The jaw's rotation, (linear, arc) fields (N, 2) in face units: pose += jaw * linear + jaw**2 * arc.
+
+        The mandible turns by ``theta`` about the joints' axis (``jaw_pivot`` below the
+        eye line).  A jaw-borne node at depth ``z`` in front of the axis and height
+        ``y`` moves, seen from the front, by ``z sin(theta) - (y - y_pivot)(1 - cos(theta))``
+        down the face: ``sin(theta) = jaw_open * sin(theta_1)`` gives the linear part,
+        ``1 - cos(theta) ~ jaw_open**2 * (1 - cos(theta_1))`` the arc (exact at 0 and 1).
+        The depth is a parabola across the face, ``jaw_depth_chin`` at the centre line
+        down to ``jaw_depth_angle`` at the jaw angles (iBUG 4/12) and beyond.
+
+        Jaw-borne: the chin, the jaw outline (fading in from the nose line to the jaw
+        angle, so nothing above the nose moves), the lower lip and, part way, the
+        mouth corners, and the lower teeth (rigidly: a foreshortened rotation, an
+        affine map).  Both lower lip contours take the same share at the same
+        horizontal position, so the lower lip keeps its height and its texture.
+        The rest of the skin below the nose (cheeks, neck, surround) is a harmonic
+        fill to the image border, so the neck under the chin follows part way and
+        the stretch spreads over the chin, the jaw line and the neck.
+        """
+        cfg, g, f0, ib = self.config, self._groups, self._f0, self.wireframe.ibug68
+        c = cfg.corner_follow
+        sin1 = cfg.jaw_drop / cfg.jaw_depth_chin
+        rise1 = 1.0 - np.sqrt(1.0 - sin1 * sin1)
+        x_mid = float(self._mouth_centre[0])
+        half = max(0.5 * float(f0[ib[12], 0] - f0[ib[4], 0]), 0.1)  # jaw angle to centre line
+        bowl = np.clip(1.0 - ((f0[:, 0] - x_mid) / half) ** 2, 0.0, 1.0)
+        depth = cfg.jaw_depth_angle + (cfg.jaw_depth_chin - cfg.jaw_depth_angle) * bowl
+        lin = depth * sin1  # (N,) per unit jaw_open
+        arc = -(f0[:, 1] - cfg.jaw_pivot) * rise1  # (N,) at jaw_open=1, times jaw_open**2
+
+        # the lower lip's share of the jaw's motion by horizontal position: 1 at the centre, c from
+        # the inner corners out (so the thin corners of the lips move as one piece)
+        t = self._t
+        t_in = max(0.5 * float(t[g.lower_inner[-1]] - t[g.lower_inner[0]]), 0.2)
+
+        def share(tt, outer=False):
+            inner = 1.0 - (1.0 - c) * min((tt / t_in) ** 2, 1.0)
+            if not outer:
+                return inner
+            # the outer contour keeps a little more drop towards the corners (the thin corner
+            # stays unfolded when the closing lips pull the lower lip up), half way to a share
+            # by the outer contour's own position
+            return 0.5 * (inner + 1.0 - (1.0 - c) * min(tt * tt, 1.0))
+
+        cons_l: dict[int, np.ndarray] = {}
+        cons_a: dict[int, np.ndarray] = {}
+
+        def put(i, w):
+            cons_l[int(i)] = np.array([0.0, w * lin[i]])
+            cons_a[int(i)] = np.array([0.0, w * arc[i]])
+
+        # the jaw line: most at the chin, fading in below the nose line, none at or above it
+        v_angle = max(float(f0[[ib[4], ib[12]], 1].mean()), self._v_nose + 0.05)
+        wj = _smoothstep(self._v_nose, v_angle, f0[g.jaw, 1])
         for i, w in zip(g.jaw, wj):
-            cons[int(i)] = np.array([0.0, j * w])
+            put(i, w)
+        chin = self.wireframe.groups.get("chin", np.zeros(0, np.int64))
+        for i in chin:
+            if int(i) not in cons_l and f0[i, 1] > self._v_nose:
+                put(i, 1.0)
+        # the lips ride on the front of the mandible (the chin's depth), the lower lip and the
+        # skin just below it by a share by horizontal position, the same for the inner and
+        # outer contour, so the lower lip keeps its height
+        front = cfg.jaw_drop
+
+        def put_front(i, w, at=None):
+            at = i if at is None else at
+            cons_l[int(i)] = np.array([0.0, w * front])
+            cons_a[int(i)] = np.array([0.0, w * arc[at]])
+
+        v_corners = float(f0[[g.upper_outer[0], g.upper_outer[-1]], 1].mean())
+        for i in g.perioral:
+            if f0[i, 1] > v_corners and abs(t[i]) < 0.8 * t_in:  # below the lower lip, not beside the corners
+                put_front(i, share(t[i], True))
+        for idx, outer in ((g.lower_outer, True), (g.lower_inner, False)):
+            for i in idx:
+                put_front(i, share(t[i], outer))
+        # upper contours: only their corners go down with the jaw, by the corner's share
+        for idx in (g.upper_outer, g.upper_inner):
+            s = self._s[idx]
+            for k, i in enumerate(idx):
+                corner = idx[0] if s[k] < 0 else idx[-1]
+                put_front(i, s[k] * s[k] * share(t[corner]), at=corner)
         above = self._skin & (f0[:, 1] <= self._v_nose)
         fixed = np.r_[np.flatnonzero(above), g.nose, g.eyes_all, g.border]
         free = self._skin_idx(~above)
-        out = self._fill(cons, fixed, free)
-        out[g.lower_teeth] = (0.0, j)  # rigid with the mandible
-        return out
+        out_l = self._fill(cons_l, fixed, free)
+        out_a = self._fill(cons_a, fixed, free)
+        # the lower teeth turn rigidly with the mandible, at the depth of the chin's centre line
+        lt = g.lower_teeth
+        out_l[lt] = (0.0, cfg.jaw_drop)
+        out_a[lt, 0] = 0.0
+        out_a[lt, 1] = arc[lt]
+        return out_l, out_a
 
     def _lip_width_field(self) -> np.ndarray:
         a = self.config.lip_width
@@ -590,6 +692,8 @@ class Rig:
         b = img.copy()
         b[_I["jaw_open"]] *= self.jaw_limit
         self._bases = b.reshape(N_CONTROLS, -1).astype(np.float32)
+        # the arc's term goes with the square of the angle's sine, so with the square of the limit
+        self._jaw_arc = (self.jaw_limit ** 2 * self._jaw_arc_full).astype(np.float32)
 
     def _min_area_ratio(self, c: np.ndarray) -> float:
         p = self.pose_many(c)

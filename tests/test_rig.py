@@ -127,24 +127,34 @@ def test_eyeballs_never_move_with_the_face(rig):
     np.testing.assert_array_equal(p[:, balls], np.broadcast_to(rig.rest[balls], p[:, balls].shape))
 
 
+def _affine_residual(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Largest distance (F,) of ``dst`` (F, K, 2) from the best 2D affine map of ``src`` (K, 2)."""
+    a = np.c_[src, np.ones(len(src))].astype(np.float64)
+    m, *_ = np.linalg.lstsq(a, dst.astype(np.float64).transpose(1, 0, 2).reshape(len(src), -1), rcond=None)
+    fit = (a @ m).reshape(len(src), -1, 2).transpose(1, 0, 2)
+    return np.linalg.norm(fit - dst, axis=-1).max(axis=1)
+
+
 def test_lower_teeth_move_rigidly_with_the_jaw_upper_teeth_not_at_all(rig):
-    wf = rig.wireframe
+    wf, fr = rig.wireframe, rig.frame
     lt, ut = wf.group("lower_teeth"), wf.group("upper_teeth")
     c = random_controls(200, 11, head=False)
     p = rig.pose_many(c)
-    d = p[:, lt] - rig.rest[lt]
-    # a rigid translation: every lower-tooth node moves by the same vector ...
-    assert np.abs(d - d[:, :1]).max() < 1e-3
-    # ... straight down the face by the jaw's drop, and nothing else moves them
-    jaw = c[:, CONTROL_NAMES.index("jaw_open")]
-    expected = rig.jaw_limit * rig.config.jaw_drop * rig.frame.scale * jaw[:, None] * rig.frame.v
-    np.testing.assert_allclose(d[:, 0], expected, atol=1e-3)
+    # rigid: the jaw's turn seen from the front, a 2D affine map of the rest teeth (the renderer
+    # fits one) that moves them only down the face, foreshortened by cos(theta) about the pivot
+    assert _affine_residual(rig.rest[lt], p[:, lt]).max() < 1e-2
+    d = fr.to_face(p[:, lt]) - fr.to_face(rig.rest[lt])
+    assert np.abs(d[..., 0]).max() < 1e-4
+    jaw = rig.jaw_limit * c[:, CONTROL_NAMES.index("jaw_open")].astype(np.float64)
+    cfg = rig.config
+    sin = jaw * cfg.jaw_drop / cfg.jaw_depth_chin
+    y = fr.to_face(rig.rest[lt])[:, 1]
+    expected = sin[:, None] * cfg.jaw_depth_chin - (y[None] - cfg.jaw_pivot) * jaw[:, None] ** 2 * (
+        1 - np.sqrt(1 - (cfg.jaw_drop / cfg.jaw_depth_chin) ** 2))
+    np.testing.assert_allclose(d[..., 1], expected, atol=1e-4)
     np.testing.assert_allclose(p[:, ut], np.broadcast_to(rig.rest[ut], p[:, ut].shape), atol=1e-4)
-    # with head motion the whole set stays rigid (pairwise distances kept)
-    q = rig.pose_many(random_controls(50, 12))[:, lt]
-    dist = np.linalg.norm(q[:, :, None] - q[:, None], axis=-1)
-    d0 = np.linalg.norm(rig.rest[lt][:, None] - rig.rest[lt][None], axis=-1)
-    assert np.abs(dist - d0).max() < 1e-2
+    # with head motion the whole set stays an affine image of the rest teeth
+    assert _affine_residual(rig.rest[lt], rig.pose_many(random_controls(50, 12))[:, lt]).max() < 1e-2
 
 
 def test_jaw_drops_chin_and_lower_lip_corners_part_way_nothing_above_the_nose(rig):
@@ -152,7 +162,9 @@ def test_jaw_drops_chin_and_lower_lip_corners_part_way_nothing_above_the_nose(ri
     p = rig.pose(controls(jaw_open=1.0))
     drop = (p - rig.rest) @ fr.v / fr.scale  # along the face's downward axis, eye distances
     chin = drop[wf.ibug68[8]]
-    assert chin == pytest.approx(rig.jaw_limit * rig.config.jaw_drop, rel=1e-3)
+    # the chin turns on an arc about the jaw joints: a little less than the jaw's forward drop
+    full = rig.jaw_limit * rig.config.jaw_drop
+    assert 0.75 * full < chin < full
     lower_lip = drop[wf.ibug68[57]]
     corners = drop[wf.group("mouth_corners")]
     assert lower_lip > 0.9 * chin
