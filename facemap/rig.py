@@ -20,9 +20,11 @@ algorithm for synthetic faces", DEC CRL 93/4, 1993): the jaw drops, and the
 chin, the jaw line, the lower lip, the lower teeth and the lower mouth cavity
 follow with a smooth falloff (the cheeks partly, nothing above the nose); the
 mouth corners follow the jaw part way; the lower teeth move rigidly with the
-jaw; the upper teeth never move relative to the skull; a blink moves the
-upper-lid edge row onto the lower lid and the second lid row about half way,
-while the eyeballs stay put; a smile pulls the mouth corners up and out.
+jaw; the upper teeth never move relative to the skull; a blink slides the
+upper lid's lash band (the edge row and the second lid row above it) down onto
+the lower lid nearly rigidly, the crease row under the brow part way, the lower
+lid rising a little to meet it, while the eyeballs and the brows stay put; a
+smile pulls the mouth corners up and out.
 
 Smooth falloffs are harmonic interpolants: given the displacement of the
 driven nodes, the remaining skin nodes of a control's region take the
@@ -141,6 +143,16 @@ class RigConfig:
         Share of the lid gap closed by the lower lid rising, in [0, 1).
     lid_row2_follow : float
         Fraction of the lid edge's travel that the second lid row follows, in [0, 1].
+        Near 1 the lash band between them (the lash line and the skin just
+        above it) slides over the eyeball keeping its height, so the closed
+        lid shows the photo's lid skin and a sharp lash line, not a smear.
+    lid_row3_follow : float
+        Fraction of the lid edge's travel that the crease row (third lid row,
+        a third of the way up to the brow line; absent from older wireframes)
+        follows, in [0, 1].  The closing lid's stretch is shared by the crease
+        skin between rows 2 and 3 (about 1.7x at 0.6) and the skin from row 3
+        up to the brow line (about 1.3x), which stays put: concentrated in the
+        crease alone (a small value) the stretched skin shows streaks.
     head_roll_pivot : float
         Head roll pivot below the eye line (along v), inter-ocular units.
     lip_seal : float
@@ -166,7 +178,8 @@ class RigConfig:
     smile_up: float = 0.06
     close_upper_share: float = 0.4
     blink_lower_share: float = 0.15
-    lid_row2_follow: float = 0.5
+    lid_row2_follow: float = 0.97
+    lid_row3_follow: float = 0.6
     head_roll_pivot: float = 0.7
     lip_seal: float = 0.004
     min_area_ratio: float = 0.2
@@ -183,7 +196,7 @@ class RigConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 0.6:
                 raise ValueError(f"RigConfig.{name} must be in [0, 0.6] inter-ocular units, got {v}")
-        for name in ("corner_follow", "close_upper_share", "lid_row2_follow"):
+        for name in ("corner_follow", "close_upper_share", "lid_row2_follow", "lid_row3_follow"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"RigConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if not 0.0 < self.jaw_depth_chin <= 3.0 or not self.jaw_drop < self.jaw_depth_chin:
@@ -584,10 +597,23 @@ class Rig:
             cons[int(lower[k])] = -beta[k] * gap[k]
         for k, i in enumerate(row2):
             cons[int(i)] = cfg.lid_row2_follow * (1.0 - beta[k + 1]) * gap[k + 1]
+        for k, i in enumerate(self._lid_row3(side)):
+            cons[int(i)] = cfg.lid_row3_follow * (1.0 - beta[k + 1]) * gap[k + 1]
         # the canthi stay put: the corner fans' bounds on the meeting shares assume so
         free = g.eye_below[side]
         fixed = np.setdiff1d(np.flatnonzero(self._skin), free)
         return self._fill(cons, fixed, free)
+
+    def _lid_row3(self, side: str) -> np.ndarray:
+        """The crease row above the lash band, one node over each second-row node (empty in older wireframes)."""
+        row3 = self.wireframe.groups.get(f"eye_{side}_upper_lid_row3")
+        if row3 is None:
+            return np.zeros(0, np.int64)
+        row3 = np.asarray(row3, np.int64)
+        if len(row3) != len(self._groups.lids[side][2]):
+            raise ValueError(f"cannot rig this wireframe: eye_{side}_upper_lid_row3 must have one node "
+                             "over each node of the second lid row")
+        return row3
 
     def _lid_meeting_shares(self, upper: np.ndarray, lower: np.ndarray, row2: np.ndarray,
                             default: float) -> np.ndarray:
@@ -600,7 +626,8 @@ class Rig:
         default share is clipped into the bounds.
         """
         p = self.wireframe.nodes.astype(np.float64)
-        moving = set(np.r_[upper[1:-1], lower[1:-1], row2].tolist())
+        side = next(s for s, rows in self._groups.lids.items() if rows[0][0] == upper[0])
+        moving = set(np.r_[upper[1:-1], lower[1:-1], row2, self._lid_row3(side)].tolist())
         tris = self._skin_tris
         keep = self.config.min_area_ratio
         out = np.full(len(upper), default)

@@ -13,9 +13,10 @@ nodes the script adds what an animated face needs:
 
 * contours densified with a node between every two landmarks (eyes, lips, jaw,
   brows), so eyes, mouth and chin are closely spaced;
-* a second upper-lid row above each lid edge (the lid closes by moving the
-  edge row onto the lower lid, the second row half way), and a row under each
-  lower lid;
+* two upper-lid rows above each lid edge: the lid closes by sliding the lash
+  band (the edge row and the second row just above it) down onto the lower
+  lid, while the third row, in the crease under the brow, moves a little, so
+  the crease skin takes the stretch; and a row under each lower lid;
 * inner and outer lip contours with the mouth opening as a hole in the skin,
   with a perioral ring for smooth stretching;
 * separate nodes (own layers) for the mouth cavity, upper and lower teeth and
@@ -191,8 +192,17 @@ def build() -> dict:
         b.tag(opening, f"eye_{side}_opening")
         eh = np.mean(np.abs(upper[1:-1, 1] - lower[1:-1][::-1, 1]))
         ew = np.linalg.norm(t[i_] - t[o])
-        row2 = upper[1:-1] - np.array([0, 0.75 * eh])
+        # the lash band (lid edge to row 2: the lash line and the skin just above it) slides down
+        # over the eyeball nearly rigidly; the crease row (row 3, under the brow) moves a little, so
+        # the closing lid's stretch goes into the crease skin between them, which is what unfolds
+        row2 = upper[1:-1] - np.array([0, 0.42 * eh])
         b.add(row2, f"eye_{side}_upper_lid_row2")
+        # row 3 a third of the way up to the brow line (iBUG brows run along the hair's upper
+        # edge; the hair reaches down to about 0.4 of the way on low, thick brows)
+        brow = t[17:22] if side == "l" else t[22:27]
+        brow_y = np.interp(upper[1:-1, 0], brow[:, 0], brow[:, 1])
+        row3 = np.c_[upper[1:-1, 0], upper[1:-1, 1] + 0.33 * (brow_y - upper[1:-1, 1])]
+        b.add(row3, f"eye_{side}_upper_lid_row3")
         below = lower[1:-1] + np.array([0, 0.8 * eh])
         b.add(below, f"eye_{side}_below")
         out_dir = np.sign(t[o, 0] - t[i_, 0])

@@ -98,7 +98,7 @@ def test_lip_close_presses_the_lips_past_each_other_whatever_the_jaw_does(rig):
     assert np.linalg.norm(open_[lo] - open_[up], axis=1).max() > 0.2 * rig.frame.scale
 
 
-def test_blink_closes_the_lids_and_the_second_row_follows_half_way(rig):
+def test_blink_closes_the_lids_and_the_lash_band_slides_with_the_edge(rig):
     wf = rig.wireframe
     for side in ("l", "r"):
         up = wf.group(f"eye_{side}_upper_lid")
@@ -113,7 +113,7 @@ def test_blink_closes_the_lids_and_the_second_row_follows_half_way(rig):
         edge_travel = np.linalg.norm(closed[up[1:-1]] - rig.rest[up[1:-1]], axis=1)
         row2_travel = np.linalg.norm(closed[row2] - rig.rest[row2], axis=1)
         ratio = row2_travel / edge_travel
-        assert np.all((ratio > 0.35) & (ratio < 0.65)), ratio
+        assert np.all(ratio > 0.9), ratio  # the lash band slides nearly rigidly (tests/test_lids.py)
         other = "r" if side == "l" else "l"
         np.testing.assert_array_equal(closed[wf.group(f"eye_{other}_upper_lid")],
                                       rig.rest[wf.group(f"eye_{other}_upper_lid")])
