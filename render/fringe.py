@@ -56,23 +56,37 @@ class Fringe:
     def vertices(self, nodes: np.ndarray, pixel: float) -> np.ndarray:
         """(V, 3) float32: x, y (photo pixels) and alpha of the strip for node positions ``nodes``.
 
-        ``pixel`` is one output pixel in photo pixels.
+        ``pixel`` is one output pixel in photo pixels.  The result is a buffer
+        reused by the next call.
         """
-        out = np.empty((self.n_vertices, 3), np.float32)
-        k = 0
+        idx, prev, nxt = self._idx
+        p = nodes[idx]
+        t = nodes[nxt] - nodes[prev]
+        n = np.empty_like(t)
+        n[:, 0], n[:, 1] = -t[:, 1], t[:, 0]
+        n /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-9)[:, None]
         half = 0.5 * pixel
-        for loop in self.loops:
-            p = nodes[loop].astype(np.float64)
-            n = _normals(p)
-            moved = np.linalg.norm(p - self.rest[loop], axis=1)
-            a = np.clip(moved / half, 0.0, 1.0)
-            m = len(loop)
-            out[k:k + m, :2] = p - half * n
-            out[k:k + m, 2] = a
-            out[k + m:k + 2 * m, :2] = p + half * n
-            out[k + m:k + 2 * m, 2] = 0.0
-            k += 2 * m
+        n *= half
+        m = len(idx)
+        out = self._out
+        np.subtract(p, n, out=out[:m, :2], casting="unsafe")
+        np.add(p, n, out=out[m:, :2], casting="unsafe")
+        moved = np.hypot(*(p - self._rest_at).T)
+        np.clip(moved / half, 0.0, 1.0, out=out[:m, 2], casting="unsafe")
         return out
+
+    def __post_init__(self) -> None:
+        # all loops concatenated: each node's own, previous and next contour node
+        idx, prev, nxt = [], [], []
+        for loop in self.loops:
+            idx.append(loop)
+            prev.append(np.roll(loop, 1))
+            nxt.append(np.roll(loop, -1))
+        i, pv, nx = (np.concatenate(v) for v in (idx, prev, nxt))
+        object.__setattr__(self, "_idx", (i, pv, nx))
+        object.__setattr__(self, "_rest_at", self.rest[i])
+        out = np.zeros((2 * len(i), 3), np.float32)
+        object.__setattr__(self, "_out", out)
 
 
 def _normals(p: np.ndarray) -> np.ndarray:
@@ -87,7 +101,7 @@ def build_fringe(wireframe: Wireframe, image_size: tuple[int, int]) -> Fringe:
     """The edge strips of ``wireframe``'s holes, textured from a photo of ``image_size`` (width, height)."""
     rest = wireframe.nodes.astype(np.float64)
     w, h = image_size
-    loops, uvs, tris = [], [], []
+    loops, uvs, spans = [], [], []
     base = 0
     for name in HOLE_GROUPS:
         loop = np.asarray(wireframe.group(name), np.int64)
@@ -98,13 +112,17 @@ def build_fringe(wireframe: Wireframe, image_size: tuple[int, int]) -> Fringe:
         loops.append(loop)
         # texture: the skin one photo pixel outside the hole, so the strip carries the lip's (lid's)
         # own edge colour rather than a blend with what the photo shows inside the opening
-        inner = p - 1.0 * _normals(p)
-        m = len(loop)
-        uvs.append(np.vstack([inner, inner]) / np.array([w, h]))
+        uvs.append((p - 1.0 * _normals(p)) / np.array([w, h]))
+        spans.append((base, len(loop)))
+        base += len(loop)
+    # vertices: every contour node's skin-side vertex first (loop after loop), then its hole-side one
+    tris = []
+    for off, m in spans:
         for i in range(m):
             j = (i + 1) % m
-            a, b, c, d = base + i, base + j, base + m + i, base + m + j
+            a, b, c, d = off + i, off + j, base + off + i, base + off + j
             tris += [(a, b, d), (a, d, c)]
-        base += 2 * m
-    return Fringe(loops=loops, uv=np.vstack(uvs).astype(np.float32), triangles=np.asarray(tris, np.uint32),
+    uv = np.vstack(uvs)
+    uv = np.vstack([uv, uv])
+    return Fringe(loops=loops, uv=uv.astype(np.float32), triangles=np.asarray(tris, np.uint32),
                   rest=rest, image_size=(int(w), int(h)))

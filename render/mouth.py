@@ -127,8 +127,9 @@ class MouthLook:
             return self.to_mouth(q).astype(np.float32)
 
         return {
-            "u_to_rest_upper": tuple(up.T.ravel().astype(np.float32)),
-            "u_to_rest_lower": tuple(lo.T.ravel().astype(np.float32)),
+            # as bytes (GL's column-major order): written straight into the uniforms, nothing kept
+            "u_to_rest_upper": np.ascontiguousarray(up.T, np.float32),
+            "u_to_rest_lower": np.ascontiguousarray(lo.T, np.float32),
             "u_lip_upper": lip(self.lip_upper),
             "u_lip_lower": lip(self.lip_lower),
         }
