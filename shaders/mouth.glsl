@@ -128,7 +128,9 @@ void main() {
     float band_l = smoothstep(edge_l - px, edge_l + px, ml.y) * (1.0 - smoothstep(0.86, 1.0, axl));
     float gum_l = smoothstep(e_l + 0.30 - px, e_l + 0.30 + px, ml.y);
     float gap_l = 1.0 - 0.3 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
-    vec3 syn_l = mix(teeth * sh_l * gap_l, lip * 0.8, gum_l) * corner_l;
+    // the lower teeth sit deeper and in the lower lip's shade: darker, more so towards the gum
+    float low_shade = mix(0.82, 0.55, clamp((ml.y - edge_l) / 0.3, 0.0, 1.0));
+    vec3 syn_l = mix(teeth * sh_l * gap_l * low_shade, lip * 0.7, gum_l) * corner_l;
     // synthetic lower teeth wherever the photo shows no lower part: they may sit behind its upper teeth
     vec2 k_l = mask_at(rl).rb;
     col = over(layer(syn_l, band_l, 1.0 - k_l.x * k_l.y, rl, k_l), col);
