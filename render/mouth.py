@@ -57,6 +57,19 @@ def _poly_mask(points: np.ndarray, shape: tuple[int, int], offset: np.ndarray) -
     return m.astype(bool)
 
 
+def _resample_weights(points: np.ndarray, n: int) -> np.ndarray:
+    """(n, K) weights: ``weights @ points`` gives :func:`_resample` of ``points`` (K, 2), and of any
+    moved copy of them at the same fractions along the polyline."""
+    d = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    s = np.linspace(0.0, d[-1], n)
+    w = np.zeros((n, len(points)))
+    for k, x in enumerate(s):
+        j = int(np.clip(np.searchsorted(d, x, side="right") - 1, 0, len(points) - 2))
+        t = (x - d[j]) / max(d[j + 1] - d[j], 1e-12)
+        w[k, j], w[k, j + 1] = 1.0 - t, t
+    return w
+
+
 def _resample(points: np.ndarray, n: int) -> np.ndarray:
     """``n`` points evenly spaced along a polyline's x (it runs corner to corner)."""
     d = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
@@ -102,27 +115,37 @@ class MouthLook:
     lip_lower: np.ndarray
     rest_upper: np.ndarray
     rest_lower: np.ndarray
+    rest_lip_upper: np.ndarray
+    rest_lip_lower: np.ndarray
 
     def to_mouth(self, p: np.ndarray) -> np.ndarray:
         """Rest photo pixels (..., 2) -> mouth units (..., 2)."""
         return (np.asarray(p, np.float64) - self.origin) @ self.axes.T / self.unit
 
-    def _to_rest(self, posed: np.ndarray, rest: np.ndarray) -> np.ndarray:
-        """3x3 matrix (column-major for GL) of the affine map posed -> rest fitted to node pairs."""
-        a = np.c_[posed, np.ones(len(posed))]
-        m, *_ = np.linalg.lstsq(a, rest, rcond=None)  # (3, 2): [x y 1] @ m = rest
-        out = np.eye(3)
-        out[:2, :] = m.T
-        return out
+    def __post_init__(self) -> None:
+        # per-frame work is a few small matrix products: the least-squares fits run against the
+        # (fixed) rest positions, and the lips are resampled with weights fixed at rest
+        for name, rest in (("_pinv_upper", self.rest_upper), ("_pinv_lower", self.rest_lower)):
+            object.__setattr__(self, name, np.linalg.pinv(np.c_[rest, np.ones(len(rest))]))
+        for name, poly in (("_w_upper", self.rest_lip_upper), ("_w_lower", self.rest_lip_lower)):
+            object.__setattr__(self, name, _resample_weights(poly, LIP_POINTS))
+
+    @staticmethod
+    def _to_rest(posed: np.ndarray, pinv: np.ndarray) -> np.ndarray:
+        """3x3 affine map posed -> rest: the inverse of the least-squares map rest -> posed."""
+        fwd = np.eye(3)
+        fwd[:2, :] = (pinv @ posed).T  # posed = [x y 1] @ (pinv @ posed), x, y at rest
+        return np.linalg.inv(fwd)
 
     def frame_uniforms(self, nodes: np.ndarray) -> dict:
         """Uniform values for one pose (node positions (N, 2), pixels)."""
         p = np.asarray(nodes, np.float64)
-        up = self._to_rest(p[self.upper_idx], self.rest_upper)
-        lo = self._to_rest(p[self.lower_idx], self.rest_lower)
+        up = self._to_rest(p[self.upper_idx], self._pinv_upper)
+        lo = self._to_rest(p[self.lower_idx], self._pinv_lower)
+
         # the lips in the skull's frame (the upper teeth's), mouth units: the shadow under the upper lip
-        def lip(idx):
-            q = _resample(p[idx], LIP_POINTS)
+        def lip(idx, weights):
+            q = weights @ p[idx]
             q = q @ up[:2, :2].T + up[:2, 2]
             return self.to_mouth(q).astype(np.float32)
 
@@ -130,8 +153,8 @@ class MouthLook:
             # as bytes (GL's column-major order): written straight into the uniforms, nothing kept
             "u_to_rest_upper": np.ascontiguousarray(up.T, np.float32),
             "u_to_rest_lower": np.ascontiguousarray(lo.T, np.float32),
-            "u_lip_upper": lip(self.lip_upper),
-            "u_lip_lower": lip(self.lip_lower),
+            "u_lip_upper": lip(self.lip_upper, self._w_upper),
+            "u_lip_lower": lip(self.lip_lower, self._w_lower),
         }
 
 
@@ -265,4 +288,5 @@ def mouth_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> MouthLook:
     ut, lt = wf.group("upper_teeth"), wf.group("lower_teeth")
     return MouthLook(box=(x0, y0, bw, bh), mask=mask, origin=origin, axes=axes, unit=unit,
                      mid=np.asarray(coef, np.float64), colours=colours, upper_idx=ut, lower_idx=lt,
-                     lip_upper=up_in, lip_lower=lo_in, rest_upper=nodes[ut], rest_lower=nodes[lt])
+                     lip_upper=up_in, lip_lower=lo_in, rest_upper=nodes[ut], rest_lower=nodes[lt],
+                     rest_lip_upper=nodes[up_in], rest_lip_lower=nodes[lo_in])
