@@ -40,3 +40,19 @@ def shared_faces():
             img = cv2.imread(str(SHARED_FACES / k))
         out.append((k, img, np.asarray(v["ibug68"], dtype=np.float64)))
     return out
+
+
+def fitted_shared_faces():
+    """{name: (photo BGR, wireframe, Rig)} for the six faces, fitted with the default fit.
+
+    Names drop the key's prefix and extension (``obama``, ``astronaut``, ...).
+    """
+    from facemap.mapping.fitting import fit
+    from facemap.rig import Rig
+    from facemap.wireframe import retile_surround
+
+    out = {}
+    for name, img, _ in shared_faces():
+        wf = retile_surround(fit(img).wireframe, img.shape[1], img.shape[0])
+        out[name.split(":")[-1].removesuffix(".jpg")] = (img, wf, Rig(wf))
+    return out

@@ -10,23 +10,16 @@ import pytest
 
 from facemap import quality as Q
 from facemap.controls import CONTROL_NAMES, controls
-from facemap.mapping.fitting import fit
 from facemap.rig import Rig
-from facemap.wireframe import default_wireframe, retile_surround
+from facemap.wireframe import default_wireframe
 
-from _faces import shared_faces
+from _faces import fitted_shared_faces
 
 
 @pytest.fixture(scope="module")
 def faces():
     """{name: (photo, wireframe, rig)} for the six development faces, fitted once."""
-    out = {}
-    for name, img, _ in shared_faces():
-        f = fit(img)
-        h, w = img.shape[:2]
-        wf = retile_surround(f.wireframe, w, h)
-        out[name.split(":")[-1].removesuffix(".jpg")] = (img, wf, Rig(wf))
-    return out
+    return fitted_shared_faces()
 
 
 @pytest.fixture(scope="module", params=["template", "astronaut"])

@@ -9,12 +9,9 @@ import pytest
 
 from facemap import quality as Q
 from facemap.controls import controls
-from facemap.mapping.fitting import fit
-from facemap.rig import Rig
-from facemap.wireframe import retile_surround
 from render.offscreen import OffscreenRenderer
 
-from _faces import shared_faces
+from _faces import fitted_shared_faces
 
 pytestmark = pytest.mark.gl
 
@@ -22,13 +19,7 @@ pytestmark = pytest.mark.gl
 @pytest.fixture(scope="module")
 def faces():
     """{name: (photo, wireframe, rig)} for the six development faces, fitted once."""
-    out = {}
-    for name, img, _ in shared_faces():
-        f = fit(img)
-        h, w = img.shape[:2]
-        wf = retile_surround(f.wireframe, w, h)
-        out[name.split(":")[-1].removesuffix(".jpg")] = (img, wf, Rig(wf))
-    return out
+    return fitted_shared_faces()
 
 
 @pytest.mark.parametrize("name", ["obama", "biden2", "astronaut"])
