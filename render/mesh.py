@@ -22,15 +22,12 @@ import numpy as np
 from facemap.rig import face_frame
 from facemap.types import Wireframe
 
-__all__ = ["View", "view", "letterbox", "MeshData", "build_mesh", "DRAW_ORDER", "PART_PHOTO", "PART_CAVITY",
-           "PART_UPPER_TEETH", "PART_LOWER_TEETH"]
+__all__ = ["View", "view", "letterbox", "MeshData", "build_mesh", "DRAW_ORDER"]
 
 #: Layers in drawing order (painter's algorithm, no depth buffer): the mouth
 #: interior, then the eyeballs, then the skin on top, so whatever the lids and
 #: lips do, what shows through their openings is interior, never a hole.
 DRAW_ORDER = ("cavity", "upper_teeth", "lower_teeth", "eyeballs", "skin")
-#: Per-node part codes (the mouth shader picks its colour source by them).
-PART_PHOTO, PART_CAVITY, PART_UPPER_TEETH, PART_LOWER_TEETH = 0.0, 1.0, 2.0, 3.0
 
 
 @dataclass(frozen=True)
@@ -109,12 +106,6 @@ class MeshData:
         Rest-pose node positions, pixels.
     uv : ndarray of shape (N, 2), float32
         Photo texture coordinates: rest position / image size (v = 0 at the top row).
-    aux : ndarray of shape (N, 2), float32
-        Second coordinates: teeth texture uv for teeth nodes (v = 0 at the
-        texture's top row), position in the cavity for cavity nodes, 0 elsewhere.
-    part : ndarray of shape (N,), float32
-        What a node's triangles show: :data:`PART_PHOTO` (skin, eyeballs),
-        :data:`PART_CAVITY`, :data:`PART_UPPER_TEETH`, :data:`PART_LOWER_TEETH`.
     triangles : mapping of str to ndarray of shape (K, 3), uint32
         Node indices of each entry of :data:`DRAW_ORDER`.
     edges : mapping of str to ndarray of shape (E, 2), uint32
@@ -130,8 +121,6 @@ class MeshData:
     image_size: tuple[int, int]
     rest: np.ndarray
     uv: np.ndarray
-    aux: np.ndarray
-    part: np.ndarray
     triangles: Mapping[str, np.ndarray]
     edges: Mapping[str, np.ndarray]
     lip_pairs: tuple[np.ndarray, np.ndarray]
@@ -143,7 +132,7 @@ class MeshData:
         return int(self.rest.shape[0])
 
     def photo_mix(self, nodes: np.ndarray, *, fade: float = 0.03) -> float:
-        """How much of the photo's own mouth to show inside the lips, in [0, 1].
+        """How far the inner lips still keep their rest gap, in [0, 1] (the mouth shader's seam fade).
 
         1 while the inner lips keep their rest gap; falls linearly to 0 as any
         facing pair's gap changes by ``fade`` inter-ocular distances.
@@ -174,32 +163,6 @@ def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
     rest = wf.nodes.astype(np.float32)
     uv = (rest / np.array([w, h], np.float32)).astype(np.float32)
     fr = face_frame(wf)
-    f = fr.to_face(rest)
-    aux = np.zeros_like(rest)
-
-    # teeth: u across the row (image left -> right), v down the texture (top row = top on screen)
-    for layer, top, bottom in (("upper_teeth", "upper_teeth_root", "upper_teeth_edge"),
-                               ("lower_teeth", "lower_teeth_edge", "lower_teeth_root")):
-        nodes = wf.group(layer)
-        lo, hi = f[nodes, 0].min(), f[nodes, 0].max()
-        for g, v in ((top, 0.0), (bottom, 1.0)):
-            idx = wf.group(g)
-            aux[idx, 0] = (f[idx, 0] - lo) / max(hi - lo, 1e-9)
-            aux[idx, 1] = v
-    # cavity: centre at 0, the ring at |a| ~ 1, +y toward the chin
-    centre = wf.group("mouth_cavity_center")
-    c = f[centre].mean(axis=0)
-    cav = wf.group("mouth_cavity")
-    d = f[cav] - c
-    hx = max(np.abs(d[:, 0]).max(), 1e-9)
-    a = np.zeros_like(d)
-    a[:, 0] = d[:, 0] / hx
-    for part, sign in (("mouth_cavity_upper", -1.0), ("mouth_cavity_lower", 1.0)):
-        sel = np.isin(cav, wf.group(part))
-        hy = max(np.abs(d[sel, 1]).max(), 1e-9)
-        a[sel, 1] = sign * np.abs(d[sel, 1]) / hy
-    a[np.isin(cav, centre)] = 0.0
-    aux[cav] = a
 
     tris = {
         "cavity": wf.layer("mouth_cavity"),
@@ -209,10 +172,6 @@ def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
         "skin": np.vstack([wf.layer("skin"), wf.layer("surround")]),
     }
     tris = {k: np.ascontiguousarray(v, dtype=np.uint32) for k, v in tris.items()}
-    part = np.full(len(rest), PART_PHOTO, np.float32)
-    for layer, code in (("cavity", PART_CAVITY), ("upper_teeth", PART_UPPER_TEETH),
-                        ("lower_teeth", PART_LOWER_TEETH)):
-        part[np.unique(tris[layer])] = code
     shared = np.intersect1d(np.unique(np.vstack([tris[k] for k in ("cavity", "upper_teeth", "lower_teeth")])),
                             np.unique(np.vstack([tris["eyeballs"], tris["skin"]])))
     if len(shared):
@@ -221,7 +180,7 @@ def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
     up, lo = wf.group("upper_lip_inner")[1:-1], wf.group("lower_lip_inner")[1:-1]
     rest_gap = np.hypot(*(rest[lo] - rest[up]).T).astype(np.float64)
     return MeshData(
-        image_size=(w, h), rest=rest, uv=uv, aux=aux.astype(np.float32), part=part, triangles=tris,
+        image_size=(w, h), rest=rest, uv=uv, triangles=tris,
         edges={"skin": _edges(tris["skin"]), "inner": _edges(inner)}, lip_pairs=(up, lo),
         rest_gap=rest_gap, scale=fr.scale,
     )

@@ -2,14 +2,15 @@
 
 Per photo (once): the photo as an sRGB, mipmapped texture (sRGB8_ALPHA8, so
 filtering happens in linear light; mipmaps used when the output is smaller than
-the photo, see :func:`photo_filter`); the teeth textures; one static vertex
+the photo, see :func:`photo_filter`); one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
 layer group; the mouth interior's mask and colours measured on the photo
 (:mod:`render.mouth`).  Per frame: the node positions go into one dynamic
-vertex buffer (N x 2 float32, written in place) and two draw calls paint, back
-to front, the mouth interior (on the cavity triangles: cavity, tongue, teeth
-from the photo or synthesized) and the photo-textured layers (eyeballs, then
-the skin with the surround).
+vertex buffer (N x 2 float32, written in place) and three draw calls paint,
+back to front, the mouth interior (on the cavity triangles: cavity, tongue,
+teeth from the photo or synthesized), the photo-textured layers (eyeballs,
+then the skin with the surround) and, once the face moves, the anti-aliasing
+strips along the lip and lid openings (:mod:`render.fringe`).
 """
 
 from __future__ import annotations
@@ -143,7 +144,7 @@ class Renderer:
         n = m.n_nodes
         self._pos = keep(ctx.buffer(reserve=n * 8, dynamic=True))
         self._pos.write(m.rest.tobytes())
-        self._static = keep(ctx.buffer(np.hstack([m.uv, m.aux, m.part[:, None]]).astype(np.float32).tobytes()))
+        self._static = keep(ctx.buffer(np.ascontiguousarray(m.uv, np.float32).tobytes()))
         # the interior is drawn on the cavity fan, which rides on the lips and so always covers
         # their opening; the teeth groups are rigid reference nodes for the shader's maps
         mouth = m.triangles["cavity"]
@@ -152,7 +153,7 @@ class Renderer:
         self._counts: dict[str, int] = {}
         for name, prog, tris, static in (
                 ("mouth", self.prog_mouth, mouth, []),
-                ("photo", self.prog_face, photo, [(self._static, "2f 12x", "in_uv")])):
+                ("photo", self.prog_face, photo, [(self._static, "2f", "in_uv")])):
             ibo = keep(ctx.buffer(np.ascontiguousarray(tris, np.uint32).tobytes()))
             self._vaos[name] = keep(ctx.vertex_array(prog, [(self._pos, "2f", "in_pos")] + static,
                                                      index_buffer=ibo, index_element_size=4))

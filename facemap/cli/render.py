@@ -31,6 +31,14 @@ _POSE_NAMES = ("rest", "jaw-open", "smile", "blink")
 
 
 
+
+def _gl_args(p, *, backend: bool = True) -> None:
+    """The OpenGL options the rendering commands share."""
+    p.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
+    if backend:
+        p.add_argument("--backend", choices=("egl", "osmesa", "glfw"),
+                       help="OpenGL context (default: $FACEMAP_GL or the first that works)")
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Register ``render`` and ``view`` on the ``facemap`` argument parser's subparsers."""
     r = sub.add_parser("render", help="render one posed frame of the fitted face to an image",
@@ -44,9 +52,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="set controls by name over the --pose, e.g. jaw_open=0.3,lip_close=1 (names and ranges: "
                         + ", ".join(f"{k} {lo:g}..{hi:g}" for k, (_, lo, hi) in CONTROLS.items()) + ")")
     r.add_argument("--wireframe", action="store_true", help="draw the mesh over the face")
-    r.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
-    r.add_argument("--backend", choices=("egl", "osmesa", "glfw"), help="OpenGL context (default: $FACEMAP_GL "
-                   "or the first that works)")
+    _gl_args(r)
     r.set_defaults(func=_cmd_render)
 
     c = sub.add_parser("sheet", help="contact sheet: the face in every mouth shape, blink and smile",
@@ -57,9 +63,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--fit", help="fit.json from 'facemap fit' (default: fit the photo now)")
     c.add_argument("-o", "--output", required=True, help="image to write (.png; .jpg also works)")
     c.add_argument("--size", type=parse_size, help="sheet size WxH (default: 240-pixel-wide cells)")
-    c.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
-    c.add_argument("--backend", choices=("egl", "osmesa", "glfw"), help="OpenGL context (default: $FACEMAP_GL "
-                   "or the first that works)")
+    _gl_args(c)
     c.set_defaults(func=_cmd_sheet)
 
     v = sub.add_parser("view", help="show the fitted face in a window",
@@ -68,7 +72,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     v.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     v.add_argument("--fit", help="fit.json from 'facemap fit' (default: fit the photo now)")
     v.add_argument("--size", type=parse_size, help="initial window size WxH")
-    v.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
+    _gl_args(v, backend=False)
     v.add_argument("--frames", type=int, default=None, help=argparse.SUPPRESS)  # for tests: stop after N frames
     v.set_defaults(func=_cmd_view)
 
