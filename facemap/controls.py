@@ -21,12 +21,30 @@ CONTROLS: dict[str, tuple[float, float, float]] = {
     "upper_lip_raise": (0.0, 0.0, 1.0),  # 1 = upper lip lifted off the teeth (F, V, S)
     "lower_lip_drop": (0.0, 0.0, 1.0),  # 1 = lower lip curled down, showing lower teeth
     "lip_close": (0.0, 0.0, 1.0),  # 1 = lips pressed together whatever the jaw does (P, B, M)
-    "smile": (0.0, 0.0, 1.0),  # 1 = corners up and out
+    "smile": (0.0, 0.0, 1.0),  # 1 = corners up and out, cheeks lifted, a slight squint (AU12+6)
     "blink_l": (0.0, 0.0, 1.0),  # 1 = image-left upper lid fully down
     "blink_r": (0.0, 0.0, 1.0),  # 1 = image-right upper lid fully down
     "head_dx": (0.0, -1.0, 1.0),  # idle head shift, eye distances
     "head_dy": (0.0, -1.0, 1.0),
     "head_roll": (0.0, -30.0, 30.0),  # idle head roll, degrees
+    # Expressions (issue 12), each one muscle group of Waters' (1987) model or
+    # a FACS-like blend of them, posed as a displacement field in face units.
+    # 0 is rest for all of them, so a speech track that never names them
+    # leaves the face as before; they add to the speech controls (a smiling
+    # face still says "oo").
+    "brow_raise": (0.0, 0.0, 1.0),  # 1 = both brows up, forehead lifts (frontalis, AU1+2)
+    "brow_frown": (0.0, 0.0, 1.0),  # 1 = brows down and drawn together (corrugator, AU4)
+    "sad": (0.0, 0.0, 1.0),  # 1 = mouth corners down (depressor anguli oris, AU15), inner brows up (AU1)
+    "surprise": (0.0, 0.0, 1.0),  # 1 = brows up, upper lids wide (AU5), jaw a little open (AU26)
+    "anger": (0.0, 0.0, 1.0),  # 1 = brows down and in, lids tense, lips pressed (AU4+5+7+23)
+    "disgust": (0.0, 0.0, 1.0),  # 1 = upper lip and nose wings raised (levator labii, AU9+10)
+    # Gaze, in image terms so a caller need not know which eye is which:
+    # +1 = the irises at the image-right end of their travel (the face looks
+    # toward the viewer's right); -1 the image-left end.
+    "gaze_x": (0.0, -1.0, 1.0),
+    # +1 = looking down in the image (irises low, upper lids lower a little);
+    # -1 = looking up (irises high, upper lids lift).
+    "gaze_y": (0.0, -1.0, 1.0),
 }
 CONTROL_NAMES: tuple[str, ...] = tuple(CONTROLS)
 N_CONTROLS = len(CONTROL_NAMES)

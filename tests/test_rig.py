@@ -62,10 +62,15 @@ def test_controls_are_clipped_and_shapes_checked(rig):
         rig.pose_many(np.zeros(N_CONTROLS))
 
 
+def random_corners(n: int, seed: int) -> np.ndarray:
+    """``n`` seeded random corners of the full control box (2**20 corners are too many to pose at once)."""
+    pick = np.random.default_rng(seed).integers(0, 2, (n, N_CONTROLS)).astype(bool)
+    return np.where(pick, HI, LO).astype(np.float32)
+
+
 def test_no_skin_triangle_folds_anywhere_in_range(rig):
-    # every corner of the control box (4096 vectors) and 3000 seeded random vectors
-    corners = _corner_controls([], list(CONTROL_NAMES))
-    assert len(corners) == 2 ** N_CONTROLS
+    # 4096 seeded random corners of the control box and 3000 seeded random vectors
+    corners = random_corners(4096, 3)
     rnd = random_controls(3000, 7)
     for batch in (corners, rnd):
         r = min_area_ratio(rig, rig.pose_many(batch))
@@ -236,5 +241,5 @@ def test_cramped_photo_limits_the_amplitudes():
     wf = place_template({36: (60, 80), 45: (196, 80), 48: (85, 170), 54: (171, 170), 8: (128, 235)}, 256, 256)
     rig = Rig(wf)
     assert 0 < rig.head_limit < 1
-    batch = np.vstack([_corner_controls([], list(CONTROL_NAMES)), random_controls(1000, 17)])
+    batch = np.vstack([random_corners(4096, 17), random_controls(1000, 17)])
     assert min_area_ratio(rig, rig.pose_many(batch)).min() > 0.0
