@@ -113,36 +113,34 @@ def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = Fa
 
 
 def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLike | None = None, *,
-                       quiet: bool = False):
-    """(photo (H, W, 3) uint8 BGR, Fit) from a photo and its fit.json, or a fit made now.
+                       quiet: bool = False, refit: bool = False):
+    """(photo (H, W, 3) uint8 BGR, Fit) from a photo and its fit.json, or a stored or new fit.
 
     A fit.json must belong to a photo of the same size (``FacemapError``
     otherwise); its border ring is re-tiled onto the photo's frame if it does
-    not cover it.  Notes of a new fit (several faces ...) go to stderr unless
-    ``quiet``.
+    not cover it.  Without ``fit_path`` the fit comes from
+    :func:`facemap.fitcache.cached_fit`: a fit stored for this photo's content
+    (or a matching ``PHOTO_STEM.fit.json`` beside it) is loaded, otherwise the
+    photo is fitted and the fit stored; ``refit`` forces a new fit.  Notes of
+    a new fit (several faces ...) go to stderr unless ``quiet``.
     """
     from .fitfile import load_fit
     from .image import load_image
     from .wireframe import retile_surround
 
-    photo = load_image(photo_path)
-    h, w = photo.shape[:2]
     if fit_path:
+        photo = load_image(photo_path)
+        h, w = photo.shape[:2]
         fit = load_fit(fit_path)
         if (fit.width, fit.height) != (w, h):
             raise FacemapError(f"{fit_path} was fitted to a {fit.width}x{fit.height} photo, but {photo_path} "
                                f"is {w}x{h}")
     else:
-        from .errors import FeatureError, NoFaceFound
-        from .mapping.fitting import fit as fit_photo
+        from .fitcache import cached_fit
 
-        try:
-            fit = fit_photo(photo)
-        except (NoFaceFound, FeatureError) as e:
-            raise type(e)(f"{photo_path}: {e}") from None
-        if not quiet:
-            for n in fit.notes:
-                print(f"facemap: note: {n}", file=sys.stderr)
+        c = cached_fit(photo_path, refit=refit, quiet=quiet)
+        photo, fit = c.photo, c.fit
+        h, w = photo.shape[:2]
     b = fit.wireframe.nodes[fit.wireframe.group("border")]
     if not (b[:, 0].min() <= 0 and b[:, 1].min() <= 0 and b[:, 0].max() >= w and b[:, 1].max() >= h):
         fit = dataclasses.replace(fit, wireframe=retile_surround(fit.wireframe, w, h))

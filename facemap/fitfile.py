@@ -55,6 +55,11 @@ class Fit:
         Per-stage wall time.
     residual_before, residual_after : float
         Registration data term before and after (NaN when not registered).
+    notes : tuple of str
+        Remarks of the fit (several faces found, ...).
+    source : mapping of str to str
+        What the fit was made from: ``photo_sha256`` (the photo file's
+        SHA-256) and, for cached fits, ``key`` (see :mod:`facemap.fitcache`).
     """
 
     wireframe: Wireframe
@@ -69,6 +74,7 @@ class Fit:
     residual_after: float = float("nan")
     landmarks: Landmarks | None = None
     notes: tuple[str, ...] = ()
+    source: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def nodes(self) -> np.ndarray:
@@ -100,6 +106,7 @@ class Fit:
             "residual_before": _num(self.residual_before),
             "residual_after": _num(self.residual_after),
             "notes": list(self.notes),
+            **({"source": dict(self.source)} if self.source else {}),
         }
 
 
@@ -158,6 +165,7 @@ def load_fit(path: str | os.PathLike) -> Fit:
             residual_before=float("nan") if d.get("residual_before") is None else float(d["residual_before"]),
             residual_after=float("nan") if d.get("residual_after") is None else float(d["residual_after"]),
             notes=tuple(d.get("notes", ())),
+            source={str(k): str(v) for k, v in (d.get("source") or {}).items()},
         )
     except (KeyError, TypeError, ValueError) as e:
         raise FitFileError(f"{path}: malformed fit file ({type(e).__name__}: {e})") from None

@@ -29,6 +29,16 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+# Fits stored by the commands under test go to a cache of this run's own (commands run as
+# subprocesses inherit it), never to the user's; one per run, so tests share the fits they make.
+if "FACEMAP_CACHE" not in os.environ:
+    import atexit
+    import tempfile
+
+    _cache = tempfile.mkdtemp(prefix="facemap-test-cache-")
+    os.environ["FACEMAP_CACHE"] = _cache
+    atexit.register(shutil.rmtree, _cache, True)
+
 
 # ------------------------------------------------------------------ OpenGL
 

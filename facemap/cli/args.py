@@ -43,3 +43,12 @@ def video_path(text: str) -> str:
     except ExportError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
     return text
+
+
+def add_fit_options(p) -> None:
+    """``--fit FILE`` and ``--refit`` on a command that needs the photo's fit."""
+    p.add_argument("--fit", help="fit.json for the photo (default: the fit stored for this photo, "
+                                 "or a new one)")
+    p.add_argument("--refit", action="store_true",
+                   help="fit the photo again even if a fit is stored for it (and store the new one)")
+

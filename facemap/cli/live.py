@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from .args import parse_size, read_text_arg, video_path
+from .args import add_fit_options, parse_size, read_text_arg, video_path
 from ..errors import FacemapError
 
 __all__ = ["add_commands", "load_face"]
@@ -41,7 +41,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--text", dest="transcript", help="what --audio says (aligns instead of recognising)")
     p.add_argument("--timeline", help="timeline file: Rhubarb TSV/XML/JSON, Moho .dat, Papagayo .pgo, TextGrid")
     p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of frame-based timeline files")
-    p.add_argument("--fit", help="fit.json for the photo (default: fit it now)")
+    add_fit_options(p)
     p.add_argument("--size", type=parse_size, help="window size WxH (default: the photo's, up to 1280x720)")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us)")
     p.add_argument("--rate", type=int, default=175, help="speaking rate, words per minute (default 175)")
@@ -59,7 +59,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                    "order. HTTP API on loopback: POST /say {\"text\": ...}, GET /status, "
                                    "POST /stop, GET /health.")
     k.add_argument("photo", nargs="?", help="photo of a frontal face (or use --camera)")
-    k.add_argument("--fit", help="fit.json for the photo (default: fit it now)")
+    add_fit_options(k)
     k.add_argument("--camera", help="take the face from camera N, or from a video file; F refits")
     k.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765; 0 picks a free one)")
     k.add_argument("--host", default="127.0.0.1", help="HTTP address (default 127.0.0.1)")
@@ -87,7 +87,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                        description="Drag nodes with the left mouse button; S saves (atomically), U undoes, "
                                    "W toggles the wireframe, Q/Esc quits.")
     e.add_argument("photo", help="the photo the fit belongs to")
-    e.add_argument("--fit", help="fit.json to correct (default: fit the photo now)")
+    add_fit_options(e)
     e.add_argument("-o", "--output", required=True, help="corrected fit.json to write on S")
     e.add_argument("--size", type=parse_size, help="window size WxH")
     e.set_defaults(func=_cmd_edit)
@@ -96,11 +96,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 # ------------------------------------------------------------------ shared
 
 
-def load_face(photo_path: str, fit_path: str | None):
+def load_face(photo_path: str, fit_path: str | None, refit: bool = False):
     """(photo BGR, Fit) from a photo and its fit.json, or a fit made now."""
     from ..files import load_photo_and_fit
 
-    return load_photo_and_fit(photo_path, fit_path)
+    return load_photo_and_fit(photo_path, fit_path, refit=refit)
 
 
 def _output(args, *, time_source=time.monotonic):
@@ -138,7 +138,7 @@ def _cmd_play(args) -> int:
         utt = utterance_from_timeline(args.timeline, args.audio, timeline_fps=args.timeline_fps, **kw)
     else:
         utt = utterance_from_audio(args.audio, read_text_arg(args.transcript), **kw)
-    photo, fit = load_face(args.photo, args.fit)
+    photo, fit = load_face(args.photo, args.fit, args.refit)
     out = _output(args)
     try:
         player = Player(Rig(fit.wireframe), utt, out)
@@ -210,7 +210,7 @@ def _cmd_kiosk(args) -> int:
         live = LiveFace(Camera(args.camera))
         photo, fit = live.capture()
     else:
-        photo, fit = load_face(args.photo, args.fit)
+        photo, fit = load_face(args.photo, args.fit, args.refit)
     face = Face(photo, fit, Rig(fit.wireframe))
 
     from ..video import output_size
@@ -309,7 +309,7 @@ def _headless(session, stop: threading.Event, *, size, fps: float) -> None:
 def _cmd_edit(args) -> int:
     from ..live.editor import EditorWindow
 
-    photo, fit = load_face(args.photo, args.fit)
+    photo, fit = load_face(args.photo, args.fit, args.refit)
     with EditorWindow(photo, fit, args.output, size=args.size) as ed:
         saved = ed.run()
     if saved is not None:

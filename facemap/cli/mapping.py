@@ -44,7 +44,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     from ..errors import FeatureError, NoFaceFound
 
+    from ..fitcache import photo_digest, with_source
+
     img = load_image(args.photo)
+    digest = photo_digest(args.photo)
     ref = load_reference(args.reference) if args.reference else None
     try:
         f = fit(img, detector=args.detector, init=args.init, register=not args.no_register) if ref is None else \
@@ -53,6 +56,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         raise type(e)(f"{args.photo}: {e}") from None
     for note in f.notes:
         print(f"facemap: note: {note}", file=sys.stderr)
+    f = with_source(f, digest)  # so that a fit.json beside the photo is known to belong to it
     overlay = None
     if args.overlay:
         ext = Path(args.overlay).suffix.lower() or ".png"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from facemap.cli.args import parse_size
+from facemap.cli.args import add_fit_options, parse_size
 from facemap.controls import CONTROL_NAMES, CONTROLS
 from facemap.errors import FacemapError
 
@@ -44,7 +44,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("render", help="render one posed frame of the fitted face to an image",
                        description="Render the photo's face, fitted and posed, to an image file (PNG/JPEG).")
     r.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
-    r.add_argument("--fit", help="fit.json from 'facemap fit' (default: fit the photo now)")
+    add_fit_options(r)
     r.add_argument("-o", "--output", required=True, help="image to write (.png, .jpg, ...)")
     r.add_argument("--size", type=parse_size, help="output size WxH (default: the photo's); letterboxed")
     r.add_argument("--pose", choices=_POSE_NAMES, default="rest", help="pose to render (default: rest)")
@@ -60,7 +60,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                    "blinking and smiling, with the photo and its landmarks, labelled, on one image. "
                                    "Check a fit with it before deploying a face.")
     c.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
-    c.add_argument("--fit", help="fit.json from 'facemap fit' (default: fit the photo now)")
+    add_fit_options(c)
     c.add_argument("-o", "--output", required=True, help="image to write (.png; .jpg also works)")
     c.add_argument("--size", type=parse_size, help="sheet size WxH (default: 240-pixel-wide cells)")
     _gl_args(c)
@@ -70,18 +70,18 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                        description="Show the photo's face in a window. Keys: W wireframe, 1-4 poses "
                                    "(rest, jaw-open, smile, blink), Esc/Q quit.")
     v.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
-    v.add_argument("--fit", help="fit.json from 'facemap fit' (default: fit the photo now)")
+    add_fit_options(v)
     v.add_argument("--size", type=parse_size, help="initial window size WxH")
     _gl_args(v, backend=False)
     v.add_argument("--frames", type=int, default=None, help=argparse.SUPPRESS)  # for tests: stop after N frames
     v.set_defaults(func=_cmd_view)
 
 
-def load_photo_and_wireframe(photo_path: str, fit_path: str | None):
+def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False):
     """The photo (H, W, 3) uint8 BGR and a wireframe fitted to it (from ``fit_path`` or fitted now)."""
     from facemap.files import load_photo_and_fit  # lazily: fitting loads the detectors
 
-    photo, fit = load_photo_and_fit(photo_path, fit_path)
+    photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit)
     return photo, fit.wireframe
 
 
@@ -146,7 +146,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from render.offscreen import OffscreenRenderer
 
     overrides = parse_controls(args.controls) if args.controls is not None else {}  # before any slow work
-    photo, wf = load_photo_and_wireframe(args.photo, args.fit)
+    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit)
     vec = POSES[args.pose].copy()
     for name, x in overrides.items():
         vec[CONTROL_NAMES.index(name)] = x
@@ -168,7 +168,7 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
     ext = Path(args.output).suffix.lower()
     if ext not in (".png", ".jpg", ".jpeg"):
         raise FacemapError(f"{args.output}: a sheet is written as .png (or .jpg), not {ext or 'no extension'!r}")
-    photo, fit = load_photo_and_fit(args.photo, args.fit)
+    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
     try:
         rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
     except ValueError as e:
@@ -181,7 +181,7 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     from render.window import FaceWindow
 
-    photo, wf = load_photo_and_wireframe(args.photo, args.fit)
+    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit)
     if args.frames is not None and args.frames < 0:
         raise FacemapError("--frames must be >= 0")
     with FaceWindow(photo, wf, size=args.size, msaa=args.msaa, title=f"facemap - {Path(args.photo).name}") as win:

@@ -11,14 +11,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from .args import parse_size, read_text_arg, video_path
+from .args import add_fit_options, parse_size, read_text_arg, video_path
 from ..errors import FacemapError
 
 
 def _video_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, type=video_path,
                    help="video to write: .mp4 (or .mov, .mkv, .m4v), H.264 + AAC")
-    p.add_argument("--fit", help="fit.json for the photo (default: fit it now)")
+    add_fit_options(p)
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     p.add_argument("--size", type=parse_size, help="video size WxH (default: the photo's, up to 1920x1080)")
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0, help="multisample anti-aliasing")
@@ -95,7 +95,7 @@ def _face(args):
     """(photo BGR, Fit) for the command's PHOTO and --fit."""
     from ..files import load_photo_and_fit
 
-    return load_photo_and_fit(args.photo, args.fit)
+    return load_photo_and_fit(args.photo, args.fit, refit=args.refit)
 
 
 def _render(args, face, timeline, audio, sample_rate, duration_ms) -> None:
