@@ -71,7 +71,7 @@ class RenderTimes:
 def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track, *, duration_ms: float,
                  audio: np.ndarray | None = None, sample_rate: int | None = None,
                  settings: VideoSettings = VideoSettings(), progress: Callable[[int, int], None] | None = None,
-                 times: RenderTimes | None = None) -> Path:
+                 times: RenderTimes | None = None, context=None) -> Path:
     """Render ``track`` (a ``facemap.speech.ControlTrack``) on the fitted face to ``path``.
 
     Parameters
@@ -90,6 +90,9 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     progress : callable(done, total), optional
     times : RenderTimes, optional
         Filled with the time spent rendering (the rest is encoding).
+    context : render.context.GLContext, optional
+        Draw with this OpenGL context (left open) instead of making one, e.g.
+        one context reused for every video a batch worker renders.
     """
     from render.offscreen import OffscreenRenderer
 
@@ -105,7 +108,7 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     nodes = rig.pose_many(controls)
     stats = times if times is not None else RenderTimes()
 
-    with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa) as r:
+    with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context) as r:
         def frames():
             for i in range(n):
                 t0 = time.perf_counter()
