@@ -71,7 +71,7 @@ class RenderTimes:
 def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track, *, duration_ms: float,
                  audio: np.ndarray | None = None, sample_rate: int | None = None,
                  settings: VideoSettings = VideoSettings(), progress: Callable[[int, int], None] | None = None,
-                 times: RenderTimes | None = None, context=None) -> Path:
+                 times: RenderTimes | None = None, context=None, rig=None) -> Path:
     """Render ``track`` (a ``facemap.speech.ControlTrack``) on the fitted face to ``path``.
 
     Parameters
@@ -93,6 +93,9 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     context : render.context.GLContext, optional
         Draw with this OpenGL context (left open) instead of making one, e.g.
         one context reused for every video a batch worker renders.
+    rig : facemap.rig.Rig, optional
+        The rig of ``fit.wireframe``, if already made (it costs a fit's
+        worth of time to set up); default a new one.
     """
     from render.offscreen import OffscreenRenderer
 
@@ -104,7 +107,8 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     # frames: frame i shows exactly the track's sample i, no interpolation.
     t_ms = np.round(np.arange(n) * (1000.0 / settings.fps))
     controls = np.stack([track.sample(t) for t in t_ms]).astype(np.float32)
-    rig = Rig(fit.wireframe)
+    if rig is None:
+        rig = Rig(fit.wireframe)
     nodes = rig.pose_many(controls)
     stats = times if times is not None else RenderTimes()
 
