@@ -23,10 +23,16 @@ def _video_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", type=parse_size, help="video size WxH (default: the photo's, up to 1920x1080)")
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0, help="multisample anti-aliasing")
     p.add_argument("--no-blinks", action="store_true", help="do not blink")
-    p.add_argument("--no-idle", action="store_true", help="no idle head motion")
-    p.add_argument("--seed", type=int, default=0, help="seed of blinks and idle motion")
+    p.add_argument("--no-idle", action="store_true", help="no idle head motion or idle gaze")
+    p.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
+                   help="head, brow and eye motion besides the mouth: none (no idle or speech motion), "
+                        "subtle (default) or lively")
+    p.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+                   help="time an expression ([smile] ...) takes to come and go, ms (default 250)")
+    p.add_argument("--seed", type=int, default=0, help="seed of blinks, idle and speech motion")
     p.add_argument("--cues", type=cues_path,
-                   help="also write the mouth cues (.tsv, .json or .dat), timed as in the video")
+                   help="also write the mouth cues (.tsv, .json or .dat), timed as in the video "
+                        "(expressions: in the .json, or in NAME.expr.tsv beside the others)")
     p.add_argument("--lead-in", type=int, metavar="MS", help="rest before the speech, ms (default 100, "
                    "at least two frames)")
     p.add_argument("--tail", type=int, metavar="MS", help="rest after the mouth has settled, ms (default 200, "
@@ -36,9 +42,12 @@ def _video_args(p: argparse.ArgumentParser) -> None:
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("speak", help="a video of the face saying TEXT (text to speech)",
                        description="Synthesize TEXT with espeak-ng and render the photo's face saying it, "
-                                   "to an MP4 with sound.")
+                                   "to an MP4 with sound. Inline tags set expressions where they stand: "
+                                   "[smile] [sad] [surprise] [angry] [disgust] [raise brows] [frown] [neutral] "
+                                   "[look left|right|up|down|at me], optional intensity [smile 0.5]; [[ is a "
+                                   "literal [.")
     p.add_argument("photo")
-    p.add_argument("text", help="what to say (or @FILE to read it from a file)")
+    p.add_argument("text", help="what to say, with optional [tags] (or @FILE to read it from a file)")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us), e.g. en, de, fr, en-us+f3")
     p.add_argument("--rate", type=int, default=175, help="words per minute (default 175)")
     _video_args(p)
@@ -50,6 +59,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("photo")
     p.add_argument("speech", help="WAV (or any audio ffmpeg reads)")
     p.add_argument("--text", help="transcript of the recording (or @FILE)")
+    p.add_argument("--expressions", help="expression track to follow (.expr.tsv, or a .json timeline's)")
     _video_args(p)
     p.set_defaults(func=_cmd_lipsync)
 
@@ -60,6 +70,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeline", required=True, help="timeline file")
     p.add_argument("--audio", help="sound to put in the video")
     p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
+    p.add_argument("--expressions", help="expression track (.expr.tsv); default: the .json timeline's "
+                                         "\"expressions\", or NAME.expr.tsv beside the timeline if there is one")
     _video_args(p)
     p.set_defaults(func=_cmd_animate)
 
@@ -73,7 +85,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voice", default="en-us")
     p.add_argument("--rate", type=int, default=175)
     p.add_argument("-o", "--output", required=True, type=cues_path,
-                   help="cues file (.tsv .json .xml .dat .pgo .TextGrid)")
+                   help="cues file (.tsv .json .xml .dat .pgo .TextGrid); the [tags] of TEXT go into a .json's "
+                        "\"expressions\", else into NAME.expr.tsv beside it (a NAME.expr.tsv output: only them)")
     p.add_argument("--fps", type=float, default=24.0, help="frame rate of .dat/.pgo output")
     p.set_defaults(func=_cmd_phonemes)
 
@@ -98,17 +111,32 @@ def _face(args):
     return load_photo_and_fit(args.photo, args.fit, refit=args.refit)
 
 
-def _render(args, face, timeline, audio, sample_rate, duration_ms) -> None:
+def _check_motion_args(args) -> None:
+    """Bad --expression-ramp fails before any work."""
+    from ..speech.expression import _MAX_RAMP
+
+    if not 0 <= args.expression_ramp <= _MAX_RAMP:
+        raise FacemapError(f"--expression-ramp must be 0-{_MAX_RAMP} ms, got {args.expression_ramp}")
+
+
+def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None) -> None:
     from tqdm import tqdm
 
+    from ..speech.motion import MotionConfig, accents
     from ..speech.rest import RestEnds, pad_audio, rest_ends
     from ..video import VideoSettings, render_video
 
     settings = VideoSettings(fps=args.fps, size=args.size, msaa=args.msaa)
+    motion = MotionConfig(args.motion)
+    if accent is None and motion.active:
+        accent = accents(timeline, audio=audio, sample_rate=sample_rate)
     # Rest at both ends: the speech starts after the lead-in, the video ends a tail after the mouth settles.
     rested = rest_ends(timeline, fps=args.fps, audio_ms=duration_ms, rest=RestEnds(args.lead_in, args.tail),
-                       blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed)
+                       blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed, motion=motion,
+                       accent=accent, expressions=expressions, expression_ramp=args.expression_ramp)
     track, timeline, duration_ms = rested.track, timeline.shifted(rested.lead_in), rested.duration_ms
+    if expressions:
+        expressions = expressions.shifted(rested.lead_in)
     if audio is not None:
         audio = pad_audio(audio, sample_rate, rested.lead_in)
     bar = tqdm(total=None, unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
@@ -123,33 +151,59 @@ def _render(args, face, timeline, audio, sample_rate, duration_ms) -> None:
     finally:
         bar.close()
     if args.cues:
-        _write_cues(args.cues, timeline, fps=args.fps)
+        _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
     print(f"wrote {args.output} ({duration_ms / 1000:.2f} s at {args.fps:g} fps)")
 
 
 def _cmd_speak(args) -> int:
-    from ..speech import synthesize
+    from ..speech.expression import speak
+    from ..speech.motion import accents
 
+    _check_motion_args(args)
     text = read_text_arg(args.text)
-    speech = synthesize(text, voice=args.voice, rate=args.rate)  # before fitting: bad text fails fast
+    said = speak(text, voice=args.voice, rate=args.rate)  # before fitting: bad text or tags fail fast
+    speech = said.speech
     face = _face(args)
-    _render(args, face, speech.timeline, speech.audio, speech.sample_rate, speech.duration)
+    _render(args, face, speech.timeline, speech.audio, speech.sample_rate, speech.duration,
+            expressions=said.expressions, accent=accents(speech.timeline, stress=said.synthesis.stress))
     return 0
+
+
+def _expressions_arg(path):
+    from ..speech.expression import ExpressionTrack, read_expressions
+    from ..speech.formats import parse_json_expressions
+
+    if path is None:
+        return ExpressionTrack()
+    if Path(path).suffix.lower() == ".json":
+        try:
+            text = Path(path).read_text(encoding="utf-8-sig")
+        except (OSError, UnicodeDecodeError) as e:
+            raise FacemapError(f"{Path(path).name}: cannot read the file ({e})") from None
+        return parse_json_expressions(text, Path(path).name)
+    return read_expressions(path)
 
 
 def _cmd_lipsync(args) -> int:
     from ..speech import recognize_file
 
+    _check_motion_args(args)
+    expressions = _expressions_arg(args.expressions)
     speech = recognize_file(args.speech, read_text_arg(args.text))
     face = _face(args)
-    _render(args, face, speech.timeline, speech.audio, speech.sample_rate, speech.duration)
+    _render(args, face, speech.timeline, speech.audio, speech.sample_rate, speech.duration,
+            expressions=expressions)
     return 0
 
 
 def _cmd_animate(args) -> int:
     from ..speech import read_audio, read_timeline, samples_to_ms
+    from ..speech.formats import read_expressions_of
 
+    _check_motion_args(args)
     timeline = read_timeline(args.timeline, fps=args.timeline_fps)
+    expressions = (_expressions_arg(args.expressions) if args.expressions is not None
+                   else read_expressions_of(args.timeline))
     audio = rate = None
     duration = timeline.end
     if args.audio:
@@ -158,12 +212,13 @@ def _cmd_animate(args) -> int:
     if duration <= 0:
         raise FacemapError(f"{args.timeline}: the timeline is empty")
     face = _face(args)
-    _render(args, face, timeline, audio, rate, duration)
+    _render(args, face, timeline, audio, rate, duration, expressions=expressions)
     return 0
 
 
 def _cmd_phonemes(args) -> int:
-    from ..speech import recognize_file, synthesize
+    from ..speech import recognize_file
+    from ..speech.expression import ExpressionTrack, speak
 
     if args.transcript is not None and args.audio is None:
         raise FacemapError("--text is the transcript of --audio; to speak a text give it as TEXT")
@@ -174,16 +229,39 @@ def _cmd_phonemes(args) -> int:
     if args.audio:
         transcript = args.transcript if args.transcript is not None else args.text
         speech = recognize_file(args.audio, read_text_arg(transcript))
+        expressions = ExpressionTrack()
     else:
-        speech = synthesize(read_text_arg(args.text), voice=args.voice, rate=args.rate)
-    _write_cues(args.output, speech.timeline, fps=args.fps, sound_file=args.audio or "")
-    print(f"wrote {args.output} ({len(speech.timeline)} phonemes, {speech.duration / 1000:.2f} s)")
+        said = speak(read_text_arg(args.text), voice=args.voice, rate=args.rate)
+        speech, expressions = said.speech, said.expressions
+    side = _write_cues(args.output, speech.timeline, fps=args.fps, sound_file=args.audio or "",
+                       expressions=expressions)
+    also = f"; expressions in {side}" if side else ""
+    print(f"wrote {args.output} ({len(speech.timeline)} phonemes, {len(expressions)} expression events, "
+          f"{speech.duration / 1000:.2f} s{also})")
     return 0
 
 
-def _write_cues(path: str, timeline, *, fps: float, sound_file: str = "") -> None:
+def _write_cues(path: str, timeline, *, fps: float, sound_file: str = "", expressions=None) -> str | None:
+    """Write the cues (and the expressions); returns the expression file written beside them, if any.
+
+    ``NAME.json`` holds the expressions in its ``"expressions"`` array;
+    ``NAME.expr.tsv`` is the expression track alone; any other format gets
+    ``NAME.expr.tsv`` beside it when there are expressions.
+    """
     from ..files import write_atomic
     from ..speech import detect_format, format_timeline
+    from ..speech.expression import EXPR_SUFFIX, ExpressionTrack, format_expressions
 
-    text = format_timeline(timeline, detect_format(Path(path)), fps=fps, sound_file=sound_file)
-    write_atomic(path, text)
+    expressions = expressions or ExpressionTrack()
+    p = Path(path)
+    if p.name.lower().endswith(EXPR_SUFFIX):
+        write_atomic(path, format_expressions(expressions))
+        return None
+    fmt = detect_format(p)
+    if fmt == "json" or not expressions:
+        write_atomic(path, format_timeline(timeline, fmt, fps=fps, sound_file=sound_file, expressions=expressions))
+        return None
+    side = p.with_name(p.stem + EXPR_SUFFIX)
+    write_atomic(side, format_expressions(expressions))
+    write_atomic(path, format_timeline(timeline, fmt, fps=fps, sound_file=sound_file))
+    return str(side)

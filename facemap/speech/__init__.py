@@ -19,7 +19,10 @@ Modules: ``phonemes`` (ARPAbet ``Phoneme`` and maps from IPA/espeak-ng),
 (``ControlTrack``), ``blinks``, ``idle``, ``pipeline`` (``control_track``),
 ``audio`` (``Speech``, file reading), ``tts`` (espeak-ng), ``recognition``
 (pocketsphinx), ``formats`` (Rhubarb/Moho/Papagayo/TextGrid files),
-``errors``.
+``tags`` (inline ``[smile]`` tags), ``expression`` (expression tracks,
+``speak``: tagged text timed by SSML marks), ``motion`` (speech-driven
+nods, brows, turns; ``--motion``), ``gaze`` (saccades, fixations,
+pursuit), ``errors``.
 """
 
 from __future__ import annotations
@@ -57,12 +60,17 @@ from .phonemes import (
     from_espeak,
     from_ipa,
 )
+from .expression import DEFAULT_RAMP, ExpressionEvent, ExpressionTrack, Said, add_expressions, speak
+from .gaze import GazeConfig, Pursuit, PursuitConfig, add_gaze, gaze_schedule
+from .motion import MOTION_LEVELS, MotionConfig, accents, add_speech_motion
 from .pipeline import control_track
+from .tags import TagError, parse_tags
 from .recognition import align, recognize, recognize_file
 from .shapes import PRESTON_BLAIR, MouthShape, ShapeTimeline, mouth_cues, phoneme_shapes, shape_from_name
 from .timeline import PhonemeTimeline, Timed, Timeline, ms_to_samples, samples_to_ms
 from .track import ControlTrack, frame_times
-from .tts import DEFAULT_VOICE, MAX_TEXT_CHARS, RATE_RANGE, espeak_version, list_voices, phonemize, synthesize
+from .tts import (DEFAULT_VOICE, MAX_TEXT_CHARS, RATE_RANGE, Synthesis, espeak_version, list_voices, phonemize,
+                  synthesize, synthesize_detail)
 from .visemes import (
     MOUTH_CONTROLS,
     PHONEME_VISEMES,
@@ -89,8 +97,12 @@ __all__ = [
     "BlinkSchedule", "blink_schedule", "blink_curve", "add_blinks",
     "idle_motion", "add_idle", "IDLE_AMPLITUDE",
     "ControlTrack", "frame_times", "control_track",
+    # expressions, gaze, speech motion
+    "parse_tags", "TagError", "speak", "Said", "ExpressionEvent", "ExpressionTrack", "add_expressions", "DEFAULT_RAMP",
+    "GazeConfig", "gaze_schedule", "add_gaze", "Pursuit", "PursuitConfig",
+    "MotionConfig", "MOTION_LEVELS", "accents", "add_speech_motion",
     # sources
-    "Speech", "synthesize", "phonemize", "list_voices", "espeak_version",
+    "Speech", "synthesize", "synthesize_detail", "Synthesis", "phonemize", "list_voices", "espeak_version",
     "DEFAULT_VOICE", "MAX_TEXT_CHARS", "RATE_RANGE",
     "align", "recognize", "recognize_file",
     "read_audio", "write_wav", "resample", "dither", "to_mono_int16",

@@ -14,12 +14,15 @@ References
 .. [2] VanderWerf et al., "Eyelid movements: behavioral studies of blinking
    in humans under different stimulus conditions", *J. Neurophysiol.* 89,
    2003, pp. 2784-2796 (closing faster than opening).
+.. [3] T. Nakano, S. Kitazawa, "Eyeblink entrainment at breakpoints of
+   speech", *Exp. Brain Res.* 205, 2010, pp. 577-581 (speakers and listeners
+   blink at pauses and phrase ends: ``pauses`` in ``blink_schedule``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 import numpy as np
 
@@ -51,6 +54,8 @@ def blink_schedule(
     rate: float = 15.0,
     duration: tuple[int, int] = (100, 200),
     seed: int = 0,
+    pauses: Sequence[int] = (),
+    pause_prob: float = 0.0,
 ) -> BlinkSchedule:
     """Random but reproducible blink times over ``[start, end)``.
 
@@ -66,12 +71,21 @@ def blink_schedule(
         Shortest and longest blink, milliseconds; each blink draws uniformly.
     seed : int
         Seed of the generator: the same seed gives the same schedule.
+    pauses : sequence of int
+        Times of pauses in speech, ms: each gets a blink starting 0-100 ms
+        after it with chance ``pause_prob`` [3]_; the random blinks within
+        the refractory time of such a blink are dropped.  Without pauses (or
+        at ``pause_prob`` 0) the schedule is exactly the plain one.
+    pause_prob : float
+        0-1.
 
     Returns
     -------
     BlinkSchedule
         Blinks entirely inside the span, each with peak closure 1.0.
     """
+    if not 0.0 <= pause_prob <= 1.0:
+        raise ValueError(f"pause_prob must be 0-1, got {pause_prob}")
     if rate <= 0:
         raise ValueError(f"rate must be positive (blinks per minute), got {rate}")
     lo, hi = (int(duration[0]), int(duration[1]))
@@ -94,7 +108,24 @@ def blink_schedule(
             break
         rows.append(Timed(s, s + d, 1.0))
         t += floor + rng.gamma(_GAMMA_SHAPE, scale)
-    return BlinkSchedule(tuple(rows))
+    if not len(pauses) or pause_prob == 0.0:
+        return BlinkSchedule(tuple(rows))
+    prng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0xB11])  # its own stream: the plain blinks stay as they were
+    extra: list[Timed[float]] = []
+    for p in sorted(int(x) for x in pauses):
+        hit, delay, d = prng.uniform() < pause_prob, int(prng.integers(0, 101)), int(prng.integers(lo, hi + 1))
+        s = p + delay
+        if not hit or s < start or s + d > end:
+            continue
+        if extra and s < extra[-1].end + _REFRACTORY_MS:
+            continue
+        extra.append(Timed(s, s + d, 1.0))
+
+    def clear(b: Timed) -> bool:
+        return all(b.end + _REFRACTORY_MS <= e.start or e.end + _REFRACTORY_MS <= b.start for e in extra)
+
+    merged = sorted(extra + [b for b in rows if clear(b)], key=lambda b: b.start)
+    return BlinkSchedule(tuple(merged))
 
 
 def blink_curve(u: np.ndarray) -> np.ndarray:

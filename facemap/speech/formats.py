@@ -58,6 +58,8 @@ __all__ = [
     "parse_timeline",
     "write_timeline",
     "format_timeline",
+    "parse_json_expressions",
+    "read_expressions_of",
 ]
 
 AnyTimeline = Union[PhonemeTimeline, ShapeTimeline]
@@ -273,26 +275,40 @@ def _format_xml(timeline: AnyTimeline, *, sound_file: str = "", **_) -> str:
 
 # --- Rhubarb JSON ------------------------------------------------------------
 
-def _json_cue_lines(text: str) -> list[int]:
-    """Line of each object directly inside an array inside the top object (the cues)."""
+def _json_cue_lines(text: str, key: str | None = None) -> list[int]:
+    """Line of each object directly inside an array inside the top object (the cues).
+
+    With ``key``, only the objects of the top object's array of that name.
+    """
     lines: list[int] = []
     stack: list[str] = []
     line = 1
     in_str = esc = False
+    buf: list[str] = []
+    last = None  # the last string at the top level: the key of the array that follows
+    array_key = None
     for ch in text:
         if ch == "\n":
             line += 1
         if in_str:
             if esc:
                 esc = False
+                buf.append(ch)
             elif ch == "\\":
                 esc = True
             elif ch == '"':
                 in_str = False
+                if len(stack) == 1:
+                    last = "".join(buf)
+            else:
+                buf.append(ch)
         elif ch == '"':
             in_str = True
+            buf = []
         elif ch in "[{":
-            if ch == "{" and len(stack) == 2 and stack[-1] == "[":
+            if ch == "[" and len(stack) == 1:
+                array_key = last
+            if ch == "{" and len(stack) == 2 and stack[-1] == "[" and (key is None or array_key == key):
                 lines.append(line)
             stack.append(ch)
         elif ch in "]}" and stack:
@@ -307,7 +323,7 @@ def _parse_json(text: str, source: str, **_) -> ShapeTimeline:
         raise TimelineFormatError(source, e.lineno, f"not valid JSON: {e.msg}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("mouthCues"), list):
         raise TimelineFormatError(source, 1, 'expected an object with a "mouthCues" array')
-    cue_lines = _json_cue_lines(text)
+    cue_lines = _json_cue_lines(text, "mouthCues")
     items = doc["mouthCues"]
     labels = [str(c.get("value", "")) for c in items if isinstance(c, dict)]
     parse = _shape_parser(labels)
@@ -329,7 +345,7 @@ def _parse_json(text: str, source: str, **_) -> ShapeTimeline:
     return _contiguous(rows, _X, source)
 
 
-def _format_json(timeline: AnyTimeline, *, sound_file: str = "", **_) -> str:
+def _format_json(timeline: AnyTimeline, *, sound_file: str = "", expressions=None, **_) -> str:
     cues = _shapes_of(timeline)
     d = _decimals([c.start for c in cues] + [cues.end])
     # Written by hand to keep Rhubarb's layout and its fixed decimals (0.00).
@@ -345,9 +361,61 @@ def _format_json(timeline: AnyTimeline, *, sound_file: str = "", **_) -> str:
         "  },\n"
         '  "mouthCues": [\n'
         f"{body}\n"
-        "  ]\n"
+        "  ]" + _json_expressions(expressions) + "\n"
         "}\n"
     )
+
+
+def _json_expressions(expressions) -> str:
+    """``,\n  "expressions": [...]`` for a non-empty expression track, else nothing (plain Rhubarb)."""
+    if not expressions:
+        return ""
+    from .expression import expression_entries
+
+    body = ",\n".join(f"    {e}" for e in expression_entries(expressions))
+    return ',\n  "expressions": [\n' + body + "\n  ]"
+
+
+def parse_json_expressions(text: str, source: str = "<string>"):
+    """The ``expressions`` array of a JSON timeline as an ``ExpressionTrack`` (empty if it has none).
+
+    Raises
+    ------
+    TimelineFormatError
+        A malformed entry, naming ``source`` and its line.
+    """
+    from .expression import ExpressionTrack, expressions_from_entries
+
+    try:
+        doc = json.loads(text.lstrip("\ufeff"))
+    except json.JSONDecodeError as e:
+        raise TimelineFormatError(source, e.lineno, f"not valid JSON: {e.msg}") from None
+    if not isinstance(doc, dict) or "expressions" not in doc:
+        return ExpressionTrack()
+    return expressions_from_entries(doc["expressions"], _json_cue_lines(text, "expressions"), source)
+
+
+def read_expressions_of(path: str | os.PathLike, format: str | None = None):
+    """The expression track that goes with a timeline file, empty if none.
+
+    A JSON timeline holds it in its ``expressions`` array; any other format
+    in the file beside it, ``NAME.expr.tsv`` for ``NAME.tsv`` / ``NAME.dat``
+    ... (``facemap.speech.expression``).  A file that is itself an
+    ``.expr.tsv`` has no other track.
+    """
+    from .expression import EXPR_SUFFIX, ExpressionTrack, read_expressions
+
+    p = Path(path)
+    if p.name.lower().endswith(EXPR_SUFFIX):
+        return ExpressionTrack()
+    try:
+        fmt = format.lower() if format else detect_format(p, p.read_text(encoding="utf-8-sig", errors="replace"))
+    except OSError:
+        return ExpressionTrack()
+    if fmt == "json":
+        return parse_json_expressions(_decode(p.read_bytes()), p.name)
+    side = p.with_name(p.stem + EXPR_SUFFIX)
+    return read_expressions(side) if side.is_file() else ExpressionTrack()
 
 
 # --- Moho switch data --------------------------------------------------------
@@ -862,6 +930,7 @@ def format_timeline(
     preston_blair: bool = False,
     sound_file: str = "",
     tier: str = "phones",
+    expressions=None,
 ) -> str:
     """Render a timeline as text in a named format.
 
@@ -880,11 +949,20 @@ def format_timeline(
         Audio path recorded in ``xml``/``json`` metadata and ``pgo``.
     tier : str
         TextGrid tier name.
+    expressions : ExpressionTrack, optional
+        ``json``: written as its ``expressions`` array (after ``mouthCues``;
+        nothing is added when empty, so the file stays plain Rhubarb JSON).
+        The other formats have no place for it: write it beside them with
+        ``facemap.speech.expression.write_expressions``.
     """
     fmt = format.lower()
     if fmt not in _FORMATTERS:
         raise ValueError(f"unknown format {format!r}; expected one of {', '.join(TIMELINE_FORMATS)}")
-    return _FORMATTERS[fmt](timeline, fps=fps, preston_blair=preston_blair, sound_file=sound_file, tier=tier)
+    if expressions and fmt != "json":
+        raise ValueError(f"a {fmt} timeline has no place for expressions; write them to a {'.expr.tsv'} beside it")
+    extra = {"expressions": expressions} if fmt == "json" else {}
+    return _FORMATTERS[fmt](timeline, fps=fps, preston_blair=preston_blair, sound_file=sound_file, tier=tier,
+                            **extra)
 
 
 def write_timeline(

@@ -1,13 +1,20 @@
 """The glue: a phoneme (or mouth-cue) timeline in, a control track out.
 
 ``control_track`` chains the passes: phonemes -> visemes -> coarticulation
--> bilabial closure -> blinks -> idle motion.  Each pass is also usable alone.
+-> bilabial closure -> blinks -> idle motion -> (with a ``MotionConfig``)
+idle gaze and speech-driven motion -> (with an ``ExpressionTrack``)
+expressions.  Each pass is also usable alone.
 """
 
 from __future__ import annotations
 
 
+from facemap.controls import CONTROL_NAMES
+
 from .blinks import add_blinks, blink_schedule
+from .expression import DEFAULT_RAMP, ExpressionTrack, add_expressions
+from .gaze import GazeConfig, add_gaze, gaze_schedule
+from .motion import MotionConfig, accents, add_speech_motion, pauses, speaking_spans
 from .closure import close_bilabials
 from .coarticulation import DEFAULT_PLATEAU, articulation_track
 from .idle import add_idle
@@ -19,6 +26,8 @@ __all__ = ["control_track"]
 # The idle motion and the blinks draw from differently seeded generators, so
 # turning one off does not change the other.
 _BLINK_SEED_OFFSET = 0x5EED
+_GAZE_SEED_OFFSET = 0x6A2E
+_MOTION_SEED_OFFSET = 0x3071
 
 
 def control_track(
@@ -33,6 +42,10 @@ def control_track(
     blink_rate: float = 15.0,
     idle_scale: float = 1.0,
     plateau: float = DEFAULT_PLATEAU,
+    motion: MotionConfig | None = None,
+    accent: Timeline | None = None,
+    expressions: ExpressionTrack | None = None,
+    expression_ramp: int = DEFAULT_RAMP,
 ) -> ControlTrack:
     """Animate a timeline: mouth by coarticulated visemes, plus blinks and idle motion.
 
@@ -56,6 +69,19 @@ def control_track(
         Multiplier of the idle motion's amplitude.
     plateau : float
         Coarticulation plateau, see ``facemap.speech.coarticulation``.
+    motion : MotionConfig, optional
+        None: as before this option existed (idle sway by ``idle``, no gaze,
+        no speech motion).  ``none``: no idle sway either; ``subtle`` /
+        ``lively``: idle sway scaled, seeded idle gaze (with ``idle``),
+        blinks at pauses, nods, brows and head turns
+        (``facemap.speech.motion``).
+    accent : Timeline of float, optional
+        Stressed syllables (``motion.accents``); default: from the
+        timeline's vowel durations.
+    expressions : ExpressionTrack, optional
+        Expression events to add (``facemap.speech.expression``).
+    expression_ramp : int
+        Their ramp time, ms.
 
     Returns
     -------
@@ -67,15 +93,29 @@ def control_track(
     >>> from facemap.speech import PhonemeTimeline, Phoneme
     >>> tl = PhonemeTimeline.from_tuples([(0, 100, Phoneme.M), (100, 300, Phoneme.AA)])
     >>> track = control_track(tl, fps=30, seed=1)
-    >>> track.values.shape
-    (10, 12)
+    >>> track.names == CONTROL_NAMES, track.start, track.end
+    (True, 0, 300)
     """
     stop = timeline.end if end is None else int(end)
     times = frame_times(stop, fps=fps, step=step)
     track = articulation_track(timeline, times, plateau=plateau)
     track = close_bilabials(track, timeline, frame_ms=1000.0 / fps if fps else None)
+    moving = motion is not None and motion.active
+    if motion is not None and not motion.active:
+        idle = False
     if blinks:
-        track = add_blinks(track, blink_schedule(int(times[-1]), rate=blink_rate, seed=seed + _BLINK_SEED_OFFSET))
+        gaps = [p.start for p in pauses(timeline)] if moving else ()
+        track = add_blinks(track, blink_schedule(int(times[-1]), rate=blink_rate, seed=seed + _BLINK_SEED_OFFSET,
+                                                 pauses=gaps, pause_prob=motion.pause_blink if moving else 0.0))
     if idle:
-        track = add_idle(track, seed=seed, scale=idle_scale)
+        track = add_idle(track, seed=seed, scale=idle_scale * (motion.idle if moving else 1.0))
+    if moving:
+        if idle:
+            track = add_gaze(track, gaze_schedule(int(times[-1]), speech=speaking_spans(timeline),
+                                                  seed=seed + _GAZE_SEED_OFFSET,
+                                                  config=GazeConfig(scale=motion.gaze)))
+        acc = accents(timeline) if accent is None else accent
+        track = add_speech_motion(track, timeline, acc, seed=seed + _MOTION_SEED_OFFSET, config=motion)
+    if expressions:
+        track = add_expressions(track, expressions, ramp=expression_ramp)
     return track

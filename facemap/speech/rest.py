@@ -10,9 +10,12 @@ start and end with the face at rest: mouth closed, eyes open, head still.
    ``control_track``; the video goes on until the mouth has *settled* (every
    mouth control within ``SETTLE_TOL`` of rest, after the coarticulation
    tail of the last sound and after the audio) and then for the tail;
-3. blinks fall only where the face is fully alive, and blinks and idle head
-   motion fade in after the first two frames and out before the last two
-   (raised-cosine ramps, so nothing jumps);
+3. blinks fall only where the face is fully alive, and blinks, idle head
+   motion, idle gaze and speech-driven motion fade in after the first two
+   frames and out before the last two (raised-cosine ramps, so nothing
+   jumps);  expressions (from tags or an expression track) start where
+   their events are (after the lead-in) and ramp back to neutral over their
+   ramp time before the last two frames;
 4. the mouth is eased from its (already near-rest) value to exactly rest
    over the lead-in and the tail.
 
@@ -30,13 +33,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from facemap.controls import CONTROL_NAMES, neutral
+from facemap.controls import CONTROL_NAMES, CONTROLS, clip, neutral
 
 from .blinks import add_blinks, blink_schedule
+from .expression import DEFAULT_RAMP, ExpressionTrack, expression_curves
+from .gaze import GazeConfig, add_gaze, gaze_schedule
+from .motion import MotionConfig, accents, add_speech_motion, pauses, speaking_spans
 from .closure import close_bilabials
 from .coarticulation import DEFAULT_PLATEAU, articulation_track
 from .idle import add_idle
-from .pipeline import _BLINK_SEED_OFFSET
+from .pipeline import _BLINK_SEED_OFFSET, _GAZE_SEED_OFFSET, _MOTION_SEED_OFFSET
 from .timeline import Timed, Timeline, ms_to_samples
 from .track import ControlTrack, frame_times
 from .visemes import MOUTH_INDEX, Viseme, VisemeTimeline, to_visemes
@@ -210,6 +216,10 @@ def rest_ends(
     blink_rate: float = 15.0,
     idle_scale: float = 1.0,
     plateau: float = DEFAULT_PLATEAU,
+    motion: MotionConfig | None = None,
+    accent: Timeline | None = None,
+    expressions: ExpressionTrack | None = None,
+    expression_ramp: int = DEFAULT_RAMP,
 ) -> RestedTrack:
     """The control track of a whole video of ``timeline``, at rest at both ends.
 
@@ -223,8 +233,9 @@ def rest_ends(
         Length of the speech's audio (the video covers it all), ms.
     rest : RestEnds
         Lead-in and tail.
-    blinks, idle, seed, blink_rate, idle_scale, plateau
-        As for ``control_track``.
+    blinks, idle, seed, blink_rate, idle_scale, plateau, motion, accent, expressions, expression_ramp
+        As for ``control_track``; ``accent`` and ``expressions`` on the
+        speech's clock (they move with the lead-in).
 
     Returns
     -------
@@ -272,15 +283,29 @@ def rest_ends(
     keep = mouth.times <= times[-1]
     values = mouth.values[keep].copy()
     track = ControlTrack(mouth.times[keep], values, mouth.names)
-    if blinks or idle:
+    moving = motion is not None and motion.active
+    if motion is not None and not motion.active:
+        idle = False
+    if blinks or idle or moving:
         fade = min(_ALIVE_FADE_MS, 0.5 * (t_pen - t1))
         alive0, alive1 = t1 + fade, t_pen - fade
+        spoken = timeline.shifted(lead) if moving else None
         if blinks and alive1 > alive0:
+            gaps = [p.start for p in pauses(spoken)] if moving else ()
             sched = blink_schedule(int(alive1), start=int(math.ceil(alive0)), rate=blink_rate,
-                                   seed=seed + _BLINK_SEED_OFFSET)
+                                   seed=seed + _BLINK_SEED_OFFSET, pauses=gaps,
+                                   pause_prob=motion.pause_blink if moving else 0.0)
             track = add_blinks(track, sched)
         if idle:
-            track = add_idle(track, seed=seed, scale=idle_scale)
+            track = add_idle(track, seed=seed, scale=idle_scale * (motion.idle if moving else 1.0))
+        if moving:
+            if idle and alive1 > alive0:
+                track = add_gaze(track, gaze_schedule(int(alive1), start=int(math.ceil(alive0)),
+                                                      speech=speaking_spans(spoken), seed=seed + _GAZE_SEED_OFFSET,
+                                                      config=GazeConfig(scale=motion.gaze)))
+            acc = accents(timeline) if accent is None else accent
+            track = add_speech_motion(track, spoken, acc.shifted(lead), seed=seed + _MOTION_SEED_OFFSET,
+                                      config=motion)
         alive = _envelope(track.times, t1, alive0, alive1, t_pen)[:, None]
     else:
         alive = np.zeros((len(track), 1))
@@ -291,5 +316,14 @@ def rest_ends(
     mouth_env = _envelope(track.times, t1, max(float(lead), t1 + 1.0), float(settle), t_pen)[:, None]
     r = rest_vec.astype(np.float64)[None, :]
     out = np.where(body[None, :], r + alive * (v - r), r + mouth_env * (v - r))
+    if expressions:
+        # Expressions hold from their events on and ramp back to rest before the last two frames.
+        ramp = int(expression_ramp)
+        curves = expression_curves(track.times, expressions.shifted(lead), ramp=ramp)
+        env = _envelope(track.times, t1, t1 + 1.0, max(t1 + 1.0, t_pen - max(ramp, 1)), t_pen)
+        for name, cv in curves.items():
+            j = CONTROL_NAMES.index(name)
+            out[:, j] += env * (cv.astype(np.float64) - CONTROLS[name][0])
+        out = clip(out)
     return RestedTrack(ControlTrack(track.times, out.astype(np.float32), track.names), fps=float(fps),
                        n_frames=n, lead_in=lead, settle=settle, tail=tail)

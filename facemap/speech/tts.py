@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -30,10 +31,14 @@ import numpy as np
 from .audio import Speech
 from .errors import SpeechError, TextError, VoiceError
 from .phonemes import Phoneme, from_espeak, from_ipa
-from .timeline import PhonemeTimeline, Timed, samples_to_ms
+from .timeline import PhonemeTimeline, Timed, Timeline, samples_to_ms
 
 __all__ = [
     "synthesize",
+    "synthesize_detail",
+    "Synthesis",
+    "Mark",
+    "Word",
     "phonemize",
     "espeak_version",
     "list_voices",
@@ -57,7 +62,10 @@ _INIT_PHONEME_EVENTS = 0x0001
 _INIT_DONT_EXIT = 0x8000  # return errors instead of calling exit()
 _POS_CHARACTER = 1
 _CHARS_UTF8 = 1
+_SSML = 0x10  # espeakSSML: the text holds SSML tags (<mark name="..."/>)
 _EVENT_LIST_TERMINATED = 0
+_EVENT_WORD = 1
+_EVENT_MARK = 3
 _EVENT_PHONEME = 7
 _EVENT_SAMPLERATE = 8
 _EE_OK = 0
@@ -108,6 +116,8 @@ class _Job:
     def __init__(self) -> None:
         self.chunks: list[np.ndarray] = []
         self.events: list[tuple[int, bytes]] = []
+        self.marks: list[tuple[int, str]] = []  # (sample, name) of each SSML <mark>
+        self.words: list[tuple[int, int, int]] = []  # (sample, text position (1-based chars), length)
         self.error: BaseException | None = None
 
 
@@ -160,6 +170,12 @@ class _Espeak:
                 ev = events[i]
                 if ev.type == _EVENT_PHONEME:
                     job.events.append((int(ev.sample), bytes(ev.id.string)))
+                elif ev.type == _EVENT_MARK:
+                    # id.name points into espeak-ng's memory only during this call: copy it now.
+                    name = ev.id.name
+                    job.marks.append((int(ev.sample), name.decode("utf-8", "replace") if name else ""))
+                elif ev.type == _EVENT_WORD:
+                    job.words.append((int(ev.sample), int(ev.text_position), int(ev.length)))
                 elif ev.type == _EVENT_SAMPLERATE and ev.id.number > 0:
                     self.sample_rate = int(ev.id.number)
                 i += 1
@@ -218,7 +234,8 @@ def _check_text(text: str) -> bytes:
     return text.replace("\x00", " ").encode("utf-8")
 
 
-def _synth(text: str, voice: str, rate: int, pitch: int | None, ipa: bool) -> tuple[np.ndarray, int, list[tuple[int, bytes]]]:
+def _synth(text: str, voice: str, rate: int, pitch: int | None, ipa: bool,
+           ssml: bool = False) -> tuple[np.ndarray, int, "_Job"]:
     data = _check_text(text)
     if not isinstance(voice, str) or not voice.strip():
         raise VoiceError(f"voice must be a non-empty name such as {DEFAULT_VOICE!r}, got {voice!r}")
@@ -237,7 +254,8 @@ def _synth(text: str, voice: str, rate: int, pitch: int | None, ipa: bool) -> tu
         lib.espeak_ng_SetPhonemeEvents(1, 1 if ipa else 0)
         job = eng.job = _Job()
         try:
-            err = lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
+            flags = _CHARS_UTF8 | (_SSML if ssml else 0)
+            err = lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0, flags, None, None)
         finally:
             eng.job = None
         if job.error is not None:
@@ -246,7 +264,7 @@ def _synth(text: str, voice: str, rate: int, pitch: int | None, ipa: bool) -> tu
             raise SpeechError(f"espeak-ng synthesis failed with error {err}")
         sample_rate = eng.sample_rate
     audio = np.concatenate(job.chunks) if job.chunks else np.zeros(0, np.int16)
-    return audio.astype(np.int16, copy=False), sample_rate, job.events
+    return audio.astype(np.int16, copy=False), sample_rate, job
 
 
 def _timeline(events: list[tuple[int, bytes]], n_samples: int, sample_rate: int, ipa: bool) -> PhonemeTimeline:
@@ -328,17 +346,129 @@ def synthesize(
         If the voice is unknown (the message names it) or rate/pitch are out
         of range.
     """
+    return synthesize_detail(text, voice=voice, rate=rate, pitch=pitch, symbols=symbols).speech
+
+
+def synthesize_detail(
+    text: str,
+    *,
+    voice: str = DEFAULT_VOICE,
+    rate: int = 175,
+    pitch: int | None = None,
+    symbols: Literal["ipa", "espeak"] = "ipa",
+    ssml: bool = False,
+) -> "Synthesis":
+    """``synthesize`` with what else espeak-ng reports: marks, words and stress.
+
+    Parameters
+    ----------
+    text : str
+        As for ``synthesize``; with ``ssml`` it is SSML (the caller escapes
+        ``<``, ``&`` ... in the words, see ``facemap.speech.tags``).
+    voice, rate, pitch, symbols
+        As for ``synthesize``.
+    ssml : bool
+        Pass the text to espeak-ng as SSML (its ``espeakSSML`` flag), so a
+        ``<mark name="..."/>`` gives a mark event at the sample where the
+        speech reaches it.
+
+    Returns
+    -------
+    Synthesis
+        ``speech`` (the same ``Speech`` ``synthesize`` gives), ``marks``,
+        ``words`` and ``stress``.
+    """
     if symbols not in ("ipa", "espeak"):
         raise ValueError(f"symbols must be 'ipa' or 'espeak', got {symbols!r}")
     ipa = symbols == "ipa"
-    audio, sr, events = _synth(text, voice, rate, pitch, ipa)
+    audio, sr, job = _synth(text, voice, rate, pitch, ipa, ssml)
+    events = job.events
     if audio.size == 0:
         raise TextError(f"espeak-ng produced no audio for {text[:40]!r}")
     timeline = _timeline(events, audio.size, sr, ipa)
     if all(it.value.is_silence for it in timeline):
         shown = text if len(text) <= 40 else text[:37] + "..."
         raise TextError(f"text {shown!r} has nothing to say: no word or symbol espeak-ng can speak")
-    return Speech(audio, sr, timeline)
+    n = audio.size
+    marks = tuple(Mark(name, min(max(s, 0), n), samples_to_ms(min(max(s, 0), n), sr)) for s, name in job.marks)
+    words = tuple(Word(min(max(s, 0), n), samples_to_ms(min(max(s, 0), n), sr), pos, length)
+                  for s, pos, length in job.words)
+    return Synthesis(Speech(audio, sr, timeline), marks, words, _stress(events, n, sr))
+
+
+@dataclass(frozen=True)
+class Mark:
+    """An SSML ``<mark name="..."/>`` as espeak-ng reached it.
+
+    Attributes
+    ----------
+    name : str
+    sample : int
+        Sample index of the event (espeak-ng's ``espeak_EVENT.sample``).
+    ms : int
+        The same, rounded to milliseconds.
+    """
+
+    name: str
+    sample: int
+    ms: int
+
+
+@dataclass(frozen=True)
+class Word:
+    """A word start (``espeakEVENT_WORD``): where in the audio and in the text.
+
+    Attributes
+    ----------
+    sample, ms : int
+        Where its sound starts, samples and milliseconds.
+    text_position : int
+        1-based character position in the text espeak-ng was given.
+    length : int
+        Characters.
+    """
+
+    sample: int
+    ms: int
+    text_position: int
+    length: int
+
+
+@dataclass(frozen=True)
+class Synthesis:
+    """What one espeak-ng call gave.
+
+    Attributes
+    ----------
+    speech : Speech
+    marks : tuple of Mark
+        In the order espeak-ng reported them (the order of the text).
+    words : tuple of Word
+    stress : Timeline of int
+        The stressed vowels: 1 = primary stress (espeak-ng's ``ˈ`` / ``'``),
+        2 = secondary (``ˌ`` / ``,``), each over its vowel's span, ms.
+    """
+
+    speech: Speech
+    marks: tuple[Mark, ...]
+    words: tuple[Word, ...]
+    stress: Timeline
+
+
+def _stress(events: list[tuple[int, bytes]], n_samples: int, sample_rate: int) -> Timeline:
+    """Stressed phoneme events -> Timeline[int] (1 primary, 2 secondary), each to the next event."""
+    rows: list[Timed[int]] = []
+    for i, (s, raw) in enumerate(events):
+        sym = raw.decode("utf-8", "ignore")
+        level = 1 if ("ˈ" in sym or "'" in sym) else 2 if ("ˌ" in sym or "," in sym) else 0
+        if not level:
+            continue
+        e = events[i + 1][0] if i + 1 < len(events) else n_samples
+        a = samples_to_ms(min(max(s, 0), n_samples), sample_rate)
+        b = samples_to_ms(min(max(e, 0), n_samples), sample_rate)
+        if b > a and (not rows or a >= rows[-1].end):
+            rows.append(Timed(a, b, level))
+    return Timeline(tuple(rows))
 
 
 def phonemize(text: str, *, voice: str = DEFAULT_VOICE) -> tuple[Phoneme, ...]:
