@@ -1,0 +1,215 @@
+"""The local pool: N worker processes on this machine, each with one GL context, fed job by job.
+
+The coordinator (the ``facemap batch`` process) sends each idle worker the
+next job that may run and watches every worker's pipe and process sentinel:
+
+* **Fitted once.**  The first job of a photo (without its own fit.json)
+  fits it and stores the fit in the fit cache; other jobs of that photo
+  wait until the worker reports the fit loaded, then load it from the cache.
+  If that fit fails for good (no face), the photo's other jobs fail with the
+  same message without running.
+* **A dying worker** (killed, out of memory, a crash in the GL driver) is
+  seen by its sentinel: its job is tried once more on another worker (a
+  replacement process is started) and the dead worker's temporary files are
+  removed.  A job that fails with a transient error is retried the same way;
+  a problem of the job's input is not.
+* **Atomic outputs.**  A worker renders into its own folder under
+  ``OUTDIR/.facemap-batch/tmp/`` (through a temporary file and a rename, as
+  every facemap video) and renames the finished video into place.
+
+Workers are started with the ``spawn`` method (no GL or thread state is
+inherited) and ignore SIGINT: on Ctrl-C the coordinator stops them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import shutil
+import signal
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from pathlib import Path
+
+from .runner import MAX_ATTEMPTS, Book
+
+__all__ = ["run_local"]
+
+
+def _worker_main(conn, tmpdir: str, cache_dir: str | None) -> None:
+    """A worker process: run the jobs sent on ``conn`` until it sends None or closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from .worker import JobFailure, state
+
+    w = state(cache_dir)
+    tmp = Path(tmpdir)
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except EOFError:
+                break
+            if msg is None:
+                break
+            i, job, final = msg
+            conn.send(("started", i, os.getpid()))
+            out = tmp / f"job-{i}{Path(job.output).suffix}"
+            try:
+                res = w.run(job, out, fitted=lambda hit, i=i: conn.send(("fitted", i, hit)))
+                Path(final).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(out, final)
+                conn.send(("done", i, res))
+            except JobFailure as e:
+                out.unlink(missing_ok=True)
+                conn.send(("failed", i, e.message, e.transient))
+    finally:
+        w.close()
+
+
+@dataclass
+class _Proc:
+    """One worker process as the coordinator sees it."""
+
+    name: str
+    proc: object
+    conn: object
+    tmpdir: Path
+    job: int | None = None
+
+
+def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None,
+              photo_keys: dict[int, str | None]) -> None:
+    """Run ``book.pending`` on ``workers`` local processes (see the module's notes).
+
+    Parameters
+    ----------
+    book : Book
+    tmp_root : Path
+        Folder for the workers' temporary files (inside the output directory).
+    workers : int
+    cache_dir : path or None
+        Fit cache directory for the workers.
+    photo_keys : dict
+        Job index -> the photo's SHA-256 (None for a job with its own fit.json).
+    """
+    ctx = mp.get_context("spawn")
+    queue: deque[int] = deque(book.pending)
+    tries: dict[int, int] = {i: 0 for i in book.pending}
+    fits: dict[str, object] = {}  # photo key -> "fitting" | "ready" | ("failed", message)
+    fit_owner: dict[str, int] = {}
+    fit_of: dict[int, str] = {}  # job -> "hit" | "miss" | "file"
+    procs: list[_Proc] = []
+    serial = [0]
+    # Replacement processes allowed in all: a worker that dies at start-up every time must not loop forever.
+    respawns = [len(book.pending) + workers]
+
+    def spawn() -> None:
+        serial[0] += 1
+        name = f"local-{serial[0]}"
+        d = tmp_root / name
+        d.mkdir(parents=True, exist_ok=True)
+        parent, child = ctx.Pipe(duplex=True)
+        p = ctx.Process(target=_worker_main, args=(child, str(d), cache_dir), name=f"facemap-batch-{name}",
+                        daemon=True)
+        p.start()
+        child.close()
+        procs.append(_Proc(name, p, parent, d))
+
+    def finish_fail(i: int, msg: str, transient: bool) -> None:
+        key = photo_keys.get(i)
+        if key is not None and fits.get(key) == "fitting" and fit_owner.get(key) == i:
+            fits[key] = None if transient else ("failed", msg)  # transient: the next job of the photo fits it
+        if transient and tries[i] < MAX_ATTEMPTS:
+            book.retry(i, msg)
+            queue.appendleft(i)
+        else:
+            book.failed(i, msg)
+
+    def next_job() -> int | None:
+        """The first queued job that may start now (its photo's fit made or not being made)."""
+        for k, i in enumerate(queue):
+            key = photo_keys.get(i)
+            st = fits.get(key) if key is not None else "ready"
+            if isinstance(st, tuple):  # the photo's fit failed for good: so does this job
+                del queue[k]
+                book.failed(i, st[1])
+                return next_job()
+            if st == "fitting":
+                continue
+            if key is not None and st is None:
+                fits[key] = "fitting"
+                fit_owner[key] = i
+            del queue[k]
+            return i
+        return None
+
+    def remove(p: _Proc) -> None:
+        procs.remove(p)
+        try:
+            p.conn.close()
+        except OSError:
+            pass
+        shutil.rmtree(p.tmpdir, ignore_errors=True)
+
+    try:
+        for _ in range(workers):
+            spawn()
+        while queue or any(p.job is not None for p in procs):
+            for p in procs:
+                if p.job is None and p.proc.is_alive():
+                    i = next_job()
+                    if i is None:
+                        break
+                    tries[i] += 1
+                    p.job = i
+                    p.conn.send((i, book.jobs[i], str(book.outdir / book.jobs[i].output)))
+            ready = wait([p.conn for p in procs] + [p.proc.sentinel for p in procs])
+            for p in list(procs):
+                if p.conn in ready:
+                    try:
+                        while p.conn.poll():
+                            msg = p.conn.recv()
+                            kind, i = msg[0], msg[1]
+                            if kind == "started":
+                                book.started(i, pid=msg[2], worker=p.name)
+                            elif kind == "fitted":
+                                key = photo_keys.get(i)
+                                if key is not None:
+                                    fits[key] = "ready"
+                                fit_of[i] = "file" if msg[2] is None else "hit" if msg[2] else "miss"
+                            elif kind == "done":
+                                p.job = None
+                                book.done(i, msg[2], fit_of.get(i))
+                            elif kind == "failed":
+                                p.job = None
+                                finish_fail(i, msg[2], msg[3])
+                    except (EOFError, OSError):
+                        pass  # the process died: its sentinel says so below
+                if not p.proc.is_alive():
+                    p.proc.join()
+                    code = p.proc.exitcode
+                    how = f"was killed by signal {-code}" if code is not None and code < 0 else f"exited ({code})"
+                    remove(p)
+                    if p.job is not None:
+                        finish_fail(p.job, f"worker process {p.proc.pid} {how} while running the job", True)
+                    if queue and respawns[0] > 0:
+                        respawns[0] -= 1
+                        spawn()
+            if queue and not procs:
+                for i in list(queue):
+                    book.failed(i, "every worker process died; see the errors above")
+                queue.clear()
+    finally:
+        for p in procs:
+            try:
+                p.conn.send(None)
+            except OSError:
+                pass
+        for p in procs:
+            p.proc.join(timeout=10)
+            if p.proc.is_alive():
+                p.proc.terminate()
+                p.proc.join(timeout=5)
+        for p in list(procs):
+            remove(p)
