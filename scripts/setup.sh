@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Set up everything facemap needs on a fresh Debian/Ubuntu machine: system
 # libraries (Mesa EGL/OSMesa, Xvfb, PortAudio, PulseAudio), a virtual
-# environment in .venv with facemap and its test tools, and the face models.
+# environment in .venv with facemap, its test tools and Dask (facemap[cluster]), and the face models.
 # Safe to run again: it only does what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,7 +32,7 @@ stamp=.venv/.facemap-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   echo "setup: installing facemap and its dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[test]"
+  .venv/bin/python -m pip install -q -e ".[test,cluster]"  # cluster: Dask, for the batch tests
   touch "$stamp"
 fi
 .venv/bin/python scripts/fetch_models.py
