@@ -70,9 +70,12 @@ class _Keep:
         return sp
 
     def track(self, text):
-        from facemap.speech import control_track
+        """The track the kiosk makes of an injected synthesis: mouth plus (default --motion subtle) speech motion."""
+        from facemap.speech import MotionConfig, accents, control_track
 
-        return control_track(self.said[text].timeline, step=10, blinks=False, idle=False)
+        sp = self.said[text]
+        return control_track(sp.timeline, step=10, blinks=False, idle=False, motion=MotionConfig("subtle"),
+                             accent=accents(sp.timeline, audio=sp.audio, sample_rate=sp.sample_rate))
 
 
 def _drive(session, clock, *, fps=30.0, limit_s=60.0):
@@ -122,7 +125,9 @@ def test_utterances_are_said_in_order_with_the_mouth_on_their_clock(face):
             np.testing.assert_array_equal(f.controls[MOUTH_INDEX], u[MOUTH_INDEX])  # mouth: the utterance
             amb = s.ambient.controls(f.t)
             np.testing.assert_allclose(f.controls[_I["blink_l"]], amb[_I["blink_l"]])  # the idle goes on
-            np.testing.assert_allclose(f.controls[_I["head_roll"]], amb[_I["head_roll"]])
+            # ... and the utterance's speech motion (head turns) rides on it
+            np.testing.assert_allclose(f.controls[_I["head_roll"]], amb[_I["head_roll"]] + u[_I["head_roll"]],
+                                       atol=1e-5)
         jaw = np.array([f.controls[_I["jaw_open"]] for f in frames])
         assert jaw.max() > 0.2
         # Nothing said between utterances but the gap of one frame.

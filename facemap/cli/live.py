@@ -4,7 +4,8 @@
     One utterance in a window with sound; R replay, Space pause, W wireframe, Q/Esc quit.
 ``facemap kiosk [PHOTO] [--port 8765] [--host 127.0.0.1] [--allow-remote] [--headless] [--record out.mp4] [--camera N|PATH]``
     A long-running talking head: says each line of standard input and each
-    ``POST /say`` (see ``facemap.live.kiosk_http``), in order.
+    ``POST /say`` (see ``facemap.live.kiosk_http``), in order; inline tags
+    (``[smile] Welcome!``) set expressions; with ``--camera`` it looks at the visitor.
 ``facemap edit PHOTO [--fit fit.json] -o fixed.json``
     Drag wireframe nodes to correct a fit; S saves, U undoes.
 """
@@ -60,7 +61,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                    "POST /stop, GET /health.")
     k.add_argument("photo", nargs="?", help="photo of a frontal face (or use --camera)")
     add_fit_options(k)
-    k.add_argument("--camera", help="take the face from camera N, or from a video file; F refits")
+    k.add_argument("--camera", help="camera N, or a video file: the face looks at the visitor it shows; "
+                                    "without a PHOTO the face itself is taken from it too (F refits)")
+    k.add_argument("--no-look", action="store_true", help="with --camera: do not follow the visitor")
+    k.add_argument("--camera-mirror", action="store_true", help="the camera mirrors its frames (selfie view)")
+    k.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
+                   help="idle gaze and speech-driven head and brow motion (default subtle)")
+    k.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+                   help="time an inline [tag]'s expression takes to come and go, ms (default 250)")
     k.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765; 0 picks a free one)")
     k.add_argument("--host", default="127.0.0.1", help="HTTP address (default 127.0.0.1)")
     k.add_argument("--allow-remote", action="store_true", help="allow a --host other machines can reach")
@@ -189,25 +197,34 @@ def _cmd_kiosk(args) -> int:
     from ..live.kiosk_http import check_bind, make_server
     from ..rig import Rig
 
-    if (args.photo is None) == (args.camera is None):
-        raise FacemapError("give a PHOTO or --camera N|VIDEO (one of them)")
-    if args.camera is not None and args.fit:
+    if args.photo is None and args.camera is None:
+        raise FacemapError("give a PHOTO, --camera N|VIDEO, or both (the face from the photo, looking at the "
+                           "camera's visitor)")
+    if args.photo is None and args.fit:
         raise FacemapError("--fit goes with a PHOTO; a --camera face is fitted live")
     if not args.no_http:
         check_bind(args.host, args.allow_remote)  # before the slow parts: a refused address fails at once
-    cfg = KioskConfig(max_queue=args.max_queue, max_text_chars=args.max_chars, voice=args.voice, rate=args.rate,
-                      seed=args.seed, idle=not args.no_idle)
+    try:
+        cfg = KioskConfig(max_queue=args.max_queue, max_text_chars=args.max_chars, voice=args.voice, rate=args.rate,
+                          seed=args.seed, idle=not args.no_idle, motion=args.motion,
+                          expression_ramp=args.expression_ramp)
+    except ValueError as e:
+        raise FacemapError(str(e).replace("KioskConfig.expression_ramp", "--expression-ramp")) from None
     if not 1 <= args.fps <= 240:
         raise FacemapError(f"--fps must be 1-240, got {args.fps}")
     from ..speech import synthesize
 
     synthesize("a", voice=cfg.voice, rate=cfg.rate)  # an unknown --voice fails now, before any device opens
 
-    live = None
+    live = camera = looker = None
     if args.camera is not None:
-        from ..live.camera import Camera, LiveFace
+        from ..live.camera import Camera, LiveFace, LookConfig, VisitorTracker
 
-        live = LiveFace(Camera(args.camera))
+        camera = Camera(args.camera)
+        if not args.no_look:
+            looker = VisitorTracker(camera, config=LookConfig(mirror=args.camera_mirror))
+    if args.photo is None:
+        live = LiveFace(camera)
         photo, fit = live.capture()
     else:
         photo, fit = load_face(args.photo, args.fit, args.refit)
@@ -223,7 +240,9 @@ def _cmd_kiosk(args) -> int:
     recorder = Recorder(args.record_fps, out.sample_rate) if args.record else None
     log = (lambda name, info: print(f"facemap kiosk: {info['id']} {name}: {info['text']!r}", file=sys.stderr,
                                     flush=True)) if args.verbose else None
-    session = KioskSession(face, out, config=cfg, recorder=recorder, on_event=log)
+    session = KioskSession(face, out, config=cfg, recorder=recorder, on_event=log, looker=looker)
+    if looker is not None:
+        looker.start()
     stop = threading.Event()
     server = None
     old_handlers = {}
@@ -270,8 +289,12 @@ def _cmd_kiosk(args) -> int:
             server.close()
         session.close()
         out.close()
+        if looker is not None:
+            looker.close()
         if live is not None:
             live.close()
+        elif camera is not None:
+            camera.close()
     if recorder is not None:
         path = recorder.write(args.record, session.faces, size=size)
         print(f"facemap kiosk: wrote {path} ({recorder.n_frames / recorder.fps:.2f} s)", file=sys.stderr)

@@ -10,12 +10,26 @@ face until the new one is ready.
 A camera's first frames are often dark or blurred while it adjusts its
 exposure, so a few are thrown away first.  A video file is read in order,
 from the start again when it ends, so each refit takes a later frame.
+
+``VisitorTracker`` watches a camera for the visitor: BlazeFace
+(``facemap.mapping.detect_mesh.detect_faces``) on each frame it takes, the
+largest face is the visitor, and its place in the frame becomes the gaze
+that looks at them (``target()``), which ``KioskSession`` pursues.  The
+geometry: the camera sits by the screen and looks out at the visitor, so a
+visitor standing to the screen's left (as the visitor sees it) appears on
+the camera image's *right* (a camera image is not a mirror); to look at
+them the face turns its irises to the image's left, ``gaze_x < 0``.  So
+``gaze_x = -gain_x * u`` and ``gaze_y = gain_y * v`` where ``u, v`` in
+[-1, 1] are the face box centre's place in the camera frame (right, down);
+``mirror=True`` is for a camera that mirrors its frames (a selfie preview).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -24,7 +38,8 @@ import numpy as np
 
 from ..errors import FacemapError, FeatureError, ImageError, NoFaceFound
 
-__all__ = ["CameraError", "CameraConfig", "parse_source", "Camera", "LiveFace"]
+__all__ = ["CameraError", "CameraConfig", "parse_source", "Camera", "LiveFace", "LookConfig", "Visitor",
+           "VisitorTracker", "gaze_toward"]
 
 
 class CameraError(FacemapError):
@@ -209,3 +224,182 @@ class LiveFace:
 
     def close(self) -> None:
         self.camera.close()
+
+
+# ------------------------------------------------------------------ the visitor
+
+
+@dataclass(frozen=True)
+class LookConfig:
+    """How the camera's view of the visitor becomes a gaze.
+
+    Attributes
+    ----------
+    gain_x, gain_y : float
+        Gaze at the frame's edge (1 = the end of the eyes' travel); a camera
+        with a 60 deg field of view sees the edge 30 deg off axis.
+    mirror : bool
+        The camera's frames are mirrored (selfie preview).
+    min_score : float
+        BlazeFace confidence for a face to count as a visitor.
+    lost_after_s : float
+        Seconds without a face before the visitor counts as gone.
+    period_s : float
+        Seconds between detections on the tracker's thread.
+    """
+
+    gain_x: float = 0.8
+    gain_y: float = 0.5
+    mirror: bool = False
+    min_score: float = 0.6
+    lost_after_s: float = 1.0
+    period_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (("gain_x", 0.0, 1.0), ("gain_y", 0.0, 1.0), ("min_score", 0.01, 0.99),
+                             ("lost_after_s", 0.0, 60.0), ("period_s", 0.01, 10.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"LookConfig.{name} must be {lo:g}-{hi:g}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Visitor:
+    """The visitor in one camera frame.
+
+    Attributes
+    ----------
+    box : (x, y, w, h)
+        BlazeFace face box, camera pixels.
+    gaze : (float, float)
+        ``(gaze_x, gaze_y)`` that looks at them (module docstring).
+    t : float
+        When the frame was taken, seconds of the tracker's clock.
+    """
+
+    box: tuple[float, float, float, float]
+    gaze: tuple[float, float]
+    t: float
+
+
+def gaze_toward(box, frame_size: tuple[int, int], config: LookConfig = LookConfig()) -> tuple[float, float]:
+    """The gaze that looks at a face whose box is ``box`` in a ``frame_size`` (W, H) camera frame.
+
+    >>> [round(g, 4) for g in gaze_toward((500, 100, 100, 100), (640, 480))]  # on the camera's right, high
+    [-0.575, -0.1875]
+    """
+    x, y, w, h = (float(v) for v in box)
+    fw, fh = frame_size
+    u = (x + w / 2) / fw * 2 - 1
+    v = (y + h / 2) / fh * 2 - 1
+    u, v = min(1.0, max(-1.0, u)), min(1.0, max(-1.0, v))
+    gx = (config.gain_x if config.mirror else -config.gain_x) * u
+    return (gx + 0.0, config.gain_y * v + 0.0)
+
+
+class VisitorTracker:
+    """Finds the visitor's face in a camera's frames and says where to look.
+
+    Parameters
+    ----------
+    camera : Camera
+    config : LookConfig, optional
+    detect : callable, optional
+        ``detect(image) -> list of FaceBox`` (largest first);
+        ``facemap.mapping.detect_mesh.detect_faces`` by default.
+    clock : callable returning float
+        Monotonic seconds (``target`` forgets a visitor ``lost_after_s`` after
+        the last sighting on this clock).
+    """
+
+    def __init__(self, camera: Camera, *, config: LookConfig | None = None, detect: Callable | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.camera = camera
+        self.config = config or LookConfig()
+        if detect is None:
+            from ..mapping.detect_mesh import detect_faces as detect
+        self._detect = detect
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._last: Visitor | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.frames = 0
+        self.errors = 0
+        self._t_start: float | None = None
+        self._fps = None
+        if camera.is_file:
+            cap = getattr(camera, "_cap", None)
+            try:
+                import cv2
+
+                fps = float(cap.get(cv2.CAP_PROP_FPS)) if cap is not None else 0.0
+            except Exception:  # noqa: BLE001 - a stand-in capture without get()
+                fps = 0.0
+            self._fps = fps if math.isfinite(fps) and 1.0 <= fps <= 240.0 else None
+
+    def update(self, frame: np.ndarray | None = None) -> Visitor | None:
+        """Look at one frame (the camera's next by default); the visitor in it, or None.
+
+        Parameters
+        ----------
+        frame : ndarray of shape (H, W, 3), uint8 BGR, optional
+        """
+        if frame is None:
+            frame = self.camera.grab()
+        h, w = frame.shape[:2]
+        # Faces under about a twelfth of the frame are too far away to be talking to the kiosk,
+        # and skipping them keeps BlazeFace to a few windows.
+        faces = self._detect(frame, min_score=self.config.min_score, min_eye_distance=max(40.0, max(h, w) / 12))
+        now = self._clock()
+        self.frames += 1
+        if not faces:
+            return None
+        f = faces[0]
+        vis = Visitor(tuple(float(v) for v in f.box), gaze_toward(f.box, (w, h), self.config), now)
+        with self._lock:
+            self._last = vis
+        return vis
+
+    def target(self) -> tuple[float, float] | None:
+        """The gaze toward the visitor seen last, or None when nobody was seen for ``lost_after_s``."""
+        with self._lock:
+            v = self._last
+        if v is None or self._clock() - v.t > self.config.lost_after_s:
+            return None
+        return v.gaze
+
+    def _due_frames(self) -> int:
+        """Frames of a video file to skip so that it plays in real time (a camera: none)."""
+        if self._fps is None:
+            return 0
+        now = self._clock()
+        if self._t_start is None:
+            self._t_start = now
+        due = int((now - self._t_start) * self._fps)
+        return max(0, due - self.camera.frames_read - 1)
+
+    def start(self) -> "VisitorTracker":
+        """Track on a daemon thread every ``period_s`` until ``close``."""
+
+        def run() -> None:
+            while not self._stop.is_set():
+                t0 = time.monotonic()
+                try:
+                    for _ in range(self._due_frames()):
+                        self.camera.grab()
+                    self.update()
+                except Exception as e:  # noqa: BLE001 - a bad frame must not end the kiosk
+                    self.errors += 1
+                    if self.errors in (1, 100):
+                        print(f"facemap: warning: visitor tracking: {e}", file=sys.stderr, flush=True)
+                self._stop.wait(max(0.0, self.config.period_s - (time.monotonic() - t0)))
+
+        self._thread = threading.Thread(target=run, name="kiosk-visitor", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)

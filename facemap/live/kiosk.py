@@ -12,9 +12,15 @@
 * ``stop()`` cuts the current utterance short (and optionally the queue);
 * ``status()`` and ``health()`` describe it all as JSON-ready dicts.
 
-Between and during utterances the face idles: blinks and a slight head sway
-from the speech layer's passes run on the session's own time, so they flow on
-across utterance boundaries; an utterance only drives the mouth controls.
+Between and during utterances the face idles: blinks, a slight head sway
+and (with ``motion`` other than ``none``) idle gaze from the speech layer's
+passes run on the session's own time, so they flow on across utterance
+boundaries; an utterance drives the mouth controls and adds its own
+expressions (inline tags, ``[smile] Welcome!``, timed by espeak-ng's SSML
+marks) and speech-driven motion (nods, brows, head turns), which ramp out
+when it ends.  With a ``looker`` (``facemap.live.camera.VisitorTracker``:
+the visitor's face in a camera frame) the eyes follow the visitor by a
+smooth pursuit; with nobody there they idle.
 
 ``Recorder`` keeps what was shown (the node positions of each frame at a
 fixed rate, a few kB a frame rather than megabytes of pixels), idle included,
@@ -39,7 +45,7 @@ from typing import Callable
 import numpy as np
 
 from .audio_out import TimeSource
-from ..controls import neutral
+from ..controls import clip, neutral
 from ..errors import FacemapError
 
 __all__ = [
@@ -63,6 +69,8 @@ __all__ = [
 STATES = ("queued", "synthesizing", "ready", "speaking", "done", "stopped", "cancelled", "failed")
 _PENDING = ("queued", "synthesizing", "ready")
 _VOICE_RE = re.compile(r"^[A-Za-z0-9_+./-]{1,64}$")
+# Seconds to hand the eyes from the idle gaze to the visitor and back.
+_LOOK_BLEND_S = 0.3
 
 
 class KioskError(FacemapError):
@@ -119,6 +127,13 @@ class KioskConfig:
         Control-track sampling step, ms (the renderer interpolates between samples).
     move_threshold : float
         Change of a mouth control that counts as "the mouth moved" (latency stamps).
+    motion : str
+        ``none``, ``subtle`` or ``lively`` (``facemap.speech.motion``):
+        idle gaze, speech-driven nods, brows and turns; ``none`` also stops
+        the idle sway.
+    expression_ramp : int
+        Time an inline tag's expression takes to come (and, after the
+        utterance, to go), ms.
     """
 
     max_queue: int = 16
@@ -130,6 +145,8 @@ class KioskConfig:
     idle: bool = True
     track_step_ms: int = 10
     move_threshold: float = 0.02
+    motion: str = "subtle"
+    expression_ramp: int = 250
 
     def __post_init__(self) -> None:
         from ..speech.tts import MAX_TEXT_CHARS, RATE_RANGE
@@ -145,6 +162,13 @@ class KioskConfig:
             raise ValueError(f"KioskConfig.rate must be {RATE_RANGE[0]}-{RATE_RANGE[1]} words per minute, got {self.rate!r}")
         if not (np.isfinite(self.move_threshold) and 0 < self.move_threshold < 1):
             raise ValueError(f"KioskConfig.move_threshold must be in (0, 1), got {self.move_threshold}")
+        from ..speech.motion import MOTION_LEVELS
+
+        if self.motion not in MOTION_LEVELS:
+            raise ValueError(f"KioskConfig.motion must be one of {', '.join(MOTION_LEVELS)}, got {self.motion!r}")
+        r = self.expression_ramp
+        if isinstance(r, bool) or not isinstance(r, int) or not 0 <= r <= 10_000:
+            raise ValueError(f"KioskConfig.expression_ramp must be 0-10000 ms, got {r!r}")
 
 
 # ------------------------------------------------------------------ ambient
@@ -167,11 +191,19 @@ class Ambient:
         Sampling step of each chunk's track, ms.
     enabled : bool
         False: always the neutral controls.
+    motion : str or None
+        ``facemap.speech.motion`` level: scales the sway and adds idle gaze
+        (each chunk's gaze schedule starts and ends on the listener, so it
+        is continuous across chunks).  None: sway only, as before.
     """
 
-    def __init__(self, *, seed: int = 0, chunk_s: float = 60.0, step_ms: int = 20, enabled: bool = True) -> None:
+    def __init__(self, *, seed: int = 0, chunk_s: float = 60.0, step_ms: int = 20, enabled: bool = True,
+                 motion: str | None = None) -> None:
         if not (np.isfinite(chunk_s) and 1.0 <= chunk_s <= 3600.0):
             raise ValueError(f"chunk_s must be 1-3600 seconds, got {chunk_s}")
+        from ..speech.motion import MotionConfig
+
+        self.motion = None if motion is None else MotionConfig(motion)
         self.seed = int(seed)
         self.chunk_ms = int(round(chunk_s * 1000))
         self.step_ms = int(step_ms)
@@ -189,8 +221,16 @@ class Ambient:
 
         tl = PhonemeTimeline.from_tuples([(0, self.chunk_ms, Phoneme.SIL)])
         tr = control_track(tl, step=self.step_ms, blinks=True, idle=False, seed=self.seed + 7919 * k)
-        sway = idle_motion(tr.times + k * self.chunk_ms, seed=self.seed)
-        tr = tr.with_columns(**{name: tr.column(name) + v for name, v in sway.items()})
+        m = self.motion
+        scale = 1.0 if m is None else m.idle
+        if scale:
+            sway = idle_motion(tr.times + k * self.chunk_ms, seed=self.seed, scale=scale)
+            tr = tr.with_columns(**{name: tr.column(name) + v for name, v in sway.items()})
+        if m is not None and m.active:
+            from ..speech.gaze import GazeConfig, add_gaze, gaze_schedule
+
+            tr = add_gaze(tr, gaze_schedule(self.chunk_ms, seed=self.seed + 0x6A2E + 7919 * k,
+                                            config=GazeConfig(scale=m.gaze)))
         with self._lock:
             self._cache[k] = tr
             for old in [c for c in self._cache if c < k - 1]:  # keep two chunks: memory stays flat
@@ -296,6 +336,12 @@ class FrameState:
         Its playback clock, seconds (what the mouth was posed for).
     face : int
         Index of the face (photo + fit) drawn; changes on a camera refit.
+    settling : bool
+        The last utterance's expressions and motion are still ramping out
+        (not yet the idle face).
+    idle_controls : ndarray of shape (C,), float32, optional
+        The idle face's controls of this frame (ambient, gaze), without what
+        the utterance adds: what a rest frame in its place shows.
     """
 
     t: float
@@ -304,6 +350,8 @@ class FrameState:
     utterance: str | None = None
     utterance_t: float | None = None
     face: int = 0
+    settling: bool = False
+    idle_controls: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -335,22 +383,38 @@ class KioskSession:
         Gets every frame and every utterance's sound.
     on_event : callable taking (str, dict), optional
         Told about state changes (``"speaking"``, ``"done"`` ...): logging.
+    looker : object with ``target() -> (gaze_x, gaze_y) or None``, optional
+        Where the visitor is (``facemap.live.camera.VisitorTracker``); the
+        eyes pursue it (``facemap.speech.gaze.Pursuit``) while it is there.
+    pursuit : PursuitConfig, optional
     """
 
     def __init__(self, face: Face, output, *, config: KioskConfig | None = None,
                  time_source: TimeSource = time.monotonic, synthesize: Callable | None = None,
-                 recorder: "Recorder | None" = None, on_event: Callable[[str, dict], None] | None = None) -> None:
+                 recorder: "Recorder | None" = None, on_event: Callable[[str, dict], None] | None = None,
+                 looker=None, pursuit=None) -> None:
+        from ..controls import CONTROL_NAMES
+        from ..speech.gaze import Pursuit, PursuitConfig
+
         self.config = cfg = config or KioskConfig()
         self.output = output
         self._src = time_source
         self._t0 = time_source()
+        # espeak-ng's own synthesis also gives stress marks (speech motion) and SSML marks (tags).
+        self._own_tts = synthesize is None
         if synthesize is None:
             from ..speech import synthesize
         self._synthesize = synthesize
+        self.looker = looker
+        self._pursuit = Pursuit(pursuit or PursuitConfig())
+        self._look_w = 0.0  # 0: idle gaze, 1: on the visitor (blended over _LOOK_BLEND_S)
+        self._last_tick: float | None = None
+        self._gaze = np.array([CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")])
+        self._fade: tuple[float, np.ndarray] | None = None  # (session time, body offsets) of the last utterance
         self.recorder = recorder
         self.on_event = on_event or (lambda name, info: None)
         self.faces: list[Face] = [face]
-        self.ambient = Ambient(seed=cfg.seed, enabled=cfg.idle)
+        self.ambient = Ambient(seed=cfg.seed, enabled=cfg.idle, motion=cfg.motion)
         self._lock = threading.RLock()
         self._pending: collections.deque[_Utterance] = collections.deque()
         self._history: collections.OrderedDict[str, _Utterance] = collections.OrderedDict()
@@ -367,6 +431,12 @@ class KioskSession:
         from ..speech.visemes import MOUTH_INDEX
 
         self._mouth = MOUTH_INDEX
+        # What an utterance adds on top of the idle face besides the mouth: expressions, gaze
+        # tags, speech motion (blinks stay the ambient's).
+        body = np.ones(len(CONTROL_NAMES), bool)
+        body[MOUTH_INDEX] = False
+        body[[CONTROL_NAMES.index("blink_l"), CONTROL_NAMES.index("blink_r")]] = False
+        self._body = np.flatnonzero(body)
         self._worker = threading.Thread(target=self._work, name="kiosk-tts", daemon=True)
         self._worker.start()
 
@@ -391,8 +461,7 @@ class KioskSession:
                     continue
                 item.state = "synthesizing"
             try:
-                sp = self._synthesize(item.text, voice=item.voice, rate=item.rate)
-                tr = control_track(sp.timeline, step=self.config.track_step_ms, blinks=False, idle=False)
+                sp, tr = self._prepare(item)
             except Exception as e:  # noqa: BLE001 - a failed utterance must not kill the kiosk
                 with self._lock:
                     item.state = "failed"
@@ -408,6 +477,30 @@ class KioskSession:
                     item.state = "ready"
             # Idle chunks are computed here, between utterances, not in a frame.
             self.ambient.prepare(self.now())
+
+    def _prepare(self, item) -> tuple:
+        """(Speech, ControlTrack) of an utterance: mouth, expressions of its tags, speech motion."""
+        from ..speech.motion import MotionConfig, accents
+        from ..speech.pipeline import control_track
+        from ..speech.tags import has_tags
+
+        cfg = self.config
+        motion = MotionConfig(cfg.motion)
+        expressions = accent = None
+        if self._own_tts or has_tags(item.text):
+            from ..speech.expression import speak
+
+            said = speak(item.text, voice=item.voice, rate=item.rate)
+            sp, expressions = said.speech, said.expressions
+            accent = accents(sp.timeline, stress=said.synthesis.stress)
+        else:
+            sp = self._synthesize(item.text, voice=item.voice, rate=item.rate)
+            if motion.active:
+                accent = accents(sp.timeline, audio=sp.audio, sample_rate=sp.sample_rate)
+        tr = control_track(sp.timeline, step=cfg.track_step_ms, blinks=False, idle=False,
+                           motion=motion if motion.active else None, accent=accent, expressions=expressions,
+                           expression_ramp=cfg.expression_ramp)
+        return sp, tr
 
     # ---------------------------------------------------------------- API
 
@@ -449,11 +542,15 @@ class KioskSession:
     def say(self, text, voice: str | None = None, *, rate: int | None = None, source: str = "api") -> str:
         """Queue ``text``; returns its id (``"u1"``, ``"u2"`` ...).
 
+        ``text`` may hold inline tags (``[smile] Welcome!``,
+        ``facemap.speech.tags``); they are checked here.
+
         Raises
         ------
         BadRequest
             Text not a string, empty, whitespace or with nothing to say
-            (punctuation only); unknown voice; bad rate.
+            (punctuation only, or only tags); an unknown or malformed tag
+            (the message names it); unknown voice; bad rate.
         TooLarge
             Text over ``max_text_chars``.
         QueueFull
@@ -476,8 +573,18 @@ class KioskSession:
         if isinstance(rate, bool) or not isinstance(rate, int) or not RATE_RANGE[0] <= rate <= RATE_RANGE[1]:
             raise BadRequest(f"rate must be an integer {RATE_RANGE[0]}-{RATE_RANGE[1]} (words per minute), got {rate!r}")
         voice = self.check_voice(cfg.voice if voice is None else voice)
-        if not any(ch.isalnum() for ch in text):
-            self._check_sayable(text, voice, rate)
+        from ..speech.tags import TagError, has_tags, parse_tags
+
+        spoken = text
+        if has_tags(text):
+            try:
+                spoken = parse_tags(text).spoken.strip()
+            except TagError as e:
+                raise BadRequest(" ".join(str(e).split())) from None
+            if not spoken:
+                raise BadRequest("text has only tags: there is nothing to say")
+        if not any(ch.isalnum() for ch in spoken):
+            self._check_sayable(spoken, voice, rate)
         with self._lock:
             if self._closed:
                 raise Unavailable("the kiosk is shutting down")
@@ -568,15 +675,15 @@ class KioskSession:
                 "uptime_s": round(self.now(), 3), "frames": self.frames}
 
     def idle(self) -> bool:
-        """Nothing waiting and nothing being said."""
+        """Nothing waiting, nothing being said, and the last utterance's expressions ramped out."""
         with self._lock:
-            return not self._pending and self._current is None
+            return not self._pending and self._current is None and self._fade is None
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until ``idle()`` (someone must be calling ``tick``); False on timeout."""
         end = None if timeout is None else time.monotonic() + timeout
         with self._lock:
-            while not (not self._pending and self._current is None):
+            while not (not self._pending and self._current is None and self._fade is None):
                 left = None if end is None else end - time.monotonic()
                 if left is not None and left <= 0:
                     return False
@@ -599,6 +706,11 @@ class KioskSession:
 
     def _finish(self, cur: _Utterance, now: float) -> None:
         pb = cur.playback
+        if cur.track is not None and pb is not None:
+            u = cur.track.sample(pb.now() * 1000.0)
+            off = u[self._body] - neutral()[self._body]
+            if np.any(off):
+                self._fade = (now, off)
         if cur.state == "speaking":
             cur.state = "done"
         cur.t_end = now
@@ -639,11 +751,26 @@ class KioskSession:
         elif self._ambient_asked and not self.ambient.needs_prepare(now):
             self._ambient_asked = False
         c = self.ambient.controls(now)
+        self._look(c, now)
+        base = c.copy()
         uid = ut = None
+        if track is None and self._fade is not None:
+            # The last utterance's expressions and motion ramp out instead of jumping back.
+            t_end, off = self._fade
+            ramp = max(self.config.expression_ramp, 400) / 1000.0
+            w = 1.0 - (0.5 - 0.5 * np.cos(np.pi * min(1.0, (now - t_end) / ramp)))
+            if w <= 0:
+                self._fade = None
+            else:
+                c[self._body] += w * off
+                c = clip(c)
         if track is not None:
+            self._fade = None
             ut = pb.now()
             u = track.sample(ut * 1000.0)
             c[self._mouth] = u[self._mouth]
+            c[self._body] += u[self._body] - neutral()[self._body]
+            c = clip(c)
             uid = cur.id
             if ut > 0 and cur.t_start is None:
                 cur.t_start = now - ut  # when its sample 0 was heard, on the session's time
@@ -652,10 +779,28 @@ class KioskSession:
                 cur.t_first_move = time.monotonic()
         nodes = face.rig.pose(c)
         self.frames += 1
-        fs = FrameState(t=now, nodes=nodes, controls=c, utterance=uid, utterance_t=ut, face=face_idx)
+        fs = FrameState(t=now, nodes=nodes, controls=c, utterance=uid, utterance_t=ut, face=face_idx,
+                        settling=track is None and self._fade is not None, idle_controls=base)
         if self.recorder is not None:
             self.recorder.add_frame(fs)
         return fs
+
+    def _look(self, c: np.ndarray, now: float) -> None:
+        """Put the visitor-following gaze into ``c`` (in place) when a looker sees someone."""
+        dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
+        self._last_tick = now
+        if self.looker is None:
+            return
+        target = self.looker.target()
+        here = target is not None
+        if here:
+            self._pursuit.step(target, dt)
+        else:  # nobody there: the pursuit drifts with the idle gaze, ready to take over smoothly
+            self._pursuit.step(c[self._gaze], dt)
+        step = dt / _LOOK_BLEND_S
+        self._look_w = min(1.0, self._look_w + step) if here else max(0.0, self._look_w - step)
+        w = 0.5 - 0.5 * np.cos(np.pi * self._look_w)
+        c[self._gaze] = (1.0 - w) * c[self._gaze] + w * self._pursuit.x
 
     # ------------------------------------------------------------ shutdown
 
@@ -725,8 +870,9 @@ class Recorder:
             raise ValueError(f"record fps must be 1-120, got {fps}")
         self.fps = float(fps)
         self.sample_rate = int(sample_rate)
-        # (face index, nodes (N, 2) or None: pose ``controls`` at write time, controls (C,), at rest)
-        self.frames: list[tuple[int, np.ndarray | None, np.ndarray, bool]] = []
+        # (face index, nodes (N, 2) or None: pose ``controls`` at write time, controls (C,), at rest,
+        #  the idle face's controls (C,): what a rest frame copied from this one shows)
+        self.frames: list[tuple[int, np.ndarray | None, np.ndarray, bool, np.ndarray]] = []
         self.segments: list[tuple[float, np.ndarray]] = []  # (session start s, int16 samples at sample_rate)
         self.first_t: float | None = None  # session time of the first frame drawn
         self.last_t: float | None = None  # ... and of the last
@@ -736,17 +882,19 @@ class Recorder:
 
     @staticmethod
     def _rest_of(entry) -> tuple:
-        """The same frame with the mouth at rest (posed at write time)."""
+        """The same frame as the idle face, mouth at rest (posed at write time)."""
         from ..speech.visemes import MOUTH_INDEX
 
-        face, _, c, _ = entry
-        c = c.copy()
+        face, _, _, _, base = entry
+        c = base.copy()
         c[MOUTH_INDEX] = neutral()[MOUTH_INDEX]
-        return (face, None, c, True)
+        return (face, None, c, True, c)
 
     def add_frame(self, fs: FrameState) -> None:
         """Record the frame drawn at session time ``fs.t`` (the idle face counts as at rest)."""
-        entry = (fs.face, fs.nodes, np.asarray(fs.controls, np.float32), fs.utterance is None)
+        c = np.asarray(fs.controls, np.float32)
+        base = c if fs.idle_controls is None else np.asarray(fs.idle_controls, np.float32)
+        entry = (fs.face, fs.nodes, c, fs.utterance is None and not fs.settling, base)
         with self._lock:
             if self.first_t is None:
                 self.first_t = fs.t
@@ -840,7 +988,7 @@ class Recorder:
         def gen():
             cache: dict[int, object] = {}
             try:
-                for face_idx, nodes, c, _ in frames:
+                for face_idx, nodes, c, *_ in frames:
                     r = cache.get(face_idx)
                     if r is None:
                         f = faces[face_idx]
