@@ -50,6 +50,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--wireframe", action="store_true", help="start with the wireframe overlay on")
     p.add_argument("--no-blinks", action="store_true")
     p.add_argument("--no-idle", action="store_true")
+    p.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
+                   help="idle gaze and speech-driven head and brow motion (default subtle)")
+    p.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+                   help="time an inline [tag]'s expression takes to come, ms (default 250)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--exit-at-end", action="store_true", help="close the window when the utterance ends")
     _sound_args(p)
@@ -139,11 +143,15 @@ def _cmd_play(args) -> int:
         raise FacemapError("--text is the transcript of --audio; to speak a text give it as TEXT")
     if not Path(args.photo).exists():
         raise FacemapError(f"{args.photo}: no such file")
-    kw = dict(blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed)
+    if not 0 <= args.expression_ramp <= 10_000:
+        raise FacemapError(f"--expression-ramp must be 0-10000 ms, got {args.expression_ramp}")
+    kw = dict(blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed, motion=args.motion)
     if args.text is not None:
-        utt = utterance_from_text(read_text_arg(args.text), voice=args.voice, rate=args.rate, **kw)
+        utt = utterance_from_text(read_text_arg(args.text), voice=args.voice, rate=args.rate,
+                                  expression_ramp=args.expression_ramp, **kw)
     elif args.timeline is not None:
-        utt = utterance_from_timeline(args.timeline, args.audio, timeline_fps=args.timeline_fps, **kw)
+        utt = utterance_from_timeline(args.timeline, args.audio, timeline_fps=args.timeline_fps,
+                                      expression_ramp=args.expression_ramp, **kw)
     else:
         utt = utterance_from_audio(args.audio, read_text_arg(args.transcript), **kw)
     photo, fit = load_face(args.photo, args.fit, args.refit)

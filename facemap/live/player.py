@@ -66,39 +66,60 @@ class Utterance:
             raise ValueError("audio and sample_rate go together")
 
 
-def _track(timeline, *, end_ms: int, blinks: bool, idle: bool, seed: int, step_ms: int):
-    from ..speech import control_track
+def _track(timeline, *, end_ms: int, blinks: bool, idle: bool, seed: int, step_ms: int, motion: str | None = None,
+           accent=None, expressions=None, audio=None, sample_rate=None, expression_ramp: int = 250):
+    """The utterance's control track; ``motion`` None: as before ``--motion`` existed."""
+    from ..speech import MotionConfig, accents, control_track
 
-    return control_track(timeline, step=step_ms, end=end_ms, blinks=blinks, idle=idle, seed=seed)
+    m = None if motion is None else MotionConfig(motion)
+    if m is not None and m.active and accent is None:
+        accent = accents(timeline, audio=audio, sample_rate=sample_rate)
+    return control_track(timeline, step=step_ms, end=end_ms, blinks=blinks, idle=idle, seed=seed, motion=m,
+                         accent=accent, expressions=expressions, expression_ramp=expression_ramp)
 
 
 def utterance_from_text(text: str, *, voice: str = "en-us", rate: int = 175, blinks: bool = True,
-                        idle: bool = True, seed: int = 0, step_ms: int = 10) -> Utterance:
-    """Speak ``text`` with espeak-ng (``TextError``/``VoiceError`` on bad input)."""
-    from ..speech import synthesize
+                        idle: bool = True, seed: int = 0, step_ms: int = 10, motion: str | None = None,
+                        expression_ramp: int = 250) -> Utterance:
+    """Speak ``text`` with espeak-ng (``TextError``/``VoiceError``/``TagError`` on bad input).
 
-    sp = synthesize(text, voice=voice, rate=rate)
-    tr = _track(sp.timeline, end_ms=sp.duration, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms)
+    Inline tags (``[smile] Hi!``, ``facemap.speech.tags``) set expressions
+    where they stand; ``motion`` is a ``facemap.speech.motion`` level.
+    """
+    from ..speech import accents, speak
+
+    said = speak(text, voice=voice, rate=rate)
+    sp = said.speech
+    tr = _track(sp.timeline, end_ms=sp.duration, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms,
+                motion=motion, accent=accents(sp.timeline, stress=said.synthesis.stress),
+                expressions=said.expressions, expression_ramp=expression_ramp)
     return Utterance(tr, sp.audio.size / sp.sample_rate, sp.audio, sp.sample_rate, label=text)
 
 
 def utterance_from_audio(path: str | os.PathLike, transcript: str | None = None, *, blinks: bool = True,
-                         idle: bool = True, seed: int = 0, step_ms: int = 10) -> Utterance:
+                         idle: bool = True, seed: int = 0, step_ms: int = 10, motion: str | None = None) -> Utterance:
     """A recording: aligned to ``transcript`` if given, else recognised (pocketsphinx)."""
     from ..speech import recognize_file
 
     sp = recognize_file(path, transcript)
-    tr = _track(sp.timeline, end_ms=sp.duration, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms)
+    tr = _track(sp.timeline, end_ms=sp.duration, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms,
+                motion=motion, audio=sp.audio, sample_rate=sp.sample_rate)
     return Utterance(tr, sp.audio.size / sp.sample_rate, sp.audio, sp.sample_rate, label=os.fspath(path))
 
 
 def utterance_from_timeline(path: str | os.PathLike, audio: str | os.PathLike | None = None, *,
                             timeline_fps: float = 24.0, blinks: bool = True, idle: bool = True, seed: int = 0,
-                            step_ms: int = 10) -> Utterance:
-    """A timeline file (Rhubarb, Moho, Papagayo, TextGrid), with its sound file if given."""
+                            step_ms: int = 10, motion: str | None = None, expression_ramp: int = 250) -> Utterance:
+    """A timeline file (Rhubarb, Moho, Papagayo, TextGrid), with its sound file if given.
+
+    Its expression track (a ``.json``'s ``"expressions"``, or ``NAME.expr.tsv``
+    beside it) is followed too.
+    """
     from ..speech import read_audio, read_timeline, samples_to_ms
+    from ..speech.formats import read_expressions_of
 
     tl = read_timeline(path, fps=timeline_fps)
+    expressions = read_expressions_of(path)
     samples = rate = None
     end = tl.end
     if audio is not None:
@@ -106,7 +127,8 @@ def utterance_from_timeline(path: str | os.PathLike, audio: str | os.PathLike | 
         end = max(end, samples_to_ms(samples.size, rate))
     if end <= 0:
         raise FacemapError(f"{path}: the timeline is empty")
-    tr = _track(tl, end_ms=end, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms)
+    tr = _track(tl, end_ms=end, blinks=blinks, idle=idle, seed=seed, step_ms=step_ms, motion=motion,
+                expressions=expressions, audio=samples, sample_rate=rate, expression_ramp=expression_ramp)
     dur = samples.size / rate if samples is not None else end / 1000.0
     label = os.fspath(path) + (f" + {os.fspath(audio)}" if audio is not None else "")
     return Utterance(tr, dur, samples, rate, label=label)
