@@ -7,6 +7,17 @@ frames (darkness inside the fitted mouth) cross-correlated with the decoded
 audio's envelope; a positive offset means the picture lags the sound.
 
 Run: ``python bench/speak.py``.
+
+``--whole-process`` times the command as a user runs it instead: ``facemap
+speak`` at 512x512 and 1280x720 and ``facemap render PHOTO --fit fit.json``
+(the start-up), each run ``--runs`` times in fresh processes after one
+warm-up (which stores the photo's fit), beside a bare
+``moderngl.create_standalone_context(backend="egl")`` process; with
+``--baseline DIR`` (another checkout, e.g. a ``git worktree`` of an older
+commit) the same commands of that checkout run alternately with these, so
+both see the same machine load.  It ends with one JSON line
+``{"realtime_x": {"512x512": ..., "1280x720": ...}, "startup_s": ...,
+"stages_ms_per_frame": {...}}`` (and ``"baseline": {...}`` alike), medians.
 """
 
 from __future__ import annotations
@@ -109,7 +120,120 @@ def run(size, photo, fitted, out_dir: Path) -> dict:
             "av_offset_frames": lag, "track_vs_audio_frames": lag_ref, "video_vs_track_frames": lag_file}
 
 
+def _timed(cmd: list[str], cwd: Path, env: dict) -> float:
+    import subprocess
+
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd[:4])}... failed: {r.stderr.strip()[-500:]}")
+    return dt
+
+
+def _stages(checkout: Path, size, env: dict) -> dict:
+    """Per-frame stage times of one in-process render_video run of ``checkout`` (ms per frame)."""
+    import subprocess
+
+    code = f"""
+import json, sys, time
+sys.path.insert(0, {str(checkout)!r})
+from facemap.files import load_photo_and_fit
+from facemap.speech import synthesize
+from facemap.speech.rest import RestEnds, pad_audio, rest_ends
+from facemap.video import RenderTimes, VideoSettings, render_video
+photo, fit = load_photo_and_fit({str(PHOTO)!r})
+s = synthesize({TEXT!r})
+r = rest_ends(s.timeline, fps={FPS}, audio_ms=s.duration, rest=RestEnds(None, None))
+t = RenderTimes()
+t0 = time.perf_counter()
+render_video({str(Path(tempfile.gettempdir()) / 'facemap-bench-stages.mp4')!r}, photo, fit, r.track,
+             duration_ms=r.duration_ms, audio=pad_audio(s.audio, s.sample_rate, r.lead_in),
+             sample_rate=s.sample_rate, settings=VideoSettings(fps={FPS}, size={tuple(size)!r}), times=t)
+wall = time.perf_counter() - t0
+n = t.frames
+out = dict(frames=n, wall=wall * 1e3 / n, render=t.render * 1e3 / n, encode_wait=t.encode_wait * 1e3 / n)
+for k in ("setup", "encoder_cpu", "pixels"):
+    if hasattr(t, k):
+        out[k] = getattr(t, k) * (1e3 if k == "setup" else 1e3 / n if k == "encoder_cpu" else 1 / n)
+print(json.dumps(out))
+"""
+    r = subprocess.run([sys.executable, "-c", code], cwd=checkout, env=env, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"stages of {checkout} failed: {r.stderr.strip()[-800:]}")
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    if "setup" in d:
+        d["setup_ms"] = d.pop("setup")
+    if "pixels" in d:
+        d["dirty_share"] = d.pop("pixels") / (size[0] * size[1])
+    return {k: round(v, 3) for k, v in d.items()}
+
+
+def whole_process(runs: int, baseline: Path | None) -> None:
+    import os
+
+    env = dict(os.environ)
+    speech_s = synthesize(TEXT).duration / 1000.0
+    sizes = {"512x512": [], "1280x720": ["--size", "1280x720"]}
+    checkouts = {"this": ROOT}
+    if baseline is not None:
+        checkouts["baseline"] = baseline.resolve()
+    results: dict = {name: {"speak_s": {k: [] for k in sizes}, "render_s": []} for name in checkouts}
+    bare: list[float] = []
+    bare_cmd = [sys.executable, "-c", "import numpy, cv2, moderngl; moderngl.create_standalone_context(backend='egl')"]
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        env["FACEMAP_CACHE"] = str(d / "cache")
+        fits = {}
+        for name, co in checkouts.items():
+            fits[name] = d / f"fit-{name}.json"
+            _timed([sys.executable, "-m", "facemap", "fit", str(PHOTO), "-o", str(fits[name])], co, env)
+            for extra in sizes.values():  # warm-up: stores the fit, fills the OS caches
+                _timed([sys.executable, "-m", "facemap", "speak", str(PHOTO), TEXT, "-o", str(d / "w.mp4"), *extra],
+                       co, env)
+        for _ in range(runs):
+            bare.append(_timed(bare_cmd, d, env))
+            for name, co in checkouts.items():  # alternately, so both see the same load
+                for label, extra in sizes.items():
+                    results[name]["speak_s"][label].append(_timed(
+                        [sys.executable, "-m", "facemap", "speak", str(PHOTO), TEXT, "-o", str(d / "o.mp4"), *extra],
+                        co, env))
+                results[name]["render_s"].append(_timed(
+                    [sys.executable, "-m", "facemap", "render", str(PHOTO), "--fit", str(fits[name]), "-o",
+                     str(d / "o.png")], co, env))
+        out: dict = {}
+        for name, co in checkouts.items():
+            r = results[name]
+            entry = {
+                "realtime_x": {k: round(speech_s / float(np.median(v)), 2) for k, v in r["speak_s"].items()},
+                "speak_s": {k: round(float(np.median(v)), 3) for k, v in r["speak_s"].items()},
+                "startup_s": round(float(np.median(r["render_s"])), 3),
+                "stages_ms_per_frame": {k: _stages(co, tuple(int(x) for x in k.split("x")), env) for k in sizes},
+            }
+            out[name] = entry
+    bare_s = round(float(np.median(bare)), 3)
+    for name, e in out.items():
+        print(f"{name}: " + ", ".join(f"{k} {v}x real time ({e['speak_s'][k]} s)" for k, v in e["realtime_x"].items())
+              + f"; render start-up {e['startup_s']} s ({e['startup_s'] / bare_s:.2f}x a bare EGL context, {bare_s} s)")
+        for k, st in e["stages_ms_per_frame"].items():
+            print(f"   {k} per frame: " + ", ".join(f"{a} {b}" for a, b in st.items()))
+    line = dict(out["this"], speech_s=round(speech_s, 2), bare_context_s=bare_s, runs=runs)
+    if "baseline" in out:
+        line["baseline"] = out["baseline"]
+    print(json.dumps(line))
+
+
 def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--whole-process", action="store_true", help="time the CLI as a user runs it")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--baseline", type=Path, help="another checkout to time alternately (with --whole-process)")
+    args = ap.parse_args()
+    if args.whole_process:
+        whole_process(args.runs, args.baseline)
+        return
     photo = load_image(PHOTO)
     t0 = time.perf_counter()
     fitted = fit(photo)

@@ -17,6 +17,7 @@ import math
 import os
 import subprocess
 import threading
+import time
 import wave
 from pathlib import Path
 from typing import Callable, Iterable
@@ -59,14 +60,16 @@ def frame_count(duration_ms: float, fps: float) -> int:
 
 def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: float, size: tuple[int, int],
               n_frames: int, audio: np.ndarray | None = None, sample_rate: int | None = None,
-              crf: int = 20, preset: str = "veryfast", threads: int = 1,
-              progress: Callable[[int], None] | None = None) -> Path:
-    """Encode ``n_frames`` RGBA or RGB frames (H, W, 4|3) uint8 and optional mono int16 audio.
+              crf: int = 20, preset: str = "veryfast", threads: int = 1, queue: int = 0,
+              progress: Callable[[int], None] | None = None, stats: dict | None = None) -> Path:
+    """Encode ``n_frames`` RGBA, RGB or I420 frames and optional mono int16 audio.
 
     Parameters
     ----------
     path : output .mp4 (or .m4v, .mov, .mkv: the container follows the extension)
-    frames : iterable of ndarray of shape (H, W, 4) or (H, W, 3), uint8, top row first
+    frames : iterable of ndarray, uint8, top row first
+        Of shape (H, W, 4) RGBA, (H, W, 3) RGB, or (H * 3 / 2, W) planar
+        4:2:0 (I420, as ffmpeg's ``yuv420p``: the encoder then converts nothing).
     fps : frames per second
     size : (W, H); both must be even (yuv420p)
     n_frames : number of frames the iterable yields
@@ -76,8 +79,17 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         x264 encoder threads.  One by default: frames come from a software
         rasterizer that wants the other core, and measured on 2 cores a
         single-threaded encoder makes the whole export faster (bench/speak.py).
+    queue : int
+        0: frames are written to the encoder as they come.  k > 0: a writer
+        thread takes them from a queue of at most ``k`` frames, so the caller
+        makes the next frame while the encoder reads this one; the caller may
+        then reuse a frame's buffer only ``k + 2`` frames after yielding it.
     progress : callable, optional
         Called with the number of frames written so far.
+    stats : dict, optional
+        Filled with ``wait_s``: seconds the caller spent waiting for the
+        encoder (a full queue or a full pipe), and ``encoder_cpu_s``: CPU
+        seconds ffmpeg used.
     """
     w, h = size
     if w % 2 or h % 2:
@@ -95,10 +107,13 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         first = None
         it = iter(frames)
         first = next(it)
-        channels = first.shape[2] if first.ndim == 3 else 1
-        pix = {4: "rgba", 3: "rgb24"}.get(channels)
-        if pix is None or first.shape[:2] != (h, w) or first.dtype != np.uint8:
-            raise ValueError(f"frames must be ({h}, {w}, 3|4) uint8, got {first.shape} {first.dtype}")
+        if first.ndim == 2 and first.shape == (h * 3 // 2, w) and first.dtype == np.uint8:
+            pix = "yuv420p"
+        else:
+            pix = {4: "rgba", 3: "rgb24"}.get(first.shape[2] if first.ndim == 3 else 0)
+            if pix is None or first.shape[:2] != (h, w) or first.dtype != np.uint8:
+                raise ValueError(f"frames must be ({h}, {w}, 3|4) or ({h * 3 // 2}, {w}) uint8, "
+                                 f"got {first.shape} {first.dtype}")
         cmd += ["-f", "rawvideo", "-pix_fmt", pix, "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "pipe:0"]
         if audio is not None:
             if sample_rate is None:
@@ -124,24 +139,17 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         err_chunks: list[bytes] = []
         reader = threading.Thread(target=lambda: err_chunks.append(proc.stderr.read()), daemon=True)
         reader.start()
-        written = 0
+        written, wait = _feed(proc.stdin, _chain(first, it), n_frames, queue, progress)
         try:
-            for frame in _chain(first, it):
-                if written >= n_frames:
-                    break
-                proc.stdin.write(np.ascontiguousarray(frame).data)
-                written += 1
-                if progress is not None:
-                    progress(written)
+            proc.stdin.close()
         except BrokenPipeError:
             pass
-        finally:
-            try:
-                proc.stdin.close()
-            except BrokenPipeError:
-                pass
-        rc = proc.wait()
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = rc = os.waitstatus_to_exitcode(status)
         reader.join()
+        if stats is not None:
+            stats["wait_s"] = wait
+            stats["encoder_cpu_s"] = usage.ru_utime + usage.ru_stime
         if rc != 0:
             msg = b"".join(err_chunks).decode(errors="replace").strip().splitlines()
             raise ExportError(f"ffmpeg failed ({rc}): {' | '.join(msg[-3:]) or 'no message'}")
@@ -155,6 +163,61 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
             Path(tmp).unlink(missing_ok=True)
         if wav_tmp is not None:
             Path(wav_tmp).unlink(missing_ok=True)
+
+
+def _feed(pipe, frames, n_frames: int, queue: int, progress) -> tuple[int, float]:
+    """Write up to ``n_frames`` frames to ``pipe``; (frames written, seconds the producer waited)."""
+    if queue <= 0:
+        written, wait = 0, 0.0
+        try:
+            for frame in frames:
+                if written >= n_frames:
+                    break
+                t = time.perf_counter()
+                pipe.write(np.ascontiguousarray(frame).data)
+                wait += time.perf_counter() - t
+                written += 1
+                if progress is not None:
+                    progress(written)
+        except BrokenPipeError:
+            pass
+        return written, wait
+
+    import queue as queues
+
+    q: queues.Queue = queues.Queue(maxsize=queue)
+    done = [0]
+    failed: list[BaseException] = []
+
+    def writer() -> None:
+        # the pipe write releases the GIL: the producer draws the next frame meanwhile
+        try:
+            while (frame := q.get()) is not None:
+                if not failed:
+                    pipe.write(frame.data)
+                    done[0] += 1
+        except BrokenPipeError as e:  # ffmpeg stopped; its message is reported by the caller
+            failed.append(e)
+            while q.get() is not None:  # let the producer finish putting
+                pass
+
+    t_writer = threading.Thread(target=writer, name="facemap-encoder-feed", daemon=True)
+    t_writer.start()
+    wait, put = 0.0, 0
+    try:
+        for frame in frames:
+            if put >= n_frames or failed:
+                break
+            t = time.perf_counter()
+            q.put(np.ascontiguousarray(frame))
+            wait += time.perf_counter() - t
+            put += 1
+            if progress is not None:
+                progress(put)
+    finally:
+        q.put(None)
+        t_writer.join()
+    return done[0], wait
 
 
 def _chain(first, rest):

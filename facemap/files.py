@@ -117,8 +117,8 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
     """(photo (H, W, 3) uint8 BGR, Fit) from a photo and its fit.json, or a stored or new fit.
 
     A fit.json must belong to a photo of the same size (``FacemapError``
-    otherwise); its border ring is re-tiled onto the photo's frame if it does
-    not cover it.  Without ``fit_path`` the fit comes from
+    otherwise); its border ring is re-tiled near the face
+    (:data:`facemap.wireframe.SURROUND_REACH`).  Without ``fit_path`` the fit comes from
     :func:`facemap.fitcache.cached_fit`: a fit stored for this photo's content
     (or a matching ``PHOTO_STEM.fit.json`` beside it) is loaded, otherwise the
     photo is fitted and the fit stored; ``refit`` forces a new fit.  Notes of
@@ -126,7 +126,7 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
     """
     from .fitfile import load_fit
     from .image import load_image
-    from .wireframe import retile_surround
+    from .wireframe import SURROUND_REACH, retile_surround
 
     if fit_path:
         photo = load_image(photo_path)
@@ -141,9 +141,9 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
         c = cached_fit(photo_path, refit=refit, quiet=quiet)
         photo, fit = c.photo, c.fit
         h, w = photo.shape[:2]
-    b = fit.wireframe.nodes[fit.wireframe.group("border")]
-    if not (b[:, 0].min() <= 0 and b[:, 1].min() <= 0 and b[:, 0].max() >= w and b[:, 1].max() >= h):
-        fit = dataclasses.replace(fit, wireframe=retile_surround(fit.wireframe, w, h))
+    # the border ring near the face (older fit files have it on the photo's frame): the photo
+    # beyond it is a still backdrop, which keeps what a frame changes near the face
+    fit = dataclasses.replace(fit, wireframe=retile_surround(fit.wireframe, w, h, reach=SURROUND_REACH))
     return photo, fit
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy.interpolate import RBFInterpolator
 
 
 def triangle_index_map(nodes: np.ndarray, triangles: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -82,9 +81,13 @@ def warp_mesh(image: np.ndarray, src_nodes: np.ndarray, dst_nodes: np.ndarray, t
 class ThinPlateSpline:
     """Thin-plate spline through point pairs: a smooth map of the plane.
 
-    Wraps ``scipy.interpolate.RBFInterpolator`` (kernel ``thin_plate_spline``
-    with its affine polynomial part).  ``smoothing`` > 0 relaxes exact
-    interpolation where landmarks are noisy.
+    The map is ``p + sum_k w_k phi(|p - src_k|) + a0 + A p`` with
+    ``phi(r) = r**2 log r``: the kernel weights and the affine part solve one
+    (K + 3) x (K + 3) linear system (71 x 71 for the 68 iBUG landmarks), the
+    same system as ``scipy.interpolate.RBFInterpolator(kernel="thin_plate_spline")``,
+    solved here with numpy because importing ``scipy.interpolate`` costs more
+    (about 0.6-0.9 s) than everything else a command does before it draws.
+    ``smoothing`` > 0 relaxes exact interpolation where landmarks are noisy.
 
     References
     ----------
@@ -92,11 +95,22 @@ class ThinPlateSpline:
     decomposition of deformations", IEEE PAMI 11(6), 1989.
     """
 
-    def __init__(self, rbf: RBFInterpolator) -> None:
-        self._rbf = rbf
+    def __init__(self, centres: np.ndarray, weights: np.ndarray, affine: np.ndarray,
+                 shift: np.ndarray, scale: float) -> None:
+        self._centres = centres    # (K, 2) source points
+        self._weights = weights    # (K, 2) kernel weights
+        self._affine = affine      # (3, 2) on [1, (p - shift) / scale]
+        self._shift = shift
+        self._scale = scale
+
+    @staticmethod
+    def _kernel(r: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(r > 0, r * r * np.log(np.where(r > 0, r, 1.0)), 0.0)
 
     @classmethod
     def from_estimate(cls, src: np.ndarray, dst: np.ndarray, *, smoothing: float = 0.0) -> "ThinPlateSpline":
+        """Fit the spline taking ``src`` (K, 2) to ``dst`` (K, 2); ``smoothing`` >= 0."""
         src = np.asarray(src, dtype=np.float64)
         dst = np.asarray(dst, dtype=np.float64)
         if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 2:
@@ -105,8 +119,37 @@ class ThinPlateSpline:
             raise ValueError("a thin-plate spline needs at least 3 point pairs")
         if not (np.all(np.isfinite(src)) and np.all(np.isfinite(dst))):
             raise ValueError("points must be finite")
-        return cls(RBFInterpolator(src, dst - src, kernel="thin_plate_spline", smoothing=smoothing))
+        if not smoothing >= 0:
+            raise ValueError(f"smoothing must be >= 0, got {smoothing}")
+        k = len(src)
+        # the affine part on centred, scaled coordinates keeps the system well conditioned
+        lo, hi = src.min(axis=0), src.max(axis=0)
+        shift = (lo + hi) / 2
+        scale = float(max(np.max(hi - lo) / 2, 1e-12))
+        poly = np.hstack([np.ones((k, 1)), (src - shift) / scale])
+        r = np.linalg.norm(src[:, None, :] - src[None, :, :], axis=2)
+        lhs = np.zeros((k + 3, k + 3))
+        lhs[:k, :k] = cls._kernel(r) + smoothing * np.eye(k)
+        lhs[:k, k:] = poly
+        lhs[k:, :k] = poly.T
+        rhs = np.zeros((k + 3, 2))
+        rhs[:k] = dst - src
+        try:
+            sol = np.linalg.solve(lhs, rhs)
+        except np.linalg.LinAlgError:
+            raise ValueError("the points do not determine a thin-plate spline (collinear or repeated)") from None
+        return cls(src, sol[:k], sol[k:], shift, scale)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Map points (P, 2) -> (P, 2)."""
         p = np.asarray(points, dtype=np.float64)
-        return p + self._rbf(p)
+        flat = p.reshape(-1, 2)
+        out = np.empty_like(flat)
+        # in blocks, so a dense grid of points needs no (P, K) matrix of it all at once
+        step = 65536
+        for i in range(0, len(flat), step):
+            q = flat[i:i + step]
+            r = np.linalg.norm(q[:, None, :] - self._centres[None, :, :], axis=2)
+            poly = np.hstack([np.ones((len(q), 1)), (q - self._shift) / self._scale])
+            out[i:i + step] = q + self._kernel(r) @ self._weights + poly @ self._affine
+        return out.reshape(p.shape)

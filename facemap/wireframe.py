@@ -32,7 +32,11 @@ from .types import Wireframe, signed_areas
 FORMAT = "facemap-wireframe"
 VERSION = 1
 
-__all__ = ["load_wireframe", "default_wireframe", "save_wireframe", "retile_surround", "border_ring",
+#: Band kept between the face's margin ring and the border ring of a fitted face, in face sizes
+#: (see :func:`retile_surround`): wide enough that the jaw and head motion stretch it gently.
+SURROUND_REACH = 0.5
+
+__all__ = ["SURROUND_REACH", "load_wireframe", "default_wireframe", "save_wireframe", "retile_surround", "border_ring",
            "tile_surround", "validate", "warp_triangles"]
 
 
@@ -110,14 +114,22 @@ def tile_surround(nodes: np.ndarray, margin: np.ndarray, border: np.ndarray) -> 
     return t.astype(np.int32)
 
 
-def retile_surround(wf: Wireframe, width: int, height: int, *, pad: float = 0.05) -> Wireframe:
-    """Place the border ring on the photo's frame and re-tile the surround layer.
+def retile_surround(wf: Wireframe, width: int, height: int, *, pad: float = 0.05,
+                    reach: float | None = None) -> Wireframe:
+    """Place the border ring on the photo's frame (or near the face) and re-tile the surround layer.
 
     The border ring goes on the rectangle enclosing both the image
     ``[0, width] x [0, height]`` and the margin ring (plus ``pad`` of the face
     size), so the mesh covers the whole image whatever the face's size and
     position; the triangles between margin and border are re-made so none
     flips.  Node count and every other layer are unchanged.
+
+    With ``reach``, the ring goes no further than ``reach`` face sizes beyond
+    the margin ring's bounding box (and never beyond that rectangle): what
+    moves the face's margin (head motion, the jaw) then stretches only this
+    band, the photo beyond it stays still, and a renderer draws it as a
+    static backdrop (:mod:`render.mesh`), so a frame's changed pixels stay
+    near the face (:mod:`render.dirty`).
     """
     nodes = wf.nodes.astype(np.float64).copy()
     margin = wf.group("margin")
@@ -128,6 +140,13 @@ def retile_surround(wf: Wireframe, width: int, height: int, *, pad: float = 0.05
     y0 = min(0.0, m[:, 1].min() - pad * size)
     x1 = max(float(width), m[:, 0].max() + pad * size)
     y1 = max(float(height), m[:, 1].max() + pad * size)
+    if reach is not None:
+        if not reach > pad:
+            raise ValueError(f"reach must exceed pad ({pad}), got {reach}")
+        x0 = max(x0, m[:, 0].min() - reach * size)
+        y0 = max(y0, m[:, 1].min() - reach * size)
+        x1 = min(x1, m[:, 0].max() + reach * size)
+        y1 = min(y1, m[:, 1].max() + reach * size)
     nodes[border] = border_ring(x0, y0, x1, y1, per_side=len(border) // 4)
     sur = tile_surround(nodes, margin, border)
     keep = [k for k in wf.layers if k != "surround"]

@@ -116,6 +116,13 @@ class MeshData:
         Their distance at rest, pixels.
     scale : float
         Inter-ocular distance at rest, pixels.
+    backdrop : ndarray of shape (8, 2), float32
+        Static vertices (drawn after the N nodes) of the ring between the
+        border ring's rectangle and the photo's frame: the photo beyond the
+        mesh, which never moves (empty area when the border ring is on the
+        frame).
+    backdrop_triangles : ndarray of shape (K, 3), uint32
+        Its triangles, as indices N.. into nodes followed by ``backdrop``.
     """
 
     image_size: tuple[int, int]
@@ -126,6 +133,8 @@ class MeshData:
     lip_pairs: tuple[np.ndarray, np.ndarray]
     rest_gap: np.ndarray
     scale: float
+    backdrop: np.ndarray
+    backdrop_triangles: np.ndarray
 
     @property
     def n_nodes(self) -> int:
@@ -179,8 +188,27 @@ def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
     inner = np.vstack([tris[k] for k in DRAW_ORDER if k != "skin"])
     up, lo = wf.group("upper_lip_inner")[1:-1], wf.group("lower_lip_inner")[1:-1]
     rest_gap = np.hypot(*(rest[lo] - rest[up]).T).astype(np.float64)
+    backdrop, back_tris = _backdrop(rest[wf.group("border")], (w, h), len(rest))
     return MeshData(
         image_size=(w, h), rest=rest, uv=uv, triangles=tris,
         edges={"skin": _edges(tris["skin"]), "inner": _edges(inner)}, lip_pairs=(up, lo),
-        rest_gap=rest_gap, scale=fr.scale,
+        rest_gap=rest_gap, scale=fr.scale, backdrop=backdrop, backdrop_triangles=back_tris,
     )
+
+
+def _backdrop(border: np.ndarray, image_size: tuple[int, int], n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ring between the border ring's rectangle and the photo's frame: 8 vertices, its triangles."""
+    w, h = image_size
+    bx0, by0 = border.min(axis=0)
+    bx1, by1 = border.max(axis=0)
+    ox0, oy0, ox1, oy1 = min(0.0, bx0), min(0.0, by0), max(float(w), bx1), max(float(h), by1)
+    v = np.array([[ox0, oy0], [ox1, oy0], [ox1, oy1], [ox0, oy1],
+                  [bx0, by0], [bx1, by0], [bx1, by1], [bx0, by1]], np.float32)
+    quads = [(0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]  # top, right, bottom, left
+    tris = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    t = np.array(tris, np.int64)
+    p = v[t]
+    area = 0.5 * np.abs((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+                        - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1]))
+    t = t[area > 1e-6]  # a side where the border ring is on the frame has nothing to draw
+    return v, np.ascontiguousarray(t + n_nodes, np.uint32).reshape(-1, 3)

@@ -123,22 +123,48 @@ class OffscreenRenderer:
         return self.renderer.mesh.rest
 
     def draw(self, nodes: np.ndarray | None = None, *, overlay: bool | None = None,
-             interior_probe: tuple[float, float, float] | None = None) -> None:
-        """Draw a frame into the target without reading it back (see :meth:`read`)."""
+             interior_probe: tuple[float, float, float] | None = None,
+             rect: tuple[int, int, int, int] | None = None) -> None:
+        """Draw a frame into the target without reading it back (see :meth:`read`).
+
+        ``rect`` (x, y, w, h, readback pixels, top row first) limits drawing to
+        that rectangle (a scissor: the viewport and transform stay those of the
+        whole frame, so the pixels inside are those of a full draw); the
+        target keeps its old pixels outside it.
+        """
         if self._closed:
             raise RenderError("OffscreenRenderer is closed")
         self._gl.make_current()
-        self.renderer.draw(self._draw_fbo, nodes, size=self.size, srgb_target=True,
-                           overlay=self.overlay if overlay is None else overlay, interior_probe=interior_probe)
-        if self.msaa:
-            self.ctx.copy_framebuffer(self._fbo, self._draw_fbo)
+        ctx = self.ctx
+        fbos = {self._draw_fbo, self._fbo}
+        if rect is not None:
+            for f in fbos:  # a framebuffer applies its scissor when used; offscreen, GL rows are readback rows
+                f.scissor = tuple(int(v) for v in rect)
+        try:
+            self.renderer.draw(self._draw_fbo, nodes, size=self.size, srgb_target=True,
+                               overlay=self.overlay if overlay is None else overlay, interior_probe=interior_probe)
+            if self.msaa:
+                ctx.copy_framebuffer(self._fbo, self._draw_fbo)  # the scissor limits the resolve too
+        finally:
+            if rect is not None:
+                for f in fbos:
+                    f.scissor = None
 
-    def read(self, out: np.ndarray | None = None) -> np.ndarray:
+    def read(self, out: np.ndarray | None = None, *, rect: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Read the last drawn frame, (H, W, 4) uint8 RGBA, top row first.
 
-        Without ``out`` the result is the renderer's own buffer, overwritten by
-        the next read: copy it to keep it.
+        With ``rect`` (x, y, w, h) only that rectangle is read, into an array
+        of shape (h, w, 4) (``out`` must have that shape).  Without ``out`` the
+        result is the renderer's own buffer, overwritten by the next read:
+        copy it to keep it.
         """
+        if rect is not None:
+            x, y, w, h = (int(v) for v in rect)
+            buf = np.empty((h, w, 4), np.uint8) if out is None else out
+            if buf.shape != (h, w, 4) or buf.dtype != np.uint8 or not buf.flags.c_contiguous:
+                raise RenderError(f"out must be a C-contiguous uint8 array of shape {(h, w, 4)}")
+            self._fbo.read_into(buf, viewport=(x, y, w, h), components=4, alignment=1)
+            return buf
         buf = self._out if out is None else out
         if buf.shape != self._out.shape or buf.dtype != np.uint8 or not buf.flags.c_contiguous:
             raise RenderError(f"out must be a C-contiguous uint8 array of shape {self._out.shape}")

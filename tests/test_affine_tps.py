@@ -64,3 +64,20 @@ def test_crop_box_round_trip_and_margin_scales_with_face():
     assert (b2.x1 - b2.x0) == pytest.approx(2 * (b1.x1 - b1.x0))
     with pytest.raises(ValueError, match="empty"):
         CropBox(10, 10, 5, 20)
+
+
+def test_thin_plate_spline_equals_scipys():
+    """The numpy solve is the system scipy's RBFInterpolator solves (same kernel, affine part, smoothing)."""
+    from scipy.interpolate import RBFInterpolator
+
+    from facemap.warp import ThinPlateSpline
+
+    rng = np.random.default_rng(7)
+    src = rng.uniform(0, 500, (68, 2))
+    dst = src + rng.normal(0, 5, (68, 2))
+    q = rng.uniform(-50, 550, (2000, 2))
+    for s in (0.0, 1e-3, 1.0):
+        ref = q + RBFInterpolator(src, dst - src, kernel="thin_plate_spline", smoothing=s)(q)
+        np.testing.assert_allclose(ThinPlateSpline.from_estimate(src, dst, smoothing=s)(q), ref, atol=1e-6)
+    # interpolates exactly without smoothing
+    np.testing.assert_allclose(ThinPlateSpline.from_estimate(src, dst)(src), dst, atol=1e-8)

@@ -39,7 +39,7 @@ from ..fitfile import Fit
 from ..image import load_image
 from ..types import Landmarks, Wireframe
 from ..warp import ThinPlateSpline
-from ..wireframe import load_wireframe, retile_surround
+from ..wireframe import SURROUND_REACH, load_wireframe, retile_surround
 
 INITS = ("affine", "landmarks")
 
@@ -211,7 +211,7 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
     from .contours import curve_lips, unfold
 
     nodes = unfold(curve_lips(nodes, ref.wireframe), ref.wireframe)
-    wf = retile_surround(ref.wireframe.with_nodes(nodes.astype(np.float32)), w, h)
+    wf = retile_surround(ref.wireframe.with_nodes(nodes.astype(np.float32)), w, h, reach=SURROUND_REACH)
     times["total"] = _ms(t_all)
     return Fit(
         wireframe=wf, width=w, height=h, features=lm.features.points, detector=lm.scheme, init=init,

@@ -1,0 +1,158 @@
+"""Which pixels a pose can change: the dirty rectangle of a frame against the rest frame.
+
+Between frames only the face moves, and most of a frame is the photo at
+rest.  A pixel's colour depends only on the primitives that cover it and on
+the uniforms of their program, so a pixel that no *changed* primitive covers,
+neither at rest nor posed, is the rest frame's pixel exactly.  A primitive is
+changed when one of its vertices moved, or when its program's per-frame
+uniforms differ from their rest values:
+
+* the photo layers (eyeballs, skin, surround): triangles with a moved node;
+* the mouth interior (the cavity fan and its shader): all of it, as soon as
+  any of its uniforms (functions of the lip and teeth nodes) or its nodes
+  differ from rest;
+* the edge strips (:mod:`render.fringe`): triangles with a vertex (position
+  or alpha) that differs from rest.
+
+The union of those primitives' bounding boxes, rest and posed, mapped to the
+target and padded, bounds exactly what changed: rendering and reading back
+only that rectangle (scissored, with the same viewport and transform as a
+full frame, so every fragment inside is computed as in a full frame) and
+pasting it over the rest frame gives the full render pixel for pixel.
+
+>>> damage = Damage(renderer, size=(1280, 720))
+>>> damage.rect(nodes)        # (x, y, w, h) in readback pixels, top row first; None at rest
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["Damage", "union"]
+
+#: Pixels added around the mapped boxes: rasterisation covers pixel centres inside a triangle,
+#: so one pixel suffices; the second absorbs the float rounding of the mapping.
+PAD = 2
+
+
+def union(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | None):
+    """Smallest rectangle (x, y, w, h) holding both (either may be None)."""
+    if a is None:
+        return b
+    if b is None:
+        return a
+    x0, y0 = min(a[0], b[0]), min(a[1], b[1])
+    x1, y1 = max(a[0] + a[2], b[0] + b[2]), max(a[1] + a[3], b[1] + b[3])
+    return x0, y0, x1 - x0, y1 - y0
+
+
+class Damage:
+    """Dirty rectangles of posed frames against the rest frame, for one renderer and target size.
+
+    Parameters
+    ----------
+    renderer : render.renderer.Renderer
+        The renderer that draws the frames (its mesh, mouth look and fringe).
+    size : (width, height)
+        Target size in pixels.
+    on_screen : bool
+        As in :meth:`Renderer.draw`: False gives rectangles in readback rows
+        (top row first, which is also GL row order offscreen); True in GL rows
+        of a window (bottom row first).
+    even : bool
+        Grow each rectangle to even coordinates and sizes (for 4:2:0 chroma,
+        whose 2 x 2 blocks must not be split).
+    """
+
+    def __init__(self, renderer, size: tuple[int, int], *, on_screen: bool = False, even: bool = False) -> None:
+        m = renderer.mesh
+        self._renderer = renderer
+        self.size = (int(size[0]), int(size[1]))
+        self.on_screen = bool(on_screen)
+        self.even = bool(even)
+        self._rest = np.ascontiguousarray(m.rest, np.float32)
+        self._photo_tris = np.vstack([m.triangles[k] for k in ("eyeballs", "skin")]).astype(np.intp)
+        self._cavity = np.unique(m.triangles["cavity"]).astype(np.intp)
+        vw = renderer.view_for(self.size, on_screen=on_screen)
+        vx, vy, vwid, vhei = vw.viewport
+        iw, ih = m.image_size
+        self._sx, self._sy = vwid / iw, vhei / ih
+        self._ox = float(vx)
+        # offscreen: image row 0 at GL row vy (a readback's top); on screen the image is flipped
+        self._oy = float(vy) if not on_screen else float(vy + vhei)
+        self._flip = on_screen
+        self._pixel = iw / vwid  # one target pixel in photo pixels (the fringe's width)
+        fr = renderer.fringe
+        self._fringe_tris = fr.triangles.astype(np.intp)
+        self._fringe_rest = fr.vertices(self._rest, self._pixel).copy()
+        self._mouth_rest = {k: np.asarray(v).copy() for k, v in renderer.mouth.frame_uniforms(self._rest).items()}
+        self._mouth_rest["u_seam_fade"] = np.asarray(self._seam_fade(self._rest))
+
+    def _seam_fade(self, pos: np.ndarray) -> float:
+        # the same value Renderer.draw gives the mouth shader
+        x = 1.0 - self._renderer.mesh.photo_mix(pos, fade=0.02)
+        return x * x * (3.0 - 2.0 * x)
+
+    def _mouth_changed(self, pos: np.ndarray) -> bool:
+        now = self._renderer.mouth.frame_uniforms(pos)
+        now["u_seam_fade"] = self._seam_fade(pos)
+        return any(not np.array_equal(np.asarray(v), self._mouth_rest[k]) for k, v in now.items())
+
+    def photo_box(self, nodes: np.ndarray) -> tuple[float, float, float, float] | None:
+        """(x0, y0, x1, y1) in photo pixels of everything that changed, or None."""
+        pos = np.asarray(nodes, np.float32)
+        moved = np.any(pos != self._rest, axis=1)
+        if not moved.any():
+            return None
+        boxes = []
+        hit = moved[self._photo_tris].any(axis=1)
+        if hit.any():
+            idx = np.unique(self._photo_tris[hit])
+            boxes += [pos[idx], self._rest[idx]]
+        if moved[self._cavity].any() or self._mouth_changed(pos):
+            boxes += [pos[self._cavity], self._rest[self._cavity]]
+        fv = self._renderer.fringe.vertices(pos, self._pixel)
+        diff = np.any(fv != self._fringe_rest, axis=1)
+        if diff.any():
+            idx = np.unique(self._fringe_tris[diff[self._fringe_tris].any(axis=1)])
+            boxes += [fv[idx, :2], self._fringe_rest[idx, :2]]
+        if not boxes:
+            return None
+        pts = np.vstack(boxes)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def rect(self, nodes: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The dirty rectangle (x, y, w, h) of a pose in target pixels, or None if it equals rest.
+
+        Parameters
+        ----------
+        nodes : ndarray of shape (N, 2)
+            Node positions, photo pixels.
+
+        Returns
+        -------
+        (x, y, w, h) or None
+            Clipped to the target; y in readback rows (top row first)
+            offscreen, in GL rows on screen.
+        """
+        box = self.photo_box(nodes)
+        if box is None:
+            return None
+        x0, y0, x1, y1 = box
+        tx0, tx1 = self._ox + x0 * self._sx, self._ox + x1 * self._sx
+        if self._flip:
+            ty0, ty1 = self._oy - y1 * self._sy, self._oy - y0 * self._sy
+        else:
+            ty0, ty1 = self._oy + y0 * self._sy, self._oy + y1 * self._sy
+        w, h = self.size
+        ix0 = max(0, int(np.floor(tx0)) - PAD)
+        iy0 = max(0, int(np.floor(ty0)) - PAD)
+        ix1 = min(w, int(np.ceil(tx1)) + PAD)
+        iy1 = min(h, int(np.ceil(ty1)) + PAD)
+        if self.even:
+            ix0, iy0 = ix0 & ~1, iy0 & ~1
+            ix1, iy1 = min(w, ix1 + (ix1 & 1)), min(h, iy1 + (iy1 & 1))
+        if ix1 <= ix0 or iy1 <= iy0:
+            return None
+        return ix0, iy0, ix1 - ix0, iy1 - iy0

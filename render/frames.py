@@ -1,0 +1,129 @@
+"""Whole frames drawn and read back through their dirty rectangles only.
+
+>>> with OffscreenRenderer(photo, wf, size=(1280, 720)) as r:
+...     frames = DamagedFrames(r, pixel_format="yuv420p")
+...     for nodes in poses:
+...         f = frames.render(nodes)     # (1080, 1280) uint8 I420, equal to converting a full render
+
+Each frame starts from the rest frame (rendered once) and only the rectangle
+:class:`render.dirty.Damage` gives is drawn (scissored), read back and
+pasted in; the result equals a full :meth:`OffscreenRenderer.render` pixel
+for pixel (``tests/test_dirty.py``).  Frames come from a small ring of
+buffers, so a consumer on another thread (the encoder's writer) may hold a
+frame while the next ones are drawn: a buffer is reused ``buffers`` frames
+later.
+
+``pixel_format="yuv420p"`` hands out planar 4:2:0 frames (OpenCV's BT.601
+I420, the layout ffmpeg's ``yuv420p`` reads), converted only inside the dirty
+rectangle, grown to even coordinates so no chroma block is split: the
+conversion of the whole frame is then never done, and the encoder's pipe
+carries 1.5 bytes a pixel instead of 4.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .dirty import Damage
+
+__all__ = ["DamagedFrames", "PIXEL_FORMATS", "rgba_to_yuv420p"]
+
+PIXEL_FORMATS = ("rgba", "yuv420p")
+
+
+def rgba_to_yuv420p(rgba: np.ndarray) -> np.ndarray:
+    """(H, W, 4) uint8 RGBA -> (H * 3 / 2, W) uint8 I420 (BT.601, limited range); H, W even."""
+    return cv2.cvtColor(rgba, cv2.COLOR_RGBA2YUV_I420)
+
+
+def _planes(i420: np.ndarray, w: int, h: int):
+    """Y (h, w), U and V (h/2, w/2) views of an I420 buffer."""
+    flat = i420.reshape(-1)
+    y = flat[:w * h].reshape(h, w)
+    q = (w // 2) * (h // 2)
+    u = flat[w * h:w * h + q].reshape(h // 2, w // 2)
+    v = flat[w * h + q:w * h + 2 * q].reshape(h // 2, w // 2)
+    return y, u, v
+
+
+class DamagedFrames:
+    """Full frames of an offscreen renderer, each drawn and read back in its dirty rectangle.
+
+    Parameters
+    ----------
+    offscreen : render.offscreen.OffscreenRenderer
+        Draws the frames (without overlay); its target is reused.
+    pixel_format : {"rgba", "yuv420p"}
+        Frames as (H, W, 4) RGBA or (H * 3 / 2, W) I420 (even H and W).
+    buffers : int
+        Frames handed out before a buffer is reused (at least 1).
+
+    Attributes
+    ----------
+    rest : ndarray
+        The rest frame, in ``pixel_format``.
+    pixels_drawn : int
+        Pixels drawn and read back so far (the dirty rectangles' areas).
+    frames : int
+        Frames rendered so far.
+    """
+
+    def __init__(self, offscreen, *, pixel_format: str = "rgba", buffers: int = 4) -> None:
+        if pixel_format not in PIXEL_FORMATS:
+            raise ValueError(f"pixel_format must be one of {PIXEL_FORMATS}, got {pixel_format!r}")
+        if buffers < 1:
+            raise ValueError(f"buffers must be at least 1, got {buffers}")
+        w, h = offscreen.size
+        yuv = pixel_format == "yuv420p"
+        if yuv and (w % 2 or h % 2):
+            raise ValueError(f"yuv420p needs an even width and height, got {w}x{h}")
+        self._r = offscreen
+        self.size = (w, h)
+        self.pixel_format = pixel_format
+        self.damage = Damage(offscreen.renderer, (w, h), even=yuv)
+        rest_rgba = offscreen.render(offscreen.rest.copy()).copy()
+        self._rest_rgba = rest_rgba
+        self.rest = rgba_to_yuv420p(rest_rgba) if yuv else rest_rgba
+        self._bufs = [self.rest.copy() for _ in range(buffers)]
+        self._dirty: list[tuple[int, int, int, int] | None] = [None] * buffers
+        self._next = 0
+        self.pixels_drawn = 0
+        self.frames = 0
+
+    def _paste(self, dst: np.ndarray, src: np.ndarray, rect) -> None:
+        x, y, w, h = rect
+        if self.pixel_format == "rgba":
+            dst[y:y + h, x:x + w] = src if src is not self.rest else self.rest[y:y + h, x:x + w]
+            return
+        W, H = self.size
+        dy, du, dv = _planes(dst, W, H)
+        if src is self.rest:
+            sy, su, sv = _planes(self.rest, W, H)
+            sy, su, sv = sy[y:y + h, x:x + w], su[y // 2:(y + h) // 2, x // 2:(x + w) // 2], \
+                sv[y // 2:(y + h) // 2, x // 2:(x + w) // 2]
+        else:
+            sy, su, sv = _planes(src, w, h)
+        dy[y:y + h, x:x + w] = sy
+        du[y // 2:(y + h) // 2, x // 2:(x + w) // 2] = su
+        dv[y // 2:(y + h) // 2, x // 2:(x + w) // 2] = sv
+
+    def render(self, nodes: np.ndarray) -> np.ndarray:
+        """The frame posed at ``nodes`` (N, 2): a ring buffer, valid for ``buffers`` frames."""
+        i = self._next
+        self._next = (i + 1) % len(self._bufs)
+        buf = self._bufs[i]
+        old = self._dirty[i]
+        if old is not None:  # this buffer still holds an older frame's pixels there
+            self._paste(buf, self.rest, old)
+        rect = self.damage.rect(nodes)
+        if rect is not None:
+            self._r.draw(nodes, rect=rect)
+            region = self._r.read(rect=rect)
+            if self.pixel_format == "yuv420p":
+                region = rgba_to_yuv420p(region)
+            self._paste(buf, region, rect)
+            self.pixels_drawn += rect[2] * rect[3]
+        self._dirty[i] = rect
+        self.frames += 1
+        return buf
