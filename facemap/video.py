@@ -60,12 +60,34 @@ def output_size(fit: Fit, size: tuple[int, int] | None, limit: tuple[int, int] =
 
 @dataclass
 class RenderTimes:
-    """Wall time spent per stage, seconds."""
+    """Where the time of a video went.
 
+    Attributes
+    ----------
+    setup : float
+        Seconds to pose the track and bring up the renderer.
+    render : float
+        Seconds drawing, reading back and converting frames (the caller's thread).
+    encode_wait : float
+        Seconds the caller waited for the encoder (its queue full).
+    encoder_cpu : float
+        CPU seconds the encoder (ffmpeg) used.
+    frames : int
+    pixels : int
+        Pixels drawn and read back (the dirty rectangles' total area).
+    """
+
+    setup: float = 0.0
     render: float = 0.0
     encode_wait: float = 0.0
+    encoder_cpu: float = 0.0
     frames: int = 0
+    pixels: int = 0
     extra: dict = field(default_factory=dict)
+
+
+#: Frames queued between the renderer and the encoder's writer thread.
+ENCODER_QUEUE = 4
 
 
 def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track, *, duration_ms: float,
@@ -73,6 +95,11 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
                  settings: VideoSettings = VideoSettings(), progress: Callable[[int, int], None] | None = None,
                  times: RenderTimes | None = None, context=None, rig=None) -> Path:
     """Render ``track`` (a ``facemap.speech.ControlTrack``) on the fitted face to ``path``.
+
+    Frames are drawn and read back only inside the rectangle that differs from
+    the rest frame (:mod:`render.frames`), converted to 4:2:0 there, and
+    handed through a short queue to a writer thread feeding the encoder, so
+    drawing the next frame overlaps encoding this one.
 
     Parameters
     ----------
@@ -89,18 +116,20 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     audio, sample_rate : optional mono int16 speech and its rate.
     progress : callable(done, total), optional
     times : RenderTimes, optional
-        Filled with the time spent rendering (the rest is encoding).
+        Filled with where the time went.
     context : render.context.GLContext, optional
-        Draw with this OpenGL context (left open) instead of making one, e.g.
-        one context reused for every video a batch worker renders.
+        Draw with this context (kept open) instead of making one.
     rig : facemap.rig.Rig, optional
-        The rig of ``fit.wireframe``, if already made (it costs a fit's
-        worth of time to set up); default a new one.
+        The rig of ``fit.wireframe``, if already made (setting one up costs
+        seconds; a batch worker makes one per face); default the stored rig of
+        this wireframe, or a new one (:func:`facemap.rigcache.cached_rig`).
     """
+    from render.frames import DamagedFrames
     from render.offscreen import OffscreenRenderer
 
-    from .rig import Rig
+    from .rigcache import cached_rig
 
+    t_setup = time.perf_counter()
     size = output_size(fit, settings.size)
     n = frame_count(duration_ms, settings.fps)
     # Whole milliseconds, as ``facemap.speech.frame_times`` places a track's
@@ -108,18 +137,28 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     t_ms = np.round(np.arange(n) * (1000.0 / settings.fps))
     controls = np.stack([track.sample(t) for t in t_ms]).astype(np.float32)
     if rig is None:
-        rig = Rig(fit.wireframe)
+        rig = cached_rig(fit.wireframe)
     nodes = rig.pose_many(controls)
     stats = times if times is not None else RenderTimes()
 
     with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context) as r:
+        # the writer may hold up to queue + 1 frames while the next is drawn into another buffer
+        source = DamagedFrames(r, pixel_format="yuv420p", buffers=ENCODER_QUEUE + 2)
+        stats.setup += time.perf_counter() - t_setup
+
         def frames():
             for i in range(n):
                 t0 = time.perf_counter()
-                f = r.render(nodes[i])
+                f = source.render(nodes[i])
                 stats.render += time.perf_counter() - t0
                 stats.frames += 1
                 yield f
 
-        return write_mp4(path, frames(), fps=settings.fps, size=size, n_frames=n, audio=audio,
-                         sample_rate=sample_rate, progress=(lambda k: progress(k, n)) if progress else None)
+        enc: dict = {}
+        out = write_mp4(path, frames(), fps=settings.fps, size=size, n_frames=n, audio=audio,
+                        sample_rate=sample_rate, queue=ENCODER_QUEUE, stats=enc,
+                        progress=(lambda k: progress(k, n)) if progress else None)
+        stats.encode_wait += enc.get("wait_s", 0.0)
+        stats.encoder_cpu += enc.get("encoder_cpu_s", 0.0)
+        stats.pixels += source.pixels_drawn
+        return out

@@ -1,0 +1,106 @@
+"""Rigs kept by their wireframe: a face's rig is set up once, whichever command needs it.
+
+Setting up a :class:`facemap.rig.Rig` solves its harmonic fields and checks
+every control's range for folded triangles on this face, which costs far
+more than anything else a command does before its first frame.  The result
+depends only on the fitted wireframe, the rig's configuration and the rig's
+code, so it is stored under ``$FACEMAP_CACHE/rigs/<key>.pickle`` (beside the
+fits of :mod:`facemap.fitcache`) and loaded the next time.
+
+The key hashes the wireframe's arrays, the configuration and the source of
+``facemap/rig.py`` and ``facemap/controls.py``: an edited rig never meets
+an old stored one.  Only files owned by this user are loaded (a pickle runs
+code when loaded, so a cache others can write to is not trusted).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+from .fitcache import cache_dir as _fit_dir
+
+__all__ = ["cached_rig", "rig_key"]
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    from . import controls, rig
+
+    h = hashlib.sha256()
+    for mod in (rig, controls):
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()
+
+
+def rig_key(wireframe, config=None) -> str:
+    """Hex key of a rig for ``wireframe`` under ``config`` (RigConfig or None) and this rig code."""
+    import numpy as np
+
+    h = hashlib.sha256(_code_digest().encode())
+    h.update(repr(config).encode())
+    wf = wireframe
+    for a in (wf.nodes, wf.triangles, wf.ibug68):
+        a = np.ascontiguousarray(a)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.tobytes())
+    for table in (wf.layers, wf.groups):
+        for k in sorted(table):
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(table[k], np.int64).tobytes())
+    return h.hexdigest()
+
+
+def _directory(directory) -> Path:
+    return Path(directory) if directory is not None else _fit_dir().parent / "rigs"
+
+
+def cached_rig(wireframe, config=None, *, directory: str | os.PathLike | None = None):
+    """The rig of ``wireframe``: loaded if stored, else set up and stored.
+
+    Parameters
+    ----------
+    wireframe : Wireframe
+        Fitted to a photo (surround tiled), as :class:`facemap.rig.Rig` takes it.
+    config : RigConfig, optional
+    directory : path, optional
+        Cache directory (default ``$FACEMAP_CACHE/rigs``).
+
+    Returns
+    -------
+    Rig
+        Equal in every array to ``Rig(wireframe, config)``.
+    """
+    from .rig import Rig
+
+    key = rig_key(wireframe, config)
+    path = _directory(directory) / f"{key}.pickle"
+    try:
+        st = path.stat()
+        if st.st_uid == os.getuid():
+            with open(path, "rb") as f:
+                state = pickle.load(f)
+            if isinstance(state, dict) and state.get("key") == key:
+                rig = Rig.__new__(Rig)
+                rig.__dict__.update(state["attributes"])
+                rig.wireframe = wireframe  # the key holds it: the same arrays the rig was set up on
+                return rig
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
+        pass  # missing, unreadable or stale: set it up again
+    rig = Rig(wireframe, config)
+    try:
+        from .files import write_atomic
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # the rig's own arrays; the wireframe (its frozen tables do not pickle) is the caller's
+        attributes = {k: v for k, v in vars(rig).items() if v is not wireframe}
+        write_atomic(path, pickle.dumps({"key": key, "attributes": attributes}, protocol=pickle.HIGHEST_PROTOCOL))
+    except (OSError, pickle.PicklingError, TypeError, AttributeError) as e:
+        print(f"facemap: note: cannot store the rig in {path.parent} ({e})", file=sys.stderr)
+    except Exception as e:  # noqa: BLE001 - a cache must never fail the command
+        print(f"facemap: note: cannot store the rig ({type(e).__name__}: {e})", file=sys.stderr)
+    return rig
