@@ -156,3 +156,42 @@ def test_cli_kiosk_photo_with_a_camera_looks_and_says_tagged_text(videos, tmp_pa
     assert r.returncode == 0, r.stderr
     assert "unknown tag [smlie]" in r.stderr  # the bad line is refused, the kiosk goes on
     assert out.is_file() and out.stat().st_size > 1000
+
+
+# ------------------------------------------------------------------ tags through the kiosk
+
+
+def test_say_checks_tags_and_the_face_smiles_where_the_tag_stands(face):
+    from facemap.live.kiosk import BadRequest
+
+    clock = ManualClock()
+    sm = CONTROL_NAMES.index("smile")
+    with KioskSession(face, WallOutput(time_source=clock), time_source=clock, config=KioskConfig(seed=3)) as s:
+        with pytest.raises(BadRequest, match=r"unknown tag \[grin\]"):
+            s.say("Hello [grin] there")
+        with pytest.raises(BadRequest, match="only tags"):
+            s.say("[smile] [look left]")
+        uid = s.say("Hello there! [smile] Welcome to the museum.")
+        frames = []
+        while len(frames) < 600:
+            fs = s.tick()
+            frames.append(fs)
+            if s.idle() and len(frames) > 5:
+                break
+            if s.status()["current"] is None and s.status()["queue"]:
+                import time
+
+                time.sleep(0.002)
+                continue
+            clock.advance(1 / 30)
+        assert s.status()["utterances"][uid]["state"] == "done"
+    spoken = [f for f in frames if f.utterance == uid]
+    smile = np.array([f.controls[sm] for f in spoken])
+    ut = np.array([f.utterance_t for f in spoken])
+    first = ut[np.flatnonzero(smile > 0)[0]]
+    # the tag stands after "Hello there!": about 0.6-1.2 s in at 175 words a minute, not at the start
+    assert 0.5 < first < 1.5 and smile[ut < first - 0.05].max() == 0 and smile.max() > 0.99
+    after = [f for f in frames[frames.index(spoken[-1]) + 1:]]
+    tail = np.array([f.controls[sm] for f in after])
+    assert tail[0] > 0.9 and tail[-1] == 0  # it ramps out after the utterance instead of jumping
+    assert np.all(np.diff(tail) <= 1e-6) and any(f.settling for f in after)

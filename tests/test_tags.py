@@ -94,12 +94,14 @@ def test_ssml_escapes_the_words_and_marks_each_tag():
 
 
 def _first_sound_at_or_after(timeline, t):
-    return next(it.start for it in timeline if not it.value.is_silence and it.end > t)
+    """Start of the first sound starting after ``t`` less a frame (a mark may come a few ms before it)."""
+    return next(it.start for it in timeline if not it.value.is_silence and it.start > t - FRAME_MS)
 
 
 @pytest.mark.parametrize("text", [
     "[smile] Welcome to the museum! [neutral] The exit is on your left, [look left] just there.",
     "Is this the museum? [surprise] It is; [sad] the cafe is closed.",
+    "The dinosaurs [raise brows] are on the first floor, and the [frown] minerals are downstairs!",
 ])
 def test_tags_are_timed_at_their_marks_and_never_spoken(text):
     said = speak(text)
