@@ -31,7 +31,7 @@ from facemap._paths import SHADERS
 
 from .errors import ShaderError
 
-__all__ = ["load_program", "shader_path", "STAGES"]
+__all__ = ["load_program", "stage_sources", "shader_path", "STAGES"]
 
 GLSL_VERSION = "330 core"
 #: (define, moderngl keyword) for each stage a file may contain, in pipeline order.
@@ -86,6 +86,48 @@ def _numbered(files: list[Path]) -> str:
     return "\n".join(blocks)
 
 
+def stage_sources(name: str | Path, *, version: str = GLSL_VERSION, preamble: str = "",
+                  defines: Mapping[str, object] | None = None,
+                  directory: Path | None = None) -> tuple[dict[str, str], list[Path]]:
+    """The complete source of each stage of program ``name``, as :func:`load_program` compiles it.
+
+    Parameters
+    ----------
+    name : str or Path
+        Program name (a file in ``directory``, default facemap's ``shaders/``) or a path.
+    version : str
+        The ``#version`` line's argument: ``"330 core"`` for desktop GL, ``"300 es"``
+        for WebGL2 (``facemap.web`` generates the browser's shaders from the same files).
+    preamble : str
+        Lines placed after the ``#version`` line and before the defines (an ES
+        source's default ``precision`` statements).
+    defines : mapping, optional
+        Extra ``#define NAME VALUE`` lines for every stage.
+
+    Returns
+    -------
+    stages : dict of str to str
+        moderngl keyword (``"vertex_shader"`` ...) -> source, for each stage the file has.
+    files : list of Path
+        The source-string files (0: the program's file, then its includes).
+
+    Raises
+    ------
+    ShaderError
+        Missing or unreadable file or include, or no vertex or fragment stage.
+    """
+    path = shader_path(name, directory)
+    src, files = _expand(path)
+    extra = "".join(f"#define {k} {v}\n" for k, v in (defines or {}).items())
+    stages = {}
+    for define, kw in STAGES:
+        if re.search(rf"\b{define}\b", src):
+            stages[kw] = f"#version {version}\n{preamble}#define {define}\n{extra}#line 1 0\n{src}"
+    if "vertex_shader" not in stages or "fragment_shader" not in stages:
+        raise ShaderError(f"{path}: needs '#ifdef VERTEX_SHADER' and '#ifdef FRAGMENT_SHADER' sections")
+    return stages, files
+
+
 def load_program(ctx: moderngl.Context, name: str | Path, *, defines: Mapping[str, object] | None = None,
                  directory: Path | None = None) -> moderngl.Program:
     """Compile and link the program in ``shaders/<name>.glsl``.
@@ -106,14 +148,7 @@ def load_program(ctx: moderngl.Context, name: str | Path, *, defines: Mapping[st
         the message names the file and stage and shows the numbered source.
     """
     path = shader_path(name, directory)
-    src, files = _expand(path)
-    extra = "".join(f"#define {k} {v}\n" for k, v in (defines or {}).items())
-    stages = {}
-    for define, kw in STAGES:
-        if re.search(rf"\b{define}\b", src):
-            stages[kw] = f"#version {GLSL_VERSION}\n#define {define}\n{extra}#line 1 0\n{src}"
-    if "vertex_shader" not in stages or "fragment_shader" not in stages:
-        raise ShaderError(f"{path}: needs '#ifdef VERTEX_SHADER' and '#ifdef FRAGMENT_SHADER' sections")
+    stages, files = stage_sources(path, defines=defines)
     try:
         return ctx.program(**stages)
     except moderngl.Error as e:

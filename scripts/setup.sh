@@ -7,16 +7,31 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(libegl1 libgl1-mesa-dri libgles2 libosmesa6 xvfb xauth libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins)
+# The browser player's tests (tests/test_web.py) drive Debian's Chromium through its chromedriver
+# (WebGL2 through Chromium's own SwiftShader, no GPU needed); where a system has no such packages
+# (Ubuntu ships Chromium as a snap) setup goes on and those tests are skipped.
+BROWSER_PACKAGES=(chromium chromium-driver)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
 done
-if [ ${#missing[@]} -gt 0 ]; then
-  echo "setup: installing system packages: ${missing[*]}"
+browser_missing=()
+for p in "${BROWSER_PACKAGES[@]}"; do
+  dpkg -s "$p" >/dev/null 2>&1 || browser_missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ] || [ ${#browser_missing[@]} -gt 0 ]; then
   SUDO=""
   [ "$(id -u)" = 0 ] || SUDO="sudo"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  if [ ${#missing[@]} -gt 0 ]; then
+    echo "setup: installing system packages: ${missing[*]}"
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  fi
+  if [ ${#browser_missing[@]} -gt 0 ]; then
+    echo "setup: installing the test browser: ${browser_missing[*]}"
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${browser_missing[@]}" \
+      >/dev/null || echo "setup: could not install ${browser_missing[*]}; the browser tests will be skipped" >&2
+  fi
 fi
 
 PY=${PYTHON:-python3}

@@ -127,6 +127,42 @@ def xvfb_display():
             proc.wait()
 
 
+# ------------------------------------------------------------------ browser
+
+#: Chromium's switches for the browser tests: headless, WebGL2 through SwiftShader (no GPU
+#: needed), sound allowed without a click (the tests start it), no sandbox (tests may run as root);
+#: file:// pages keep Chromium's default restrictions (no fetch of local files), as a user's browser has.
+CHROMIUM_ARGS = ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-gl=angle",
+                 "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--autoplay-policy=no-user-gesture-required",
+                 "--disable-background-timer-throttling", "--disable-renderer-backgrounding", "--window-size=800,600")
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Headless Chromium driven by selenium (Debian's ``chromium`` and ``chromium-driver``,
+    installed by ``scripts/setup.sh``); skips, saying what is missing, where they are not."""
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        pytest.skip("selenium is not installed (scripts/setup.sh installs it)")
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if exe is None or driver is None:
+        pytest.skip("chromium / chromedriver not installed (apt install chromium chromium-driver)")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = exe
+    for a in CHROMIUM_ARGS:
+        opts.add_argument(a)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    d = webdriver.Chrome(options=opts, service=Service(driver))
+    d.set_script_timeout(60)
+    try:
+        yield d
+    finally:
+        d.quit()
+
+
 # ------------------------------------------------------------------ test face
 
 #: Landmarks on ``skimage.data.astronaut()`` (public domain), image pixels:

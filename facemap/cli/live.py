@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -75,7 +76,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="time an inline [tag]'s expression takes to come and go, ms (default 250)")
     k.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765; 0 picks a free one)")
     k.add_argument("--host", default="127.0.0.1", help="HTTP address (default 127.0.0.1)")
-    k.add_argument("--allow-remote", action="store_true", help="allow a --host other machines can reach")
+    k.add_argument("--allow-remote", action="store_true",
+                   help="allow a --host other machines can reach (needs --token or FACEMAP_TOKEN)")
+    k.add_argument("--token", help="token that /say, /stop, /status and the operator page need "
+                                   "(default: $FACEMAP_TOKEN; required with --allow-remote)")
+    k.add_argument("--cors", metavar="ORIGIN", help="let pages from this one origin call the API "
+                                                    "(e.g. https://example.org; default: none)")
     k.add_argument("--no-http", action="store_true", help="standard input only")
     k.add_argument("--headless", action="store_true", help="no window: render offscreen (sound still plays)")
     k.add_argument("--record", type=video_path,
@@ -131,7 +137,7 @@ def _output(args, *, time_source=time.monotonic):
 
 def _cmd_play(args) -> int:
     from ..live.player import Player, run_window, utterance_from_audio, utterance_from_text, utterance_from_timeline
-    from ..rig import Rig
+    from ..rigcache import cached_rig  # the stored rig of this face, or a new one
 
     sources = [n for n, v in (("TEXT", args.text), ("--timeline", args.timeline)) if v is not None]
     if args.audio is not None and args.timeline is None:
@@ -157,7 +163,7 @@ def _cmd_play(args) -> int:
     photo, fit = load_face(args.photo, args.fit, args.refit)
     out = _output(args)
     try:
-        player = Player(Rig(fit.wireframe), utt, out)
+        player = Player(cached_rig(fit.wireframe), utt, out)
         run_window(player, photo, fit.wireframe, size=args.size, fps=args.fps, overlay=args.wireframe,
                    exit_at_end=args.exit_at_end)
     finally:
@@ -202,16 +208,19 @@ def _stdin_reader(session, stop: threading.Event, exit_on_eof: bool, stream=None
 def _cmd_kiosk(args) -> int:
     from ..live.audio_out import AudioOutput
     from ..live.kiosk import Face, KioskConfig, KioskSession, Recorder, run_window
-    from ..live.kiosk_http import check_bind, make_server
-    from ..rig import Rig
+    from ..live.kiosk_http import check_bind, check_origin, check_token, make_server
+    from ..rigcache import cached_rig  # the stored rig of this face, or a new one
 
     if args.photo is None and args.camera is None:
         raise FacemapError("give a PHOTO, --camera N|VIDEO, or both (the face from the photo, looking at the "
                            "camera's visitor)")
     if args.photo is None and args.fit:
         raise FacemapError("--fit goes with a PHOTO; a --camera face is fitted live")
+    token = args.token if args.token is not None else (os.environ.get("FACEMAP_TOKEN") or None)
     if not args.no_http:
         check_bind(args.host, args.allow_remote)  # before the slow parts: a refused address fails at once
+        check_token(args.host, token)
+        check_origin(args.cors)
     try:
         cfg = KioskConfig(max_queue=args.max_queue, max_text_chars=args.max_chars, voice=args.voice, rate=args.rate,
                           seed=args.seed, idle=not args.no_idle, motion=args.motion,
@@ -236,7 +245,7 @@ def _cmd_kiosk(args) -> int:
         photo, fit = live.capture()
     else:
         photo, fit = load_face(args.photo, args.fit, args.refit)
-    face = Face(photo, fit, Rig(fit.wireframe))
+    face = Face(photo, fit, cached_rig(fit.wireframe))
 
     from ..video import output_size
 
@@ -257,12 +266,13 @@ def _cmd_kiosk(args) -> int:
     try:
         if not args.no_http:
             server = make_server(session, args.host, args.port, allow_remote=args.allow_remote,
-                                 verbose=args.verbose).start()
+                                 verbose=args.verbose, token=token, cors=args.cors).start()
         if isinstance(out, AudioOutput) and args.headless:
             out.wait_running(timeout=3.0)  # a just-opened device may sit still a while
         for sig in (signal.SIGINT, signal.SIGTERM):
             old_handlers[sig] = signal.signal(sig, lambda *_: stop.set())
-        where = f"listening on {server.url}" if server else "reading standard input"
+        where = f"listening on {server.url}; the face at {server.url}/, the operator page at /operator" \
+            if server else "reading standard input"
         print(f"facemap kiosk: {where}; sound: {out.describe()}", file=sys.stderr, flush=True)
         threading.Thread(target=_stdin_reader, args=(session, stop, args.exit_on_eof), name="kiosk-stdin",
                          daemon=True).start()
@@ -272,7 +282,7 @@ def _cmd_kiosk(args) -> int:
                 return
 
             def on_face(p, f) -> None:
-                session.set_face(Face(p, f, Rig(f.wireframe)))
+                session.set_face(Face(p, f, cached_rig(f.wireframe)))
                 print("facemap kiosk: new face from the camera", file=sys.stderr, flush=True)
 
             live.refit_async(on_face)

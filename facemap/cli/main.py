@@ -10,12 +10,12 @@ from ..errors import FacemapError
 
 # Modules that define add_commands(subparsers); each owns its commands.
 _COMMAND_MODULES = ("facemap.cli.mapping", "facemap.cli.render", "facemap.cli.speech", "facemap.cli.live",
-                   "facemap.cli.batch")
+                   "facemap.cli.batch", "facemap.cli.web")
 
 
 # Options (argparse dests) that name a file a command writes; ``composite -o`` names a directory.
 _OUTPUTS = ("output", "overlay", "cues", "record")
-_DIRECTORY_OUTPUTS = {("composite", "output")}
+_DIRECTORY_OUTPUTS = {("composite", "output"), ("export-web", "output")}
 
 
 class _Parser(argparse.ArgumentParser):

@@ -15,9 +15,11 @@ from .args import add_fit_options, parse_size, read_text_arg, video_path
 from ..errors import FacemapError
 
 
-def _video_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", required=True, type=video_path,
-                   help="video to write: .mp4 (or .mov, .mkv, .m4v), H.264 + AAC")
+def _video_args(p: argparse.ArgumentParser, *, output: bool = True) -> None:
+    """The options of a clip (``export-web`` takes them too, with its own ``-o``)."""
+    if output:
+        p.add_argument("-o", "--output", required=True, type=video_path,
+                       help="video to write: .mp4 (or .mov, .mkv, .m4v), H.264 + AAC")
     add_fit_options(p)
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     p.add_argument("--size", type=parse_size, help="video size WxH (default: the photo's, up to 1920x1080)")
@@ -120,25 +122,21 @@ def _check_motion_args(args) -> None:
 
 
 def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None) -> None:
+    """Make the clip and write it: the video, or whatever ``args.deliver`` does with it (``export-web``)."""
     from tqdm import tqdm
 
-    from ..speech.motion import MotionConfig, accents
-    from ..speech.rest import RestEnds, pad_audio, rest_ends
     from ..video import VideoSettings, render_video
 
     settings = VideoSettings(fps=args.fps, size=args.size, msaa=args.msaa)
-    motion = MotionConfig(args.motion)
-    if accent is None and motion.active:
-        accent = accents(timeline, audio=audio, sample_rate=sample_rate)
-    # Rest at both ends: the speech starts after the lead-in, the video ends a tail after the mouth settles.
-    rested = rest_ends(timeline, fps=args.fps, audio_ms=duration_ms, rest=RestEnds(args.lead_in, args.tail),
-                       blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed, motion=motion,
-                       accent=accent, expressions=expressions, expression_ramp=args.expression_ramp)
-    track, timeline, duration_ms = rested.track, timeline.shifted(rested.lead_in), rested.duration_ms
-    if expressions:
-        expressions = expressions.shifted(rested.lead_in)
-    if audio is not None:
-        audio = pad_audio(audio, sample_rate, rested.lead_in)
+    rested, timeline, expressions, audio = rested_clip(args, timeline, audio, sample_rate, duration_ms,
+                                                       expressions=expressions, accent=accent)
+    track, duration_ms = rested.track, rested.duration_ms
+    deliver = getattr(args, "deliver", None)
+    if deliver is not None:
+        deliver(args, face, rested, audio, sample_rate)
+        if args.cues:
+            _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
+        return
     bar = tqdm(total=None, unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
 
     def progress(done, total):
@@ -153,6 +151,29 @@ def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expression
     if args.cues:
         _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
     print(f"wrote {args.output} ({duration_ms / 1000:.2f} s at {args.fps:g} fps)")
+
+
+def rested_clip(args, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None):
+    """The clip every command here makes of a timeline: (RestedTrack, timeline, expressions, audio),
+    the last three delayed by the lead-in.
+
+    Rest at both ends: the speech starts after the lead-in, the clip ends a tail after the mouth
+    settles; blinks, idle and speech motion and the expressions as the options say.
+    """
+    from ..speech.motion import MotionConfig, accents
+    from ..speech.rest import RestEnds, pad_audio, rest_ends
+
+    motion = MotionConfig(args.motion)
+    if accent is None and motion.active:
+        accent = accents(timeline, audio=audio, sample_rate=sample_rate)
+    rested = rest_ends(timeline, fps=args.fps, audio_ms=duration_ms, rest=RestEnds(args.lead_in, args.tail),
+                       blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed, motion=motion,
+                       accent=accent, expressions=expressions, expression_ramp=args.expression_ramp)
+    if expressions:
+        expressions = expressions.shifted(rested.lead_in)
+    if audio is not None:
+        audio = pad_audio(audio, sample_rate, rested.lead_in)
+    return rested, timeline.shifted(rested.lead_in), expressions, audio
 
 
 def _cmd_speak(args) -> int:
@@ -184,12 +205,25 @@ def _expressions_arg(path):
     return read_expressions(path)
 
 
+def _transcript(arg):
+    """A transcript argument; inline tags are refused (the recording says what it says: use --expressions)."""
+    from ..speech.tags import has_tags, parse_tags
+
+    text = read_text_arg(arg)
+    if text is not None and has_tags(text):
+        tags = parse_tags(text).tags
+        if tags:
+            raise FacemapError(f"the transcript has the tag {tags[0].text}: tags go with text to speak; for a "
+                               "recording give the expressions as --expressions FILE (.expr.tsv)")
+    return text
+
+
 def _cmd_lipsync(args) -> int:
     from ..speech import recognize_file
 
     _check_motion_args(args)
     expressions = _expressions_arg(args.expressions)
-    speech = recognize_file(args.speech, read_text_arg(args.text))
+    speech = recognize_file(args.speech, _transcript(args.text))
     face = _face(args)
     _render(args, face, speech.timeline, speech.audio, speech.sample_rate, speech.duration,
             expressions=expressions)
@@ -228,7 +262,7 @@ def _cmd_phonemes(args) -> int:
         raise FacemapError("give the transcript of --audio once: as --text or as TEXT, not both")
     if args.audio:
         transcript = args.transcript if args.transcript is not None else args.text
-        speech = recognize_file(args.audio, read_text_arg(transcript))
+        speech = recognize_file(args.audio, _transcript(transcript))
         expressions = ExpressionTrack()
     else:
         said = speak(read_text_arg(args.text), voice=args.voice, rate=args.rate)
