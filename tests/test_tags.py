@@ -189,3 +189,14 @@ def test_cli_phonemes_writes_expressions_beside_a_tsv_and_inside_a_json(tmp_path
 
     doc = json.loads((tmp_path / "c.json").read_text())
     assert [e["control"] for e in doc["expressions"]] == ["smile", "gaze_x"]
+
+
+def test_cli_tags_in_a_transcript_are_refused(tmp_path):
+    from facemap.speech import write_wav
+
+    sp = synthesize("Hello there.")
+    wav = tmp_path / "hello.wav"
+    write_wav(wav, sp.audio, sp.sample_rate)
+    out = tmp_path / "x.tsv"
+    r = _facemap("phonemes", "--audio", str(wav), "--text", "[smile] Hello there.", "-o", str(out))
+    assert r.returncode == 1 and "the transcript has the tag [smile]" in r.stderr and not out.exists()
