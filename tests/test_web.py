@@ -448,3 +448,35 @@ def test_remote_kiosk_needs_its_token(astronaut_face, capsys, monkeypatch):
     assert main(["kiosk", "face.jpg", "--host", "0.0.0.0", "--allow-remote", "--headless"]) == 1
     err = capsys.readouterr().err
     assert "FACEMAP_TOKEN" in err and err.count("\n") == 1
+
+
+def test_operator_page_logs_in_and_says_and_the_page_follows_a_new_face(browser, kiosk):
+    from selenium.webdriver.common.by import By
+
+    s, srv = kiosk
+    browser.delete_all_cookies()
+    browser.get(srv.url + "/operator")
+    assert "log in" in browser.title.lower()  # the 401 page's login form
+    browser.find_element(By.NAME, "token").send_keys(TOKEN)
+    browser.find_element(By.TAG_NAME, "form").submit()
+    _poll(browser, "return document.title.includes('operator') && document.getElementById('state') && "
+                   "document.getElementById('state').textContent !== '?'", 10, "the operator page")
+    before = set(s.status()["utterances"])
+    browser.find_element(By.ID, "text").send_keys("Welcome to the museum.")
+    browser.find_element(By.CSS_SELECTOR, "button[type=submit]").click()
+    _poll(browser, "return document.getElementById('list').textContent.includes('Welcome to the museum.')", 10,
+          "the operator's queue to list the new utterance")
+    new = set(s.status()["utterances"]) - before
+    assert len(new) == 1 and s.utterance(new.pop())["source"] == "http"
+    s.wait_idle(timeout=20)
+    # a camera refit gives the kiosk a new face: a viewer page takes it up with the next utterance
+    browser.get(srv.url + "/?size=128x128")
+    _wait_page(browser)
+    _poll(browser, "return facemap.kiosk.connected === true", 10, "the event stream")
+    n = len(s.faces)
+    assert browser.execute_script("return facemap.kiosk.face.data.kiosk_face") == n - 1
+    s.set_face(s.face)
+    st, _, _ = _req(srv.url, "POST", "/say", {"text": "Hello."}, {"Authorization": f"Bearer {TOKEN}"})
+    assert st == 202
+    _poll(browser, f"return facemap.kiosk.face.data.kiosk_face === {n}", 20, "the page to take up the new face")
+    s.wait_idle(timeout=20)

@@ -63,7 +63,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     k = sub.add_parser("kiosk", help="a long-running talking head that says what it is sent (stdin, HTTP)",
                        description="Idle, blink, and say each line of standard input and each POST /say, in "
                                    "order. HTTP API on loopback: POST /say {\"text\": ...}, GET /status, "
-                                   "POST /stop, GET /health.")
+                                   "POST /stop, GET /health; GET / is the face in a browser (any screen on the "
+                                   "network with --allow-remote), /operator the queue and a text box.")
     k.add_argument("photo", nargs="?", help="photo of a frontal face (or use --camera)")
     add_fit_options(k)
     k.add_argument("--camera", help="camera N, or a video file: the face looks at the visitor it shows; "

@@ -307,6 +307,8 @@ class _Handler(BaseHTTPRequestHandler):
         return True
 
     def _events(self, hub) -> None:
+        from ..web.stream import sse_message
+
         q = hub.subscribe()
         if q is None:
             self._error(HTTPStatus.SERVICE_UNAVAILABLE, f"{hub.max_streams} pages are already watching")
@@ -319,7 +321,7 @@ class _Handler(BaseHTTPRequestHandler):
             self._cors_headers()
             self.send_header("Connection", "close")
             self.end_headers()
-            self.wfile.write(b"retry: 1000\nevent: hello\ndata: {}\n\n")
+            self.wfile.write(b"retry: 1000\n" + sse_message("hello", {"face": self.server.web.feed.face_index}))
             self.wfile.flush()
             while True:
                 try:

@@ -427,6 +427,7 @@
       const fuv = buf(gl.ARRAY_BUFFER, fr.uv);
       this.vFringe = vao(P.fringe, [[this.fringeBuf, 'in_pos', 2, 12, 0], [this.fringeBuf, 'in_alpha', 1, 12, 8],
                                     [fuv, 'in_uv', 2, 0, 0]], fr.tris);
+      if (this.target) { gl.deleteFramebuffer(this.target.fbo); gl.deleteTexture(this.target.tex); }
       this.vQuad = vao(P.quad, [[buf(gl.ARRAY_BUFFER, new Float32Array([-1, -1, 1, -1, -1, 1, 1, 1])),
                                  'in_clip', 2, 0, 0]], new Uint32Array([0, 1, 2, 2, 1, 3]));
       this.target = null;
@@ -706,15 +707,32 @@
       if (this.ctx.state !== 'running') this.ctx.resume().catch(() => {});
       this.t0 = this.ctx.currentTime;
       this.events = new EventSource(this.base + '/events');
-      this.events.addEventListener('speaking', e => this._speaking(JSON.parse(e.data)));
+      this.events.addEventListener('speaking', e => {
+        const msg = JSON.parse(e.data);
+        this._follow(msg.face).then(() => this._speaking(msg));
+      });
       this.events.addEventListener('stopped', e => this._stopped(JSON.parse(e.data)));
-      this.events.addEventListener('hello', () => { this.connected = true; });
+      this.events.addEventListener('hello', e => { this.connected = true; this._follow(JSON.parse(e.data).face); });
       this._restMouth = null;
       const frame = () => { this._frame(); requestAnimationFrame(frame); };
       requestAnimationFrame(frame);
     }
 
     sessionMs() { return (this.ctx.currentTime - this.t0) * 1000; }
+
+    // The kiosk draws another face (a camera refit): fetch it and draw it from the next frame on.
+    async _follow(index) {
+      if (index === undefined || index === this.face.data.kiosk_face) return;
+      if (!this._loading) {
+        this._loading = fetch(this.base + '/face.json').then(r => r.json()).then(Face.load).then(face => {
+          this.face = face;
+          this.renderer.setFace(face);
+          this._pos = new Float32Array(2 * face.nNodes);
+          this._c = new Float32Array(face.nControls);
+        }).catch(e => { this.error = String(e); }).finally(() => { this._loading = null; });
+      }
+      return this._loading;
+    }
 
     _chunk(k) {
       let c = this.ambient.get(k);

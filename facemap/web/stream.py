@@ -1,5 +1,10 @@
 """The kiosk's live feed to its pages: Server-Sent Events, and what each event refers to.
 
+Events: ``hello`` (on connecting: the face's index), ``speaking`` (an
+utterance starts: its resolved track, its sound, the face's index: a page
+showing an older face fetches ``/face.json`` again), ``stopped``, ``done``,
+``failed``.
+
 ``EventHub`` fans the kiosk session's events out to every open ``/events``
 stream; ``KioskFeed`` turns the session's ``on_event`` calls into those
 events: when the kiosk starts saying an utterance, the page gets its mouth
@@ -176,7 +181,7 @@ class KioskFeed:
             while len(self._audio) > _KEEP_AUDIO:
                 self._audio.popitem(last=False)
         msg = {"id": info["id"], "text": info.get("text", ""), "track": payload, "duration_ms": info.get("duration_ms"),
-               "audio": None}
+               "audio": None, "face": self.face_index}
         if sp.audio.size * 2 <= _INLINE_AUDIO:
             # in the event itself: the page starts the sound without another round trip
             msg["audio"] = {"mime": "audio/wav", "base64": base64.b64encode(wav_bytes(sp.audio, sp.sample_rate)).decode()}
@@ -193,15 +198,20 @@ class KioskFeed:
             a = self._audio.get(uid)
         return None if a is None else wav_bytes(*a)
 
+    @property
+    def face_index(self) -> int:
+        """Index of the face the kiosk draws now (a camera refit adds one); the pages follow it."""
+        return len(self.session.faces) - 1
+
     def face_json(self) -> bytes:
         """The current face's bundle as JSON bytes (made once per face)."""
-        idx = len(self.session.faces) - 1
+        idx = self.face_index
         with self._lock:
             data = self._faces.get(idx)
         if data is None:
             f = self.session.faces[idx]
-            data = json.dumps(face_bundle(f.photo, f.fit.wireframe, rig=f.rig).data,
-                              separators=(",", ":")).encode("utf-8")
+            bundle = dict(face_bundle(f.photo, f.fit.wireframe, rig=f.rig).data, kiosk_face=idx)
+            data = json.dumps(bundle, separators=(",", ":")).encode("utf-8")
             with self._lock:
                 self._faces = {idx: data}
         return data
