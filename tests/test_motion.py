@@ -165,3 +165,33 @@ def test_pauses_are_inside_the_speech():
     tl = PhonemeTimeline.from_tuples([(0, 400, Phoneme.SIL), (400, 500, Phoneme.AA), (500, 700, Phoneme.SIL),
                                       (700, 800, Phoneme.AA), (800, 1500, Phoneme.SIL)])
     assert [(p.start, p.end) for p in pauses(tl)] == [(500, 700)]
+
+
+def test_expressions_at_the_very_end_still_end_at_rest(syn):
+    from facemap.speech.expression import ExpressionTrack
+
+    sp = syn.speech
+    ex = ExpressionTrack.from_tuples([(0, "smile", 1.0), (sp.duration, "gaze_x", -0.6), (sp.duration, "anger", 1)])
+    r = _rested(syn, motion=MotionConfig("lively"), seed=1, expressions=ex, expression_ramp=250)
+    v = r.track.sample(r.frame_times)
+    for k in (0, 1, -2, -1):
+        np.testing.assert_array_equal(v[k], neutral())
+    assert v[:, _I["smile"]].max() == pytest.approx(1.0)
+    # the look at the very end is seen: it arrives and holds before the end ramps it out
+    gx = v[:, _I["gaze_x"]]
+    assert np.count_nonzero(gx < -0.59) * 1000 / 30 >= 250 and r.frame_times[-1] > r.lead_in + sp.duration + 700
+
+
+def test_cli_bad_motion_options_fail_before_any_work(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "x.mp4"
+    for extra, msg in ((["--expression-ramp", "-5"], "--expression-ramp must be 0-10000 ms"),
+                       (["--motion", "wild"], "invalid choice: 'wild'")):
+        r = subprocess.run([sys.executable, "-m", "facemap", "speak", "assets/faces/astronaut.jpg", "Hi.", "-o",
+                            str(out), *extra], cwd=root, capture_output=True, text=True, timeout=300)
+        assert r.returncode in (1, 2) and msg in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+        assert not out.exists()

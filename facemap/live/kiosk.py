@@ -408,6 +408,7 @@ class KioskSession:
         self.looker = looker
         self._pursuit = Pursuit(pursuit or PursuitConfig())
         self._look_w = 0.0  # 0: idle gaze, 1: on the visitor (blended over _LOOK_BLEND_S)
+        self._talk_w = 0.0  # 0: idle, 1: speaking (the idle gaze stays nearer the listener)
         self._last_tick: float | None = None
         self._gaze = np.array([CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")])
         self._fade: tuple[float, np.ndarray] | None = None  # (session time, body offsets) of the last utterance
@@ -751,7 +752,7 @@ class KioskSession:
         elif self._ambient_asked and not self.ambient.needs_prepare(now):
             self._ambient_asked = False
         c = self.ambient.controls(now)
-        self._look(c, now)
+        self._look(c, now, speaking=track is not None)
         base = c.copy()
         uid = ut = None
         if track is None and self._fade is not None:
@@ -785,10 +786,18 @@ class KioskSession:
             self.recorder.add_frame(fs)
         return fs
 
-    def _look(self, c: np.ndarray, now: float) -> None:
-        """Put the visitor-following gaze into ``c`` (in place) when a looker sees someone."""
+    def _look(self, c: np.ndarray, now: float, speaking: bool = False) -> None:
+        """The gaze of this frame in ``c`` (in place): the idle gaze, nearer the listener while
+        speaking (Argyle & Cook, ``facemap.speech.gaze``), or the pursuit of the visitor a looker sees."""
         dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
         self._last_tick = now
+        step = dt / _LOOK_BLEND_S
+        self._talk_w = min(1.0, self._talk_w + step) if speaking else max(0.0, self._talk_w - step)
+        if self._talk_w > 0:
+            from ..speech.gaze import GazeConfig
+
+            keep = 1.0 - (1.0 - GazeConfig().speaking_magnitude) * (0.5 - 0.5 * np.cos(np.pi * self._talk_w))
+            c[self._gaze] *= keep
         if self.looker is None:
             return
         target = self.looker.target()

@@ -15,7 +15,8 @@ start and end with the face at rest: mouth closed, eyes open, head still.
    frames and out before the last two (raised-cosine ramps, so nothing
    jumps);  expressions (from tags or an expression track) start where
    their events are (after the lead-in) and ramp back to neutral over their
-   ramp time before the last two frames;
+   ramp time before the last two frames (the video runs on, if need be,
+   until the last one has arrived and held for 300 ms);
 4. the mouth is eased from its (already near-rest) value to exactly rest
    over the lead-in and the tail.
 
@@ -65,6 +66,8 @@ _REST_SEGMENT_MS = 100
 # Fade of blinks and idle motion at each end, milliseconds (shortened to fit).
 _ALIVE_FADE_MS = 400
 _MAX_MS = 10_000
+# How long the last expression of a video holds before the end ramps it out, ms.
+_EXPRESSION_HOLD_MS = 300
 _MIN_FRAMES = 2
 
 
@@ -260,6 +263,11 @@ def rest_ends(
         raise ValueError(f"audio_ms must be >= 0, got {audio_ms}")
     lead, tail = rest.resolve(fps)
     content_end = lead + max(int(timeline.end), int(math.ceil(audio_ms)))
+    if expressions:
+        # A tag at the very end ("... goodbye. [look left]") is still seen: the video runs on until
+        # the last expression has arrived and held for _EXPRESSION_HOLD_MS before it ramps out.
+        last = lead + max(e.time for e in expressions)
+        content_end = max(content_end, last + 2 * int(expression_ramp) + _EXPRESSION_HOLD_MS)
     horizon = content_end + _MAX_SETTLE_MS + tail + int(math.ceil(2000 / fps))
     vis = _padded_visemes(timeline, lead, horizon)
     times = frame_times(horizon, fps=fps)
