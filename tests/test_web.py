@@ -140,7 +140,6 @@ def test_export_web_folder_and_bad_input(demo, face_files, tmp_path, capsys):
 
     photo, fit, _, _ = face_files
     assert sorted(p.name for p in demo.iterdir()) == sorted(EXPORT_FILES)
-    total = sum(p.stat().st_size for p in demo.iterdir())
     clip = _clip(demo)
     # what the page plays is the track facemap speak renders: rest at both ends
     assert clip["values"][:2].tolist() == [[CONTROLS[n][0] for n in clip["names"]]] * 2
@@ -163,7 +162,32 @@ def test_export_web_folder_and_bad_input(demo, face_files, tmp_path, capsys):
     assert main(["export-web", str(photo), "Hi.", "--fit", str(fit), "-o", str(other)]) == 1
     assert "holds other files" in capsys.readouterr().err and (other / "keep.txt").read_text() == "mine"
     assert not out.exists() and not any(p.name.startswith(".") for p in tmp_path.iterdir())
-    assert total > 0
+    # a timeline without sound: the clip has no audio, the page's clock is the audio context's all the same
+    cues = tmp_path / "cues.tsv"
+    assert main(["phonemes", "Map.", "-o", str(cues)]) == 0
+    assert main(["export-web", str(photo), "--timeline", str(cues), "--fit", str(fit), "-o", str(out)]) == 0
+    src = (out / "clip.js").read_text()
+    assert json.loads(src[src.index("=") + 1:].strip().rstrip(";"))["audio"] is None
+
+
+def test_export_of_the_bundled_face_is_under_1_5x_its_photo_and_sound(tmp_path, capsys):
+    from facemap.cli.main import main
+
+    photo = ROOT / "assets" / "faces" / "astronaut.jpg"
+    out = tmp_path / "astronaut"
+    text = "Welcome to the museum. The exhibition on the first floor shows the history of space flight."
+    assert main(["export-web", str(photo), text, "-o", str(out)]) == 0
+    said = capsys.readouterr().out
+    total = sum(p.stat().st_size for p in out.iterdir())
+    src = (out / "clip.js").read_text()
+    clip = json.loads(src[src.index("=") + 1:].strip().rstrip(";"))
+    audio = clip["audio"]
+    lead = round(clip["lead_in_ms"] * audio["sample_rate"] / 1000)  # the silence put in front
+    wav = 44 + 2 * (audio["samples"] - lead)  # the speech as espeak-ng made it, as a 16-bit WAV
+    ratio = total / (photo.stat().st_size + wav)
+    print(f"{said.strip()}; folder {total / 1024:.0f} kB = {ratio:.2f}x photo {photo.stat().st_size / 1024:.0f} kB "
+          f"+ WAV {wav / 1024:.0f} kB ({', '.join(f'{p.name} {p.stat().st_size / 1024:.0f}' for p in sorted(out.iterdir()))})")
+    assert ratio < 1.5
 
 
 # ---------------------------------------------------------------------------- frames
@@ -194,7 +218,7 @@ def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, 
     rows += list(rng.uniform(lo, hi, (12, len(lo))).astype(np.float32))
     rows += list((rng.uniform(lo, hi, (6, len(lo))) * 1.5).astype(np.float32))  # out of range: clipped alike
     c = np.stack(rows)
-    resolved = np.stack([resolve_controls(rig, row[None])[0] for row in c])  # the page gets tracks resolved
+    resolved = resolve_controls(rig, c, per_vector=True)  # the page gets its tracks resolved
     got = browser.execute_script("""
         const f = facemap.player.face;
         return arguments[0].map(c => {
@@ -308,6 +332,7 @@ def kiosk(astronaut_face):
     photo, wf = astronaut_face
     fit = Fit(wireframe=wf, width=256, height=256, features=np.zeros((5, 2), np.float32))
     s = KioskSession(Face(photo, fit, Rig(wf)), WallOutput(), config=KioskConfig(idle=False, max_queue=4))
+    s.check_voice(s.config.voice)  # as a running kiosk has: its voice known, espeak-ng loaded
     stop = threading.Event()
     th = threading.Thread(target=run_headless, args=(s,), kwargs=dict(fps=60, stop=stop), daemon=True)
     th.start()

@@ -64,6 +64,9 @@ TOKEN_COOKIE = "facemap_token"
 MIN_TOKEN = 12
 # Failed logins (bad or missing token on a protected path) allowed per client address per minute.
 _AUTH_FAILURES_PER_MIN = 30
+# New idle chunks (about 0.1 s of work each) a client address may have computed per minute; a page
+# needs one a minute.
+_CHUNKS_PER_MIN = 6
 # An idle /events stream gets a comment this often, so proxies and the page see it alive.
 _HEARTBEAT_S = 15.0
 _UTTERANCE_AUDIO = re.compile(r"^/utterances/(u\d{1,12})/audio$")
@@ -172,7 +175,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _refuse(self, *, page: bool = False) -> None:
         """401 (or 429 after too many failures from this address); the operator page gets a login form."""
-        if not self.server.note_auth_failure(self.client_address[0]):
+        if not self.server.limits["auth"].allow(self.client_address[0]):
             self.close_connection = True
             self._error(HTTPStatus.TOO_MANY_REQUESTS, "too many failed logins; wait a minute")
             return
@@ -292,7 +295,11 @@ class _Handler(BaseHTTPRequestHandler):
         elif path == "/ambient":
             self._send(HTTPStatus.OK, web.feed.ambient_info())
         elif _AMBIENT_CHUNK.match(path):
-            self._send(HTTPStatus.OK, web.feed.ambient_chunk(int(_AMBIENT_CHUNK.match(path).group(1))))
+            k = int(_AMBIENT_CHUNK.match(path).group(1))
+            if not web.feed.cached_chunk(k) and not self.server.limits["chunks"].allow(self.client_address[0]):
+                self._error(HTTPStatus.TOO_MANY_REQUESTS, "too many idle chunks asked for; wait a minute")
+            else:
+                self._send(HTTPStatus.OK, web.feed.ambient_chunk(k))
         elif _UTTERANCE_AUDIO.match(path):
             uid = _UTTERANCE_AUDIO.match(path).group(1)
             data = web.feed.audio(uid)
@@ -448,6 +455,28 @@ def _login_page() -> str:
             "</body></html>")
 
 
+class _PerClient:
+    """At most ``per_minute`` events per client address in any minute (thread-safe, bounded memory)."""
+
+    def __init__(self, per_minute: int) -> None:
+        self.per_minute = int(per_minute)
+        self._seen: dict[str, collections.deque] = {}
+        self._lock = threading.Lock()
+
+    def allow(self, client: str) -> bool:
+        """Count one event of ``client``; False once it has had ``per_minute`` this minute."""
+        now = time.monotonic()
+        with self._lock:
+            d = self._seen.setdefault(client, collections.deque())
+            while d and now - d[0] > 60.0:
+                d.popleft()
+            d.append(now)
+            if len(self._seen) > 4096:  # bounded: forget the quiet ones
+                for k in [k for k, v in self._seen.items() if not v or now - v[-1] > 60.0]:
+                    del self._seen[k]
+            return len(d) <= self.per_minute
+
+
 class _Web:
     """The browser player's side of the server: static files, the face, the event feed."""
 
@@ -493,8 +522,7 @@ class KioskServer(ThreadingHTTPServer):
         check_origin(cors)
         self.token = token
         self.cors = cors
-        self._failures: dict[str, collections.deque] = {}
-        self._failures_lock = threading.Lock()
+        self.limits = {"auth": _PerClient(_AUTH_FAILURES_PER_MIN), "chunks": _PerClient(_CHUNKS_PER_MIN)}
         self.web = _Web(session) if web else None
         self.address_family = socket.AF_INET6 if ":" in host else socket.AF_INET
         try:
@@ -504,19 +532,6 @@ class KioskServer(ThreadingHTTPServer):
         h, p = self.server_address[:2]
         self.url = f"http://[{h}]:{p}" if ":" in h else f"http://{h}:{p}"
         self._thread: threading.Thread | None = None
-
-    def note_auth_failure(self, client: str) -> bool:
-        """Count a refused request from ``client``; False once it has had too many this minute."""
-        now = time.monotonic()
-        with self._failures_lock:
-            d = self._failures.setdefault(client, collections.deque())
-            while d and now - d[0] > 60.0:
-                d.popleft()
-            d.append(now)
-            if len(self._failures) > 4096:  # bounded: forget the quiet ones
-                for k in [k for k, v in self._failures.items() if not v or now - v[-1] > 60.0]:
-                    del self._failures[k]
-            return len(d) <= _AUTH_FAILURES_PER_MIN
 
     def start(self) -> "KioskServer":
         """Serve on a background thread."""

@@ -124,11 +124,12 @@ def model_pose(rig_data: dict, controls: np.ndarray) -> np.ndarray:
     return out + pivot + a["head_w"][None, :, None] * t[:, None, :]
 
 
-def resolve_controls(rig: Rig, controls: np.ndarray) -> np.ndarray:
+def resolve_controls(rig: Rig, controls: np.ndarray, *, per_vector: bool = False) -> np.ndarray:
     """Control vectors (F, C) as ``Rig.pose_many`` feeds its fields: clipped, and with the blends'
-    shares moved onto the muscles they share (surprise drops the jaw ...: ``Rig._shared_muscles``,
-    applied as ``pose_many`` applies it, to the whole batch when any vector has a blend).
+    shares moved onto the muscles they share (surprise drops the jaw ...: ``Rig._shared_muscles``).
 
+    ``pose_many`` applies that to a whole batch when any vector in it has a blend (a video's frames
+    are one batch); with ``per_vector`` each vector is resolved as ``Rig.pose`` would (the kiosk).
     The page gets its tracks resolved, so it poses with the fields alone and every rule the rig
     has for combining controls stays in one place, the rig.
     """
@@ -137,7 +138,13 @@ def resolve_controls(rig: Rig, controls: np.ndarray) -> np.ndarray:
     c = clip(np.asarray(controls, np.float32))
     fn = getattr(rig, "_shared_muscles", None)
     shared_from = getattr(rig_module, "_SHARED_FROM", None)
-    if fn is not None and shared_from is not None and np.any(c[:, shared_from]):
+    if fn is None or shared_from is None:
+        return c
+    has = np.any(c[:, shared_from], axis=1)
+    if per_vector:
+        if np.any(has):
+            c[has] = fn(c[has])
+    elif np.any(has):
         c = fn(c)
     return np.asarray(c, np.float32)
 
@@ -168,7 +175,7 @@ def check_rig_model(rig: Rig, rig_data: dict, *, tol_px: float = 1e-3) -> None:
     c = _check_vectors()
     # one vector at a time: pose_many resolves a batch as a whole (resolve_controls)
     want = np.stack([rig.pose_many(row[None])[0] for row in c]).astype(np.float64)
-    got = np.concatenate([model_pose(rig_data, resolve_controls(rig, row[None])) for row in c])
+    got = model_pose(rig_data, resolve_controls(rig, c, per_vector=True))
     err = np.abs(got - want).max(axis=(1, 2))
     bad = np.flatnonzero(err > tol_px)
     if len(bad):

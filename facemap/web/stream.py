@@ -144,7 +144,9 @@ class KioskFeed:
         self.fade_ms = max(int(getattr(cfg, "expression_ramp", 0)), 400)
         # the page's idle face: the same passes as the session's, computed on a copy of their own
         # so a page asking for a chunk never evicts one the kiosk's render loop is about to use
-        self.ambient = Ambient(seed=cfg.seed, enabled=cfg.idle)
+        src = session.ambient
+        self.ambient = Ambient(seed=src.seed, chunk_s=src.chunk_ms / 1000.0, step_ms=src.step_ms,
+                               enabled=src.enabled, motion=getattr(cfg, "motion", None))
         self._audio: collections.OrderedDict[str, tuple[np.ndarray, int]] = collections.OrderedDict()
         self._chunks: collections.OrderedDict[int, dict] = collections.OrderedDict()
         self._faces: dict[int, bytes] = {}
@@ -188,9 +190,8 @@ class KioskFeed:
         self.hub.publish("speaking", msg)
 
     def _resolved(self, values: np.ndarray) -> np.ndarray:
-        # the kiosk poses one frame at a time (Rig.pose): resolve each vector on its own
-        rig = self.session.face.rig
-        return np.stack([resolve_controls(rig, v[None])[0] for v in values])
+        # the kiosk poses one frame at a time (Rig.pose): each vector resolved on its own
+        return resolve_controls(self.session.face.rig, values, per_vector=True)
 
     def audio(self, uid: str) -> bytes | None:
         """The WAV of a recent utterance, or None."""
@@ -221,15 +222,24 @@ class KioskFeed:
                 "mouth": [CONTROL_NAMES[i] for i in self.mouth], "body": [CONTROL_NAMES[i] for i in self.body],
                 "fade_ms": self.fade_ms, "enabled": bool(self.ambient.enabled)}
 
+    def cached_chunk(self, k: int) -> bool:
+        """Whether chunk ``k`` is ready (asking for it costs nothing)."""
+        with self._lock:
+            return k in self._chunks
+
     def ambient_chunk(self, k: int) -> dict:
-        """Idle controls (blinks, sway) of chunk ``k`` (session time ``k * chunk_ms`` on), all but the mouth."""
+        """Idle controls (blinks, sway, idle gaze) of chunk ``k`` (session time ``k * chunk_ms`` on), all but
+        the mouth; about 0.1 s of work for a chunk not asked for lately (the server limits how often)."""
         with self._lock:
             hit = self._chunks.get(k)
         if hit is not None:
             return hit
         a = self.ambient
-        t = np.arange(0, a.chunk_ms + 1, a.step_ms, dtype=np.int64)
-        vals = self._resolved(np.stack([a.controls((k * a.chunk_ms + int(x)) / 1000.0) for x in t]))
+        if a.enabled:
+            tr = a._chunk(k)  # the chunk's own track (what Ambient.controls samples): its samples as they are
+            t, vals = tr.times, self._resolved(tr.values)
+        else:
+            t, vals = np.array([0, a.chunk_ms]), np.stack([a.controls(0.0)] * 2)
         keep = [i for i in range(len(CONTROL_NAMES)) if i not in self.mouth]
         out = track_payload(t, vals[:, keep], tuple(CONTROL_NAMES[i] for i in keep))
         with self._lock:
