@@ -10,13 +10,22 @@ re-uploaded every frame):
 * ``render``: draw + ``ctx.finish()``;
 * ``render+readback``: draw + read the RGBA frame into a preallocated array;
 * with and without 4x MSAA;
+* ``dirty``: the frames as a video export makes them (:mod:`render.frames`):
+  drawn and read back only where they differ from the rest frame, as RGBA
+  and as I420 (``dirty_yuv``; beside ``readback_yuv``, a full frame converted
+  to I420 on the CPU), with the share of the frame that is drawn;
 * ``ceiling``: one full-frame textured quad sampling the same sRGB photo
   texture (same sampler state as the renderer at 1:1, see
   ``render.renderer.photo_filter``) into the same sRGB target, with the same
   readback: what this GL can possibly do per frame at that size.
 
-Ends with one JSON line ``{"fps": {size: ...}, "ceiling_fps": {size: ...}}``
-(render + readback, no MSAA).  ``--memory`` also renders 10,000 frames and
+The face's surround is tiled as a fitted face's is (the border ring near the
+face, :data:`facemap.wireframe.SURROUND_REACH`).  ``--window`` also times a
+glfw window (under its own Xvfb when there is no display) at 1280x720 and
+1920x1080: draw + swap + finish per frame, redrawing what changed (the
+default) and whole.  Ends with one JSON line ``{"fps": {size: ...},
+"ceiling_fps": {size: ...}, "dirty_fps": {...}, "dirty_share": {...}}``
+(render + readback, no MSAA; ``"window_fps"`` with ``--window``).  ``--memory`` also renders 10,000 frames and
 reports the growth of resident memory.
 
 Run: ``python bench/render.py [--seconds 3] [--memory [--frames 10000]] [--backend egl]``.
@@ -41,7 +50,7 @@ import numpy as np  # noqa: E402
 
 from facemap.controls import controls  # noqa: E402
 from facemap.rig import Rig  # noqa: E402
-from facemap.wireframe import default_wireframe, retile_surround  # noqa: E402
+from facemap.wireframe import SURROUND_REACH, default_wireframe, retile_surround  # noqa: E402
 from render.context import create_offscreen  # noqa: E402
 from render.offscreen import OffscreenRenderer  # noqa: E402
 from render.programs import load_program  # noqa: E402
@@ -70,7 +79,8 @@ def face_for(size: tuple[int, int]):
     a = np.c_[wf.nodes[wf.ibug68[idx]], np.ones(len(idx))]
     m, *_ = np.linalg.lstsq(a, dst, rcond=None)
     nodes = np.c_[wf.nodes, np.ones(wf.n_nodes)] @ m
-    return np.ascontiguousarray(photo), retile_surround(wf.with_nodes(nodes.astype(np.float32)), w, h)
+    return np.ascontiguousarray(photo), retile_surround(wf.with_nodes(nodes.astype(np.float32)), w, h,
+                                                        reach=SURROUND_REACH)
 
 
 def pose_sequence(rig: Rig, n: int = 120) -> np.ndarray:
@@ -117,8 +127,23 @@ def bench_size(gl, size, seconds: float, rounds: int = 6) -> dict:
             k[0] += 1
         return f
 
+    from render.frames import DamagedFrames, rgba_to_yuv420p
+
+    damaged = {fmt: DamagedFrames(renderers[0], pixel_format=fmt) for fmt in ("rgba", "yuv420p")}
+
+    def through(frames):
+        def f():
+            frames.render(nodes[k[0] % len(nodes)])
+            k[0] += 1
+        return f
+
+    def yuv_readback():
+        rgba_to_yuv420p(renderers[0].render(nodes[k[0] % len(nodes)]))
+        k[0] += 1
+
     modes = {"render_msaa0": draw_only(renderers[0]), "readback_msaa0": with_readback(renderers[0]),
              "render_msaa4": draw_only(renderers[4]), "readback_msaa4": with_readback(renderers[4]),
+             "dirty": through(damaged["rgba"]), "readback_yuv": yuv_readback, "dirty_yuv": through(damaged["yuv420p"]),
              "ceiling": ceiling}
     try:
         best = dict.fromkeys(modes, 0.0)
@@ -129,6 +154,8 @@ def bench_size(gl, size, seconds: float, rounds: int = 6) -> dict:
             for name, f in modes.items():
                 gl.make_current()
                 best[name] = max(best[name], _rate(f, seconds / rounds))
+        d = damaged["rgba"]
+        best["dirty_share"] = d.pixels_drawn / max(1, d.frames) / (size[0] * size[1])
         return best
     finally:
         release_ceiling()
@@ -176,6 +203,60 @@ def ceiling_frame(gl, photo: np.ndarray):
     return frame, release
 
 
+def bench_window(seconds: float, rounds: int = 4) -> dict:
+    """Frames/s of a glfw window (draw + swap + finish), redrawing what changed and whole, in turns."""
+    import os
+    import shutil
+    import subprocess
+
+    xvfb = None
+    if not os.environ.get("DISPLAY"):
+        if shutil.which("Xvfb") is None:
+            print("window: no display and no Xvfb; skipped")
+            return {}
+        os.environ["DISPLAY"] = ":97"
+        xvfb = subprocess.Popen(["Xvfb", ":97", "-screen", "0", "1920x1080x24", "-noreset"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(1.0)
+    from render.window import FaceWindow
+
+    out = {}
+    try:
+        for size in ((1280, 720), (1920, 1080)):
+            photo, wf = face_for(size)
+            nodes = pose_sequence(Rig(wf))
+            k = [0]
+            wins = {name: FaceWindow(photo, wf, size=size, vsync=False, dirty=(name == "dirty"),
+                                     frame_source=lambda t: nodes[k[0] % len(nodes)]) for name in ("dirty", "whole")}
+            try:
+                def frame(win):
+                    def f():
+                        win.step()
+                        win._gl.ctx.finish()
+                        k[0] += 1
+                    return f
+
+                best = dict.fromkeys(wins, 0.0)
+                for name, win in wins.items():
+                    for _ in range(5):
+                        frame(win)()
+                for _ in range(rounds):
+                    for name, win in wins.items():
+                        best[name] = max(best[name], _rate(frame(win), seconds / rounds))
+                key = f"{size[0]}x{size[1]}"
+                out[key] = {n: round(v, 1) for n, v in best.items()}
+                print(f"window {key}: {best['dirty']:.1f} fps redrawing what changed, {best['whole']:.1f} fps whole")
+            finally:
+                for win in wins.values():
+                    win.close()
+    finally:
+        if xvfb is not None:
+            xvfb.terminate()
+            xvfb.wait()
+            del os.environ["DISPLAY"]
+    return out
+
+
 def rss_mb() -> float:
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * (4096 / 2 ** 20)
@@ -207,29 +288,39 @@ def main() -> None:
     ap.add_argument("--memory", action="store_true", help="also render --frames frames and report RSS growth")
     ap.add_argument("--frames", type=int, default=10_000)
     ap.add_argument("--backend", default=None, help="egl, osmesa or glfw (default: $FACEMAP_GL or the first)")
+    ap.add_argument("--window", action="store_true", help="also time a glfw window at 720p and 1080p")
     args = ap.parse_args()
 
     gl = create_offscreen(args.backend)
     info = gl.ctx.info
     print(f"GL: {info['GL_RENDERER']} | {info['GL_VERSION']} ({gl.backend})")
     fps, ceiling, detail = {}, {}, {}
-    print(f"{'size':>10} {'render':>8} {'+read':>8} {'msaa4':>8} {'msaa4+rd':>9} {'ceiling':>8} {'ratio':>6}")
+    dirty, share = {}, {}
+    print(f"{'size':>10} {'render':>8} {'+read':>8} {'msaa4':>8} {'msaa4+rd':>9} {'ceiling':>8} {'ratio':>6}"
+          f" {'dirty':>8} {'ratio':>6} {'share':>6} {'full-yuv':>9} {'dirty-yuv':>9}")
     for size in SIZES:
         key = f"{size[0]}x{size[1]}"
         r = bench_size(gl, size, args.seconds)
         fps[key] = round(r["readback_msaa0"], 1)
         ceiling[key] = round(r["ceiling"], 1)
-        detail[key] = {k: round(v, 1) for k, v in r.items()}
+        dirty[key] = round(r["dirty"], 1)
+        share[key] = round(r["dirty_share"], 3)
+        detail[key] = {k: round(v, 3 if k == "dirty_share" else 1) for k, v in r.items()}
         print(f"{key:>10} {r['render_msaa0']:8.1f} {r['readback_msaa0']:8.1f} {r['render_msaa4']:8.1f} "
-              f"{r['readback_msaa4']:9.1f} {r['ceiling']:8.1f} {r['readback_msaa0'] / r['ceiling']:6.0%}")
+              f"{r['readback_msaa4']:9.1f} {r['ceiling']:8.1f} {r['readback_msaa0'] / r['ceiling']:6.0%}"
+              f" {r['dirty']:8.1f} {r['dirty'] / r['ceiling']:6.0%} {r['dirty_share']:6.0%}"
+              f" {r['readback_yuv']:9.1f} {r['dirty_yuv']:9.1f}")
     if args.memory:
         m = memory(gl, args.frames)
         detail["memory"] = m
         print(f"memory: {m['frames']} frames at {m['size']}: RSS {m['rss_start_mb']} -> {m['rss_end_mb']} MB "
               f"(growth {m['growth_mb']:+.2f} MB), samples {m['rss_samples_mb']}")
+    line = {"fps": fps, "ceiling_fps": ceiling, "dirty_fps": dirty, "dirty_share": share}
+    if args.window:
+        line["window_fps"] = detail["window"] = bench_window(args.seconds)
     print("detail: " + json.dumps(detail))
     gl.release()
-    print(json.dumps({"fps": fps, "ceiling_fps": ceiling}))
+    print(json.dumps(line))
 
 
 if __name__ == "__main__":

@@ -141,8 +141,11 @@ class OffscreenRenderer:
             for f in fbos:  # a framebuffer applies its scissor when used; offscreen, GL rows are readback rows
                 f.scissor = tuple(int(v) for v in rect)
         try:
+            # a scissored frame keeps the letterbox bars of the target's first frame: a clear would
+            # ignore the scissor (moderngl clears by viewport) and wipe the whole target
             self.renderer.draw(self._draw_fbo, nodes, size=self.size, srgb_target=True,
-                               overlay=self.overlay if overlay is None else overlay, interior_probe=interior_probe)
+                               overlay=self.overlay if overlay is None else overlay, interior_probe=interior_probe,
+                               clear=False if rect is not None else None)
             if self.msaa:
                 ctx.copy_framebuffer(self._fbo, self._draw_fbo)  # the scissor limits the resolve too
         finally:

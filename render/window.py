@@ -65,13 +65,16 @@ class FaceWindow:
         Wait for the display's refresh on each swap.
     visible : bool
         Show the window (tests may hide it).
+    dirty : bool
+        Redraw only what changed since the last frame (see :meth:`draw`);
+        False draws every frame whole (for comparison: the picture is the same).
     """
 
     def __init__(self, photo: np.ndarray, wireframe: Wireframe, *, size: tuple[int, int] | None = None,
                  title: str = "facemap", msaa: int = 0, rig: Rig | None = None,
                  poses: Mapping[str, np.ndarray] | None = None, clock: Callable[[], float] | None = None,
                  frame_source: Callable[[float], np.ndarray | None] | None = None, transition: float = 0.25,
-                 vsync: bool = True, visible: bool = True) -> None:
+                 vsync: bool = True, visible: bool = True, dirty: bool = True) -> None:
         if transition < 0:
             raise ValueError(f"transition must be >= 0 seconds, got {transition}")
         photo = np.asarray(photo)
@@ -86,6 +89,10 @@ class FaceWindow:
         self.transition = float(transition)
         self.overlay = False
         self.frames = 0
+        self.pixels_drawn = 0  # drawn again after the first frame (the dirty rectangles' area)
+        self._msaa = int(msaa)
+        self._dirty = bool(dirty)
+        self._canvas: dict | None = None
         self._closed = False
         self._gl = create_window(int(size[0]), int(size[1]), title=title, samples=msaa, visible=visible,
                                  vsync=vsync)
@@ -160,14 +167,56 @@ class FaceWindow:
         return nodes
 
     def draw(self) -> None:
-        """Draw the current frame into the back buffer (no swap)."""
+        """Draw the current frame into the back buffer (no swap).
+
+        The frame is kept in a canvas (an offscreen colour buffer the size of
+        the window) and only what changed since the last frame is drawn again
+        (:mod:`render.dirty`: the rectangles of this pose and the last one),
+        then the canvas is copied to the back buffer, whose contents a swap
+        leaves undefined.  The picture is that of a full draw, pixel for pixel.
+        With the overlay or multisampling every frame is drawn whole.
+        """
         self._gl.make_current()
         w, h = self.framebuffer_size
         if w == 0 or h == 0:  # minimised
             return
         ctx = self._gl.ctx
-        self.renderer.draw(ctx.screen, self.nodes_at(self.clock()), size=(w, h), on_screen=True,
-                           srgb_target=False, overlay=self.overlay, clear=True)
+        nodes = self.nodes_at(self.clock())
+        if self.overlay or self._msaa or not self._dirty:
+            self._release_canvas()
+            self.renderer.draw(ctx.screen, nodes, size=(w, h), on_screen=True,
+                               srgb_target=False, overlay=self.overlay, clear=True)
+            return
+        from .dirty import Damage, union
+
+        c = self._canvas
+        if c is None or c["size"] != (w, h):
+            self._release_canvas()
+            tex = ctx.texture((w, h), 4)
+            fbo = ctx.framebuffer([tex])
+            c = self._canvas = {"size": (w, h), "tex": tex, "fbo": fbo, "rect": None,
+                                "damage": Damage(self.renderer, (w, h), on_screen=True)}
+            self.renderer.draw(fbo, nodes, size=(w, h), on_screen=True, srgb_target=False, clear=True)
+            c["rect"] = c["damage"].rect(nodes)
+        else:
+            rect = c["damage"].rect(nodes)
+            todo = union(rect, c["rect"])  # the last pose's pixels must go back to rest as well
+            if todo is not None:
+                c["fbo"].scissor = todo
+                try:
+                    self.renderer.draw(c["fbo"], nodes, size=(w, h), on_screen=True, srgb_target=False,
+                                       clear=False)
+                finally:
+                    c["fbo"].scissor = None
+            c["rect"] = rect
+            self.pixels_drawn += 0 if todo is None else todo[2] * todo[3]
+        ctx.copy_framebuffer(ctx.screen, c["fbo"])
+
+    def _release_canvas(self) -> None:
+        c, self._canvas = getattr(self, "_canvas", None), None
+        if c is not None:
+            c["fbo"].release()
+            c["tex"].release()
 
     def step(self) -> bool:
         """Handle events, draw and show one frame; False once the window should close."""
@@ -233,6 +282,7 @@ class FaceWindow:
         try:
             if getattr(self, "renderer", None) is not None and not self._gl.released:
                 self._gl.make_current()
+                self._release_canvas()
                 self.renderer.release()
         finally:
             self._gl.release()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from facemap.controls import CONTROL_NAMES
 from facemap.rig import POSES, Rig
 from render import OffscreenRenderer
 from render.mesh import letterbox
@@ -144,3 +145,45 @@ def test_view_command_under_xvfb(xvfb_display, tmp_path, astronaut_face, gl_cont
     save_fit(Fit(wireframe=wf, width=256, height=256, features=np.zeros((5, 2))), tmp_path / "fit.json")
     assert main(["view", str(p), "--fit", str(tmp_path / "fit.json"), "--frames", "3", "--msaa", "0"]) == 0
     gl_context.make_current()
+
+
+def _full_draw(window, nodes):
+    """A whole-frame draw of ``nodes`` into a fresh colour buffer of the canvas's format, read back."""
+    ctx = window._gl.ctx
+    w, h = window.framebuffer_size
+    tex = ctx.texture((w, h), 4)
+    fbo = ctx.framebuffer([tex])
+    try:
+        window.renderer.draw(fbo, nodes, size=(w, h), on_screen=True, srgb_target=False, clear=True)
+        out = np.frombuffer(fbo.read(components=4, alignment=1), np.uint8).reshape(h, w, 4)
+        return out[::-1].copy()
+    finally:
+        fbo.release()
+        tex.release()
+
+
+def test_redrawing_only_what_changed_shows_the_full_frame(window, astronaut_face):
+    """Each frame redraws only the dirty rectangles (this pose's and the last one's) into the canvas,
+    and the back buffer gets the whole canvas: pixel for pixel a full draw, even when the back
+    buffer held garbage (its contents are undefined after a swap)."""
+    photo, wf = astronaut_face
+    rig = Rig(wf)
+    rng = np.random.default_rng(11)
+    poses = [POSES["rest"], POSES["jaw-open"], POSES["blink"], POSES["rest"], POSES["smile"]]
+    head = [k for k, name in enumerate(CONTROL_NAMES) if name.startswith("head_")]
+    for p in list(poses):
+        c = np.where(rng.random(len(p)) < 0.3, rng.random(len(p)), 0).astype(np.float32) * 0.6
+        c[head] = 0.0  # the head moves the whole face and its band: most of this small window
+        poses.append(c)
+    ctx = window._gl.ctx
+    shown = {"nodes": None}
+    window.frame_source = lambda t: shown["nodes"]
+    for k, c in enumerate(poses):
+        shown["nodes"] = rig.pose(c)
+        ctx.screen.use()
+        ctx.screen.clear(1.0, 0.0, 1.0, 1.0)  # garbage where the canvas copy must write
+        got = window.snapshot()
+        ref = _full_draw(window, shown["nodes"])
+        assert np.array_equal(got[..., :3], ref[..., :3]), f"pose {k}: {np.count_nonzero(got != ref)} differ"
+    w, h = window.framebuffer_size
+    assert 0 < window.pixels_drawn < 0.8 * (len(poses) - 1) * w * h  # most frames redrew a part only
