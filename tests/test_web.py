@@ -25,7 +25,7 @@ from facemap.rig import Rig
 ROOT = Path(__file__).resolve().parents[1]
 # frames saved for a person to look at (compared to nothing): the browser's beside the Python renderer's
 OUT = Path(tempfile.gettempdir()) / "facemap-test-web"
-TEXT = "Bob bought a big map."
+TEXT = "[surprise] Bob bought [look left] a big map."
 TOKEN = "test-token-0123456789"
 
 
@@ -81,14 +81,32 @@ def face_files(astronaut_face, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def demo(face_files, tmp_path_factory):
-    """``facemap export-web`` of the face saying TEXT (in-process), and what it printed."""
-    from facemap.cli.main import main
+def demo_run(face_files, tmp_path_factory):
+    """``facemap export-web`` of the face saying TEXT, through the command's own code (in-process),
+    and the clip the speech pipeline handed it: (folder, (photo, fit), RestedTrack).  The clip is kept
+    because espeak-ng's samples differ by a few from run to run: the frames are compared on this one."""
+    from facemap.cli import web
+    from facemap.cli.main import build_parser
 
     photo, fit, _, _ = face_files
     out = tmp_path_factory.mktemp("export") / "demo"
-    assert main(["export-web", str(photo), TEXT, "--fit", str(fit), "-o", str(out)]) == 0
-    return out
+    args = build_parser().parse_args(["export-web", str(photo), TEXT, "--fit", str(fit), "-o", str(out)])
+    got = {}
+
+    def deliver(a, face, rested, audio, rate):
+        got.update(face=face, rested=rested)
+        web._write_folder(a, face, rested, audio, rate)
+
+    args.deliver = deliver
+    from facemap.cli import speech
+
+    assert speech._cmd_speak(args) == 0
+    return out, got["face"], got["rested"]
+
+
+@pytest.fixture(scope="module")
+def demo(demo_run):
+    return demo_run[0]
 
 
 def _clip(demo: Path) -> dict:
@@ -268,37 +286,43 @@ def test_rest_canvas_equals_facemap_render(browser, demo, face_files, tmp_path):
         assert got.shape == want.shape and d < 3.0
 
 
-def test_frame_at_a_time_equals_the_python_renderer_in_the_mouth_box(browser, demo, face_files):
-    from facemap.speech.track import ControlTrack
+def test_frame_at_a_time_equals_the_python_renderer_in_the_mouth_box(browser, demo_run):
+    """Frames of the demo (tags: surprise, a look to the left) against render_video's: the same track,
+    posed as one batch by Rig.pose_many, drawn by the offscreen renderer."""
+    from facemap.web.bundle import resolve_controls
     from render.offscreen import OffscreenRenderer
 
-    from facemap.files import load_photo_and_fit
-
-    photo, fit = load_photo_and_fit(face_files[0], face_files[1])  # the face as export-web read it
+    demo, (photo, fit), rested = demo_run
     wf = fit.wireframe
-    clip = _clip(demo)
-    track = ControlTrack(clip["times"], clip["values"], clip["names"])
+    t_frames = rested.frame_times
+    raw = rested.track.sample(t_frames)
     rig = Rig(wf)
-    jaw = track.column("jaw_open")
-    # frame times: the widest open mouth, a closure (lip_close high) and a time between two frames
-    t_open = int(track.times[int(np.argmax(jaw))])
-    t_close = int(track.times[int(np.argmax(track.column("lip_close") * (track.times > 150)))])
-    times = [t_open, t_close, t_open + 17]
+    nodes = rig.pose_many(raw)  # as facemap.video.render_video poses a video's frames
+    clip = _clip(demo)
+    assert np.array_equal(clip["times"], t_frames)
+    assert np.allclose(clip["values"], resolve_controls(rig, raw), atol=1e-6)  # what the page got
+    col = {n: i for i, n in enumerate(CONTROL_NAMES)}
+    # frames: the widest open mouth, a closure (lip_close high), the furthest look
+    picks = {"open": int(np.argmax(raw[:, col["jaw_open"]])),
+             "closed": int(np.argmax(raw[:, col["lip_close"]] * (t_frames > 150))),
+             "look": int(np.argmax(np.abs(raw[:, col["gaze_x"]])))}
     browser.get((demo / "index.html").as_uri() + "?autoplay=0")
     _wait_page(browser)
     mask = mouth_box_mask(wf, (256, 256))
     with OffscreenRenderer(photo, wf, size=(256, 256)) as r:  # speak's renderer (no multisampling)
-        for t in times:
-            want = r.render(rig.pose(track.sample(t)))[..., :3].copy()
+        for what, i in picks.items():
+            t = int(t_frames[i])
+            want = r.render(nodes[i])[..., :3].copy()
             got = _canvas(browser, f"facemap.player.renderAt({t})")
             d = mean_abs_diff(got, want, mask)
             whole = float(np.abs(got.astype(np.int16) - want).mean())
-            print(f"t={t} ms (jaw_open {float(track.sample(t)[0]):.2f}): mouth box {d:.3f}/255, frame {whole:.3f}/255")
-            _save(f"t{t}-browser.png", got)
-            _save(f"t{t}-python.png", want)
-            assert d < 4.0
+            print(f"{what}: t={t} ms (jaw_open {raw[i, col['jaw_open']]:.2f}, gaze_x {raw[i, col['gaze_x']]:.2f}): "
+                  f"mouth box {d:.3f}/255, whole frame {whole:.3f}/255")
+            _save(f"{what}-t{t}-browser.png", got)
+            _save(f"{what}-t{t}-python.png", want)
+            assert d < 4.0 and whole < 4.0
             # the frame really moved: it is not the rest pose
-            assert mean_abs_diff(got, photo[..., ::-1], mask) > 4.0 or t == t_close
+            assert float(np.abs(got.astype(np.int16) - photo[..., ::-1]).mean()) > 1.0
 
 
 def test_export_plays_to_the_end_from_file_url(browser, demo):
