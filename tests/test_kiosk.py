@@ -468,9 +468,9 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
     # ... and rests at both ends: the first two and last two frames are the face at rest (--no-idle: the
     # rest pose itself), in the recorder exactly, in the video within what the encoder leaves after motion.
     from facemap.controls import neutral
-    from facemap.fitfile import load_fit
+    from facemap.files import load_photo_and_fit
 
-    rig = Rig(load_fit(fit).wireframe)
+    rig = Rig(load_photo_and_fit(photo, fit)[1].wireframe)  # as the kiosk loads it (surround near the face)
     rest_nodes = rig.pose(neutral())
     for f in rec.frames[:2] + rec.frames[-2:]:
         assert f[3]
