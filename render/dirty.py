@@ -11,6 +11,8 @@ uniforms differ from their rest values:
 * the mouth interior (the cavity fan and its shader): all of it, as soon as
   any of its uniforms (functions of the lip and teeth nodes) or its nodes
   differ from rest;
+* the eyes (the eyeball layer and its shader, :mod:`render.eyes`): all of
+  it, as soon as its uniforms differ from rest;
 * the edge strips (:mod:`render.fringe`): triangles with a vertex (position
   or alpha) that differs from rest.
 
@@ -87,6 +89,12 @@ class Damage:
         self._fringe_rest = fr.vertices(self._rest, self._pixel).copy()
         self._mouth_rest = {k: np.asarray(v).copy() for k, v in renderer.mouth.frame_uniforms(self._rest).items()}
         self._mouth_rest["u_seam_fade"] = np.asarray(self._seam_fade(self._rest))
+        # the eyes' program has per-frame uniforms too (functions of the nodes): when they differ
+        # from rest, all of the eyeball layer is redrawn
+        self._eyes = getattr(renderer, "eyes", None)
+        self._eyeballs = np.unique(m.triangles["eyeballs"]).astype(np.intp)
+        self._eyes_rest = None if self._eyes is None else {
+            k: np.asarray(v).copy() for k, v in self._eyes.frame_uniforms(self._rest).items()}
 
     def _seam_fade(self, pos: np.ndarray) -> float:
         # the same value Renderer.draw gives the mouth shader
@@ -97,6 +105,12 @@ class Damage:
         now = self._renderer.mouth.frame_uniforms(pos)
         now["u_seam_fade"] = self._seam_fade(pos)
         return any(not np.array_equal(np.asarray(v), self._mouth_rest[k]) for k, v in now.items())
+
+    def _eyes_changed(self, pos: np.ndarray) -> bool:
+        if self._eyes is None:
+            return False
+        now = self._eyes.frame_uniforms(pos)
+        return any(not np.array_equal(np.asarray(v), self._eyes_rest[k]) for k, v in now.items())
 
     def photo_box(self, nodes: np.ndarray) -> tuple[float, float, float, float] | None:
         """(x0, y0, x1, y1) in photo pixels of everything that changed, or None."""
@@ -111,6 +125,8 @@ class Damage:
             boxes += [pos[idx], self._rest[idx]]
         if moved[self._cavity].any() or self._mouth_changed(pos):
             boxes += [pos[self._cavity], self._rest[self._cavity]]
+        if self._eyes_changed(pos):
+            boxes += [pos[self._eyeballs], self._rest[self._eyeballs]]
         fv = self._renderer.fringe.vertices(pos, self._pixel)
         diff = np.any(fv != self._fringe_rest, axis=1)
         if diff.any():
