@@ -32,11 +32,16 @@ class VideoSettings:
         size (rounded down to even, scaled to fit 1920 x 1080).
     msaa : int
         Multisampling, 0 or 4.
+    encoder_threads : int
+        x264 threads, 1-16.  One by default: measured on two cores
+        (``bench/speak.py``), the renderer's thread and llvmpipe's take the
+        other core, and a second encoder thread only makes them wait.
     """
 
     fps: float = 30.0
     size: tuple[int, int] | None = None
     msaa: int = 0
+    encoder_threads: int = 1
 
     def __post_init__(self) -> None:
         if not (1 <= self.fps <= 120):
@@ -47,6 +52,8 @@ class VideoSettings:
                 raise ValueError(f"size must be even and between 16x16 and 3840x2160, got {w}x{h}")
         if self.msaa not in (0, 4):
             raise ValueError(f"msaa must be 0 or 4, got {self.msaa}")
+        if not (isinstance(self.encoder_threads, int) and 1 <= self.encoder_threads <= 16):
+            raise ValueError(f"encoder_threads must be an integer 1-16, got {self.encoder_threads!r}")
 
 
 def output_size(fit: Fit, size: tuple[int, int] | None, limit: tuple[int, int] = (1920, 1080)) -> tuple[int, int]:
@@ -156,7 +163,7 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
 
         enc: dict = {}
         out = write_mp4(path, frames(), fps=settings.fps, size=size, n_frames=n, audio=audio,
-                        sample_rate=sample_rate, queue=ENCODER_QUEUE, stats=enc,
+                        sample_rate=sample_rate, queue=ENCODER_QUEUE, stats=enc, threads=settings.encoder_threads,
                         progress=(lambda k: progress(k, n)) if progress else None)
         stats.encode_wait += enc.get("wait_s", 0.0)
         stats.encoder_cpu += enc.get("encoder_cpu_s", 0.0)
