@@ -278,9 +278,9 @@ class _Handler(BaseHTTPRequestHandler):
         web = self.server.web
         if web is None:
             return False
-        static = {"/": ("index.html", "text/html; charset=utf-8"), "/index.html": ("index.html", "text/html; charset=utf-8"),
-                  "/player.js": ("player.js", "text/javascript; charset=utf-8"),
-                  "/shaders.js": ("shaders.js", "text/javascript; charset=utf-8")}
+        html, js = "text/html; charset=utf-8", "text/javascript; charset=utf-8"
+        static = {"/": ("index.html", html), "/index.html": ("index.html", html), "/player.js": ("player.js", js),
+                  "/shaders.js": ("shaders.js", js)}
         if path in static:
             name, ctype = static[path]
             self._send_bytes(HTTPStatus.OK, web.asset(name), ctype)

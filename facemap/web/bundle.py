@@ -42,7 +42,7 @@ from facemap.rig import Rig
 from facemap.types import Wireframe
 
 __all__ = ["FaceBundle", "face_bundle", "track_payload", "audio_payload", "encode_array", "decode_array",
-           "check_rig_model", "model_pose", "resolve_controls", "photo_payload", "FORMAT_VERSION"]
+           "check_rig_model", "model_pose", "resolve_controls", "wav_bytes", "photo_payload", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 _DTYPES = {"f32": "<f4", "f64": "<f8", "u32": "<u4", "i32": "<i4", "u8": "u1", "i16": "<i2"}
@@ -278,7 +278,9 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
     # the photo beyond the border ring, where the renderer has it (static vertices after the nodes)
     backdrop = np.asarray(getattr(m, "backdrop", np.zeros((0, 2))), np.float32).reshape(-1, 2)
     back_tris = np.asarray(getattr(m, "backdrop_triangles", np.zeros((0, 3))), np.uint32).reshape(-1, 3)
-    photo_layers = [back_tris, m.triangles["skin"]] if eyes is not None else [m.triangles["eyeballs"], m.triangles["skin"]]
+    # the eyeballs are a layer of their own where the renderer has render.eyes, else part of the photo's
+    photo_layers = [back_tris, m.triangles["skin"]] if eyes is not None else [m.triangles["eyeballs"],
+                                                                                m.triangles["skin"]]
     data: dict[str, Any] = {
         "version": FORMAT_VERSION,
         "image": {"width": w, "height": h, "mime": mime, "base64": base64.b64encode(img).decode("ascii")},
@@ -355,17 +357,21 @@ def track_payload(times_ms: np.ndarray, values: np.ndarray, names: tuple[str, ..
             "end_ms": int(t[-1])}
 
 
-def audio_payload(samples: np.ndarray, sample_rate: int) -> tuple[str, bytes]:
-    """(MIME type, bytes) of mono int16 speech for ``decodeAudioData``: lossless FLAC (about half a
-    WAV's size), or a WAV file where ffmpeg cannot encode it."""
-    a = np.ascontiguousarray(np.asarray(samples, np.int16).reshape(-1))
+def wav_bytes(samples: np.ndarray, sample_rate: int) -> bytes:
+    """Mono int16 samples as a WAV file (what ``decodeAudioData`` and the page's own reader take)."""
     buf = io.BytesIO()
     with wave.open(buf, "wb") as w:
         w.setnchannels(1)
         w.setsampwidth(2)
         w.setframerate(int(sample_rate))
-        w.writeframes(a.tobytes())
-    wav = buf.getvalue()
+        w.writeframes(np.ascontiguousarray(np.asarray(samples, np.int16).reshape(-1)).tobytes())
+    return buf.getvalue()
+
+
+def audio_payload(samples: np.ndarray, sample_rate: int) -> tuple[str, bytes]:
+    """(MIME type, bytes) of mono int16 speech for ``decodeAudioData``: lossless FLAC (about half a
+    WAV's size), or a WAV file where ffmpeg cannot encode it."""
+    wav = wav_bytes(samples, sample_rate)
     try:
         import subprocess
 

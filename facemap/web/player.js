@@ -111,7 +111,8 @@
       // the photo's raw values, as OpenCV read them: no colour management, no premultiplication
       const image = await createImageBitmap(blob, { colorSpaceConversion: 'none', premultiplyAlpha: 'none' });
       if (image.width !== data.image.width || image.height !== data.image.height)
-        throw new Error(`photo decoded as ${image.width}x${image.height}, expected ${data.image.width}x${data.image.height}`);
+        throw new Error(`photo decoded as ${image.width}x${image.height}, ` +
+                        `expected ${data.image.width}x${data.image.height}`);
       return new Face(data, image);
     }
 
@@ -217,7 +218,11 @@
         const K = idx.length, n = wts.length / K, out = new Float32Array(2 * n);
         for (let i = 0; i < n; ++i) {
           let x = 0, y = 0;
-          for (let k = 0; k < K; ++k) { const f = wts[i * K + k]; x += f * pos[2 * idx[k]]; y += f * pos[2 * idx[k] + 1]; }
+          for (let k = 0; k < K; ++k) {
+            const f = wts[i * K + k];
+            x += f * pos[2 * idx[k]];
+            y += f * pos[2 * idx[k] + 1];
+          }
           const rx = up[0][0] * x + up[0][1] * y + up[0][2] - o[0];
           const ry = up[1][0] * x + up[1][1] * y + up[1][2] - o[1];
           out[2 * i] = (ax[0] * rx + ax[1] * ry) / unit;
@@ -259,7 +264,8 @@
       return { u_eye_to_rest: maps, u_iris_shift: shift, u_eye_mix: mix };
     }
 
-    // render/fringe.py Fringe.vertices: (V, 3) x, y, alpha of the edge strips; `pixel` = one output pixel in photo pixels.
+    // render/fringe.py Fringe.vertices: (V, 3) x, y, alpha of the edge strips; `pixel` is one output
+    // pixel in photo pixels.
     fringeVertices(pos, pixel, out) {
       const fr = this.data.fringe, idx = fr.idx, prev = fr.prev, next = fr.next, m = idx.length;
       out = out || new Float32Array(2 * m * 3);
@@ -270,7 +276,8 @@
         const len = Math.max(Math.hypot(tx, ty), 1e-9);
         const nx = -ty / len * half, ny = tx / len * half;
         out[3 * i] = px - nx; out[3 * i + 1] = py - ny;
-        out[3 * i + 2] = Math.min(Math.max(Math.hypot(px - fr.rest_at[2 * i], py - fr.rest_at[2 * i + 1]) / half, 0), 1);
+        const moved = Math.hypot(px - fr.rest_at[2 * i], py - fr.rest_at[2 * i + 1]);
+        out[3 * i + 2] = Math.min(Math.max(moved / half, 0), 1);
         out[3 * (m + i)] = px + nx; out[3 * (m + i) + 1] = py + ny; out[3 * (m + i) + 2] = 0;
       }
       return out;
@@ -557,7 +564,10 @@
   function meanAbsDiff(a, b) {
     if (!a || !b || a.length !== b.length || !a.length) return 0;
     let s = 0, n = 0;
-    for (let i = 0; i < a.length; i += 4) { s += Math.abs(a[i] - b[i]) + Math.abs(a[i + 1] - b[i + 1]) + Math.abs(a[i + 2] - b[i + 2]); n += 3; }
+    for (let i = 0; i < a.length; i += 4) {
+      s += Math.abs(a[i] - b[i]) + Math.abs(a[i + 1] - b[i + 1]) + Math.abs(a[i + 2] - b[i + 2]);
+      n += 3;
+    }
     return s / n;
   }
 
@@ -640,8 +650,8 @@
       if (this.state === 'playing') return;
       const ctx = this.ctx = this.ctx || new AudioContext();
       if (ctx.state !== 'running') await ctx.resume();
-      let buffer = null;
-      if (this.audio) buffer = this._buffer = this._buffer || await ctx.decodeAudioData(base64Bytes(this.audio.base64).buffer);
+      if (this.audio && !this._buffer) this._buffer = await ctx.decodeAudioData(base64Bytes(this.audio.base64).buffer);
+      const buffer = this._buffer || null;
       // start a little ahead, so the first sample is scheduled, not late
       const start = ctx.currentTime + 0.05;
       if (buffer) {
@@ -785,7 +795,8 @@
       const s = u.track.sample(Math.max(0, this.utteranceMs(u))), off = [];
       u.track.names.forEach((n, i) => {
         const j = this.face.index[n];
-        if (this.bodyNames.has(n) && j !== undefined && s[i] !== this.face.neutral[j]) off.push([j, s[i] - this.face.neutral[j]]);
+        const d = j === undefined ? 0 : s[i] - this.face.neutral[j];
+        if (this.bodyNames.has(n) && d !== 0) off.push([j, d]);
       });
       this.fade = off.length ? { t: this.sessionMs(), off } : null;
     }

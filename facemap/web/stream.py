@@ -21,18 +21,16 @@ from __future__ import annotations
 
 import base64
 import collections
-import io
 import json
 import queue
 import threading
-import wave
 
 import numpy as np
 
 from ..controls import CONTROL_NAMES
-from .bundle import face_bundle, resolve_controls, track_payload
+from .bundle import face_bundle, resolve_controls, track_payload, wav_bytes
 
-__all__ = ["EventHub", "KioskFeed", "sse_message", "wav_bytes", "MAX_STREAMS"]
+__all__ = ["EventHub", "KioskFeed", "sse_message", "MAX_STREAMS"]
 
 #: Open ``/events`` streams allowed at once (each holds a server thread).
 MAX_STREAMS = 32
@@ -48,17 +46,6 @@ def sse_message(event: str, data: dict, *, ident: int | None = None) -> bytes:
     """One Server-Sent Events message (``event:``, ``id:``, one ``data:`` line of JSON)."""
     head = f"event: {event}\n" + (f"id: {ident}\n" if ident is not None else "")
     return (head + "data: " + json.dumps(data, separators=(",", ":")) + "\n\n").encode("utf-8")
-
-
-def wav_bytes(samples: np.ndarray, sample_rate: int) -> bytes:
-    """Mono int16 samples as a WAV file (what ``decodeAudioData`` takes without any encoder)."""
-    buf = io.BytesIO()
-    with wave.open(buf, "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(int(sample_rate))
-        w.writeframes(np.ascontiguousarray(np.asarray(samples, np.int16)).tobytes())
-    return buf.getvalue()
 
 
 class EventHub:
@@ -186,7 +173,8 @@ class KioskFeed:
                "audio": None, "face": self.face_index}
         if sp.audio.size * 2 <= _INLINE_AUDIO:
             # in the event itself: the page starts the sound without another round trip
-            msg["audio"] = {"mime": "audio/wav", "base64": base64.b64encode(wav_bytes(sp.audio, sp.sample_rate)).decode()}
+            wav = wav_bytes(sp.audio, sp.sample_rate)
+            msg["audio"] = {"mime": "audio/wav", "base64": base64.b64encode(wav).decode("ascii")}
         self.hub.publish("speaking", msg)
 
     def _resolved(self, values: np.ndarray) -> np.ndarray:
