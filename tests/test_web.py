@@ -529,3 +529,37 @@ def test_operator_page_logs_in_and_says_and_the_page_follows_a_new_face(browser,
     assert st == 202
     _poll(browser, f"return facemap.kiosk.face.data.kiosk_face === {n}", 20, "the page to take up the new face")
     s.wait_idle(timeout=20)
+
+
+def test_kiosk_page_idles_with_the_kiosks_own_blinks_and_motion(browser, astronaut_face):
+    """With idle motion on, the page's face between utterances is the kiosk's Ambient at the page's time."""
+    from facemap.live.audio_out import WallOutput
+    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.live.kiosk_http import make_server
+    from facemap.web.bundle import resolve_controls
+
+    photo, wf = astronaut_face
+    fit = Fit(wireframe=wf, width=256, height=256, features=np.zeros((5, 2), np.float32))
+    s = KioskSession(Face(photo, fit, Rig(wf)), WallOutput(), config=KioskConfig(seed=5))
+    srv = make_server(s, "127.0.0.1", 0).start()
+    try:
+        browser.get(srv.url + "/?size=128x128")
+        _wait_page(browser)
+        _poll(browser, "return facemap.kiosk.lastFrame && facemap.kiosk.lastFrame.idle", 10,
+              "a frame drawn with the first idle chunk")
+        rows = []
+        for _ in range(8):
+            rows.append(browser.execute_script(
+                "const f = facemap.kiosk.lastFrame; return [f.session_ms, Array.from(f.controls)];"))
+            time.sleep(0.15)
+        body = [i for i in range(len(CONTROL_NAMES)) if i not in s._mouth]
+        for t_ms, c in rows:
+            want = resolve_controls(s.face.rig, s.ambient.controls(t_ms / 1000.0)[None], per_vector=True)[0]
+            assert np.allclose(np.asarray(c)[body], want[body], atol=1e-5), (t_ms, np.asarray(c)[body], want[body])
+        moving = np.ptp(np.array([c for _, c in rows]), axis=0)
+        print(f"page idle over {rows[-1][0] - rows[0][0]:.0f} ms: controls that moved: "
+              f"{', '.join(n for n, m in zip(CONTROL_NAMES, moving) if m > 0)}")
+        assert moving[CONTROL_NAMES.index("head_dx")] > 0  # the sway runs in the page
+    finally:
+        srv.close()
+        s.close()

@@ -810,10 +810,12 @@
 
     _frame() {
       const now = this.sessionMs(), c = this._c;
+      let idle = false;  // whether the idle chunk was there for this frame
       c.set(this.face.neutral);
       if (this.ambientMs) {
         const k = Math.floor(now / this.ambientMs);
         const tr = this._chunk(k);
+        idle = tr !== null;
         if (now - k * this.ambientMs > 0.8 * this.ambientMs) this._chunk(k + 1);  // ahead of time
         if (tr) {
           const s = tr.sample(now - k * this.ambientMs);
@@ -842,7 +844,7 @@
       this.face.pose(c, this._pos);
       this.renderer.draw(this._pos);
       const perf = performance.now();
-      this.lastFrame = { session_ms: now, utterance: u ? u.id : null, utterance_ms: ut, perf };
+      this.lastFrame = { session_ms: now, utterance: u ? u.id : null, utterance_ms: ut, perf, controls: c, idle };
       if (u && ut !== null) {
         u.frames.push([ut, perf]);
         if (u.t_first_move === undefined && ut >= 0) {
