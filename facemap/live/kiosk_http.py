@@ -283,6 +283,8 @@ class _Handler(BaseHTTPRequestHandler):
                   "/shaders.js": ("shaders.js", js)}
         if path in static:
             name, ctype = static[path]
+            if name == "index.html":
+                web.prepare()
             self._send_bytes(HTTPStatus.OK, web.asset(name), ctype)
         elif path == "/operator":
             if not self._authorized():
@@ -489,6 +491,23 @@ class _Web:
         self.feed = KioskFeed(session, self.hub)
         self._assets = {"index.html": page_html().encode(), "player.js": asset_text("player.js").encode(),
                         "shaders.js": shaders_js().encode(), "operator.html": asset_text("operator.html").encode()}
+        self._prepared = threading.Event()
+
+    def prepare(self) -> None:
+        """Start making the face's bundle (half a second for a large photo) and the first idle chunk on a
+        thread of their own, once: called when a page is first asked for, whose scripts ask for them next."""
+        if self._prepared.is_set():
+            return
+        self._prepared.set()
+
+        def run() -> None:
+            try:
+                self.feed.face_json()
+                self.feed.ambient_chunk(0)
+            except Exception:  # noqa: BLE001 - the page's own request gets the error
+                pass
+
+        threading.Thread(target=run, name="kiosk-web-prepare", daemon=True).start()
 
     def asset(self, name: str) -> bytes:
         return self._assets[name]

@@ -715,6 +715,9 @@
       this.fade = null;  // {t, off: [[index, offset] ...]}: the last utterance's expressions ramping out
       // without a user gesture (and no autoplay permission) this waits for a click: the page asks
       if (this.ctx.state !== 'running') this.ctx.resume().catch(() => {});
+      // the idle face's first chunk before the first frame: the sway starts where it starts, no jump
+      this._chunk(0);
+      await this.ambient.get(0);
       this.t0 = this.ctx.currentTime;
       this.events = new EventSource(this.base + '/events');
       this.events.addEventListener('speaking', e => {
@@ -723,7 +726,6 @@
       });
       this.events.addEventListener('stopped', e => this._stopped(JSON.parse(e.data)));
       this.events.addEventListener('hello', e => { this.connected = true; this._follow(JSON.parse(e.data).face); });
-      this._restMouth = null;
       const frame = () => { this._frame(); requestAnimationFrame(frame); };
       requestAnimationFrame(frame);
     }
