@@ -45,11 +45,17 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .controls import CONTROL_NAMES, CONTROLS, N_CONTROLS, clip, controls
+from .expressions import EXPRESSION_POSES, GAZE_POSES
 from .types import Wireframe, signed_areas
 
-__all__ = ["Rig", "RigConfig", "FaceFrame", "face_frame", "POSES"]
+__all__ = ["Rig", "RigConfig", "FaceFrame", "face_frame", "eyeball_parts", "POSES"]
 
 _I = {name: k for k, name in enumerate(CONTROL_NAMES)}
+# the controls whose amplitudes the expression fold limit scales (Rig.expression_limit)
+# controls that pull on another control's muscle (Rig._shared_muscles)
+_SHARED_FROM = [_I["surprise"], _I["anger"], _I["disgust"], _I["smile"]]
+_EXPRESSION_ROWS = [_I[n] for n in ("smile", "brow_raise", "brow_frown", "sad", "surprise", "anger", "disgust",
+                                    "gaze_y")]
 
 #: Named control vectors (shape (C,), float32) used by the CLI and the viewer.
 POSES: dict[str, np.ndarray] = {
@@ -57,6 +63,8 @@ POSES: dict[str, np.ndarray] = {
     "jaw-open": controls(jaw_open=0.8, upper_lip_raise=0.6, lower_lip_drop=0.5),
     "smile": controls(smile=1.0, lip_width=0.4),
     "blink": controls(blink_l=1.0, blink_r=1.0),
+    **EXPRESSION_POSES,
+    **GAZE_POSES,
 }
 
 
@@ -162,6 +170,51 @@ class RigConfig:
         Smallest allowed ratio of a skin triangle's posed to rest area when the
         jaw and head amplitudes are limited for a cramped photo, in (0, 1): the
         jaw alone may go down to twice this, jaw and head together to this.
+    brow_up : float
+        Lift of the brows at ``brow_raise=1`` (frontalis, AU1+2).
+    frown_down, frown_in : float
+        Drop of the brows and pull of their inner ends towards the midline at
+        ``brow_frown=1`` (corrugator supercilii, AU4); both fall off towards the
+        brows' outer ends.
+    cheek_up, squint : float
+        At ``smile=1``: lift of the cheeks (zygomatic major drags them, AU6) and
+        of the lower lids (orbicularis oculi, pars palpebralis: the slight squint
+        of a felt smile).
+    sad_down, sad_brow : float
+        At ``sad=1``: drop of the mouth corners (depressor anguli oris, AU15) and
+        lift of the brows' inner ends (frontalis, medial part, AU1).
+    surprise_lid : float
+        Lift of the upper lids at ``surprise=1`` (levator palpebrae, AU5).
+    surprise_brow, surprise_jaw : float
+        What ``surprise=1`` adds to ``brow_raise`` (AU1+2) and to ``jaw_open``
+        (AU26), in [0, 1]; each sum saturates at 1 (one muscle, one full
+        contraction).
+    anger_lid, anger_lower_lid, anger_press : float
+        At ``anger=1``: lift of the upper lids (the glare, AU5), lift of the
+        lower lids (lid tightener, AU7), and how much the lower lip's red thins as
+        the lips press (AU23/24).
+    anger_brow : float
+        What ``anger=1`` adds to ``brow_frown`` (AU4), in [0, 1], saturating at 1.
+    disgust_lip : float
+        What ``disgust=1`` adds to ``upper_lip_raise`` (the same muscle, levator
+        labii superioris, AU10), in [0, 1], saturating at 1.
+    disgust_nose : float
+        Lift of the nose wings at ``disgust=1`` (levator labii superioris
+        alaeque nasi, AU9); the cheeks beside the nose follow.
+    gaze_travel_x : float
+        Travel of each eyeball's centre at ``gaze_x=+-1``, as a share of its eye
+        opening's half-width, in [0, 1].
+    gaze_travel_y : float
+        Travel of each eyeball's centre at ``gaze_y=+-1``, inter-ocular units.
+    gaze_lid_follow : float
+        Share of the vertical gaze travel that the upper lid's edge follows
+        (the lid rides on the cornea: it lifts for an upward look and lowers for a
+        downward one), in [0, 1].
+    lift_row2_follow, lift_row3_follow : float
+        Share of an upper lid edge's lift (surprise, anger, an upward look) that
+        the second and the crease row follow, in [0, 1]: the lid retracts under
+        its fold, so the skin column up to the brow shortens evenly instead of
+        the lash band folding.
     """
 
     jaw_drop: float = 0.35
@@ -183,6 +236,27 @@ class RigConfig:
     head_roll_pivot: float = 0.7
     lip_seal: float = 0.004
     min_area_ratio: float = 0.2
+    brow_up: float = 0.065
+    frown_down: float = 0.035
+    frown_in: float = 0.03
+    cheek_up: float = 0.035
+    squint: float = 0.012
+    sad_down: float = 0.05
+    sad_brow: float = 0.05
+    surprise_brow: float = 1.0
+    surprise_lid: float = 0.022
+    surprise_jaw: float = 0.3
+    anger_lid: float = 0.008
+    anger_lower_lid: float = 0.014
+    anger_press: float = 0.012
+    anger_brow: float = 0.9
+    disgust_lip: float = 0.8
+    disgust_nose: float = 0.022
+    gaze_travel_x: float = 0.42
+    gaze_travel_y: float = 0.03
+    gaze_lid_follow: float = 0.6
+    lift_row2_follow: float = 0.85
+    lift_row3_follow: float = 0.6
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -196,7 +270,16 @@ class RigConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 0.6:
                 raise ValueError(f"RigConfig.{name} must be in [0, 0.6] inter-ocular units, got {v}")
-        for name in ("corner_follow", "close_upper_share", "lid_row2_follow", "lid_row3_follow"):
+        # expression travel: a tenth of the eye distance is already a grimace; beyond it the
+        # fields would fold the skin between the brows and the lids whatever the limits do
+        for name in ("brow_up", "frown_down", "frown_in", "cheek_up", "squint", "sad_down", "sad_brow",
+                     "surprise_lid", "anger_lid", "anger_lower_lid", "anger_press",
+                     "disgust_nose", "gaze_travel_y"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 0.15:
+                raise ValueError(f"RigConfig.{name} must be in [0, 0.15] inter-ocular units, got {v}")
+        for name in ("corner_follow", "close_upper_share", "lid_row2_follow", "lid_row3_follow", "surprise_jaw",
+                     "surprise_brow", "anger_brow", "disgust_lip", "gaze_travel_x", "gaze_lid_follow", "lift_row2_follow", "lift_row3_follow"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"RigConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if not 0.0 < self.jaw_depth_chin <= 3.0 or not self.jaw_drop < self.jaw_depth_chin:
@@ -275,6 +358,8 @@ class Rig:
             bases[_I[name]] = fn()
         bases[_I["blink_l"]] = self._blink_field("l")
         bases[_I["blink_r"]] = self._blink_field("r")
+        for name, field in self._expression_fields().items():
+            bases[_I[name]] = field
         phi = self._lip_close_fields()  # (N, P) scalar, pixels per pixel of gap
 
         # The cavity rides on the lips: its nodes move as fixed combinations of lip nodes.
@@ -292,15 +377,31 @@ class Rig:
         taper = 1.0 - self._s[self._pairs_up] ** 2
         self._seal = (cfg.lip_seal * fr.scale * taper[:, None] * fr.v[None, :]).astype(np.float32)
 
+        # The eyeball fans: the centre node carries the gaze (the renderer reads the iris offset
+        # from it); the upper half of the ring rides with the upper lid's edge in every control but
+        # the blinks, so a lid that lifts (surprise, an upward look) never uncovers the fan's edge.
+        self.eyeballs = eyeball_parts(wf)
+        not_blink = np.array([k for k in range(N_CONTROLS) if k not in (_I["blink_l"], _I["blink_r"])])
+        for side, (centre, upper_ring, _) in self.eyeballs.items():
+            lid = g.lids[side][0]
+            nearest = lid[np.argmin(np.linalg.norm(p0[upper_ring, None] - p0[None, lid], axis=2), axis=1)]
+            img[np.ix_(not_blink, upper_ring)] = img[np.ix_(not_blink, nearest)]
+        # Blinks close the lid gap that the other controls leave (bilinear, as lip_close does).
+        self._lid_close = {side: self._lid_close_fields(side) for side in ("l", "r")}
+
         self._bases_full = img
         self._head_w = self._head_weights()
         self._pivot = fr.origin + fr.scale * cfg.head_roll_pivot * fr.v
         self.jaw_limit = 1.0
         self.head_limit = 1.0
+        self.expression_limit = 1.0
         self._set_bases(img)
         self.jaw_limit = self._safe_limit(self._jaw_check)
         self._set_bases(img)
         self.head_limit = self._safe_limit(self._head_check)
+        # 1/32 steps: each check poses a few thousand corners
+        self.expression_limit = self._safe_limit(self._expression_check, steps=5)
+        self._set_bases(img)
 
     # ------------------------------------------------------------------ public
 
@@ -338,6 +439,8 @@ class Rig:
             raise ValueError(f"controls must have shape (F, {N_CONTROLS}), got {c.shape}")
         c = clip(c)
         f = c.shape[0]
+        if np.any(c[:, _SHARED_FROM]):
+            c = self._shared_muscles(c)
         p = (c @ self._bases).reshape(f, self._n, 2)
         p += self.rest
         # the jaw turns on an arc: each jaw-borne node rises by (1 - cos(theta)) times its height
@@ -345,10 +448,45 @@ class Rig:
         jaw = c[:, _I["jaw_open"]]
         if np.any(jaw):
             p += (jaw * jaw)[:, None, None] * self._jaw_arc
+        # blinks: close whatever lid gap the expressions and the gaze left (bilinear term); the
+        # linear blink field already closes the rest gap
+        for side in ("l", "r"):
+            b = c[:, _I["blink_" + side]]
+            if np.any(b):
+                up, lo, idx, psi, g0 = self._lid_close[side]
+                delta = p[:, lo] - p[:, up] - (1.0 - b)[:, None, None] * g0  # (F, P, 2)
+                p[:, idx] += b[:, None, None] * np.einsum("np,fpd->fnd", psi, delta)
         # lip_close: close the gap left by everything else (bilinear term).
         gap = p[:, self._pairs_lo] - p[:, self._pairs_up] + self._seal  # (F, P, 2)
         p += c[:, _I["lip_close"], None, None] * np.einsum("np,fpd->fnd", self._phi, gap)
         return self._apply_head(p, c)
+
+    def jaw_opening(self, controls: np.ndarray) -> np.ndarray:
+        """The jaw's opening (F,) in [0, 1] for control vectors (F, C): ``jaw_open`` plus surprise's share."""
+        c = clip(np.asarray(controls, dtype=np.float32))
+        return self._shared_muscles(c)[:, _I["jaw_open"]]
+
+    def _shared_muscles(self, c: np.ndarray) -> np.ndarray:
+        """Controls (F, C) with the blends' shares moved onto the muscles they share.
+
+        Surprise lifts the brows with the frontalis (``brow_raise``) and drops
+        the jaw (``jaw_open``, by ``surprise_jaw``); anger lowers them with the
+        corrugator (``brow_frown``); disgust lifts the upper lip with the
+        levator labii (``upper_lip_raise``); a smile's corners already go as wide
+        as they can, so ``lip_width`` widens them only by what ``smile`` leaves
+        (``lip_width <= 1 - smile``; narrowing is untouched).  A muscle cannot pull past its full
+        contraction, so each sum saturates at 1: a surprised face that also
+        raises its brows does not fold its forehead, and the jaw's arc, its
+        fold limit and the lower teeth's rigid turn hold for the sum.
+        """
+        c = c.copy()
+        sur, ang, dis = c[:, _I["surprise"]], c[:, _I["anger"]], c[:, _I["disgust"]]
+        c[:, _I["lip_width"]] = np.minimum(c[:, _I["lip_width"]], 1.0 - c[:, _I["smile"]])
+        c[:, _I["upper_lip_raise"]] = np.minimum(c[:, _I["upper_lip_raise"]] + self.config.disgust_lip * dis, 1.0)
+        c[:, _I["jaw_open"]] = np.minimum(c[:, _I["jaw_open"]] + self.config.surprise_jaw * sur, 1.0)
+        c[:, _I["brow_raise"]] = np.minimum(c[:, _I["brow_raise"]] + self.config.surprise_brow * sur, 1.0)
+        c[:, _I["brow_frown"]] = np.minimum(c[:, _I["brow_frown"]] + self.config.anger_brow * ang, 1.0)
+        return c
 
     # ------------------------------------------------------------- head motion
 
@@ -583,7 +721,10 @@ class Rig:
 
     def _smile_field(self) -> np.ndarray:
         cfg = self.config
-        f = lambda s, t: (cfg.smile_out * t * abs(t), -cfg.smile_up * s * s)  # noqa: E731 - mostly the corners
+        # mostly the corners; the lift by horizontal position t (shared by all four contours), not by
+        # each contour's own s: nodes above each other rise together, so the thin wedge between
+        # the inner and outer lip corners is carried, not squashed (by s it folded on fitted faces)
+        f = lambda s, t: (cfg.smile_out * t * abs(t), -cfg.smile_up * min(t * t, 1.0))  # noqa: E731
         return self._fill(self._lip_cons(f, f, f, f, perioral=self._peri), *self._mouth_region()[::-1])
 
     def _blink_field(self, side: str) -> np.ndarray:
@@ -713,22 +854,240 @@ class Rig:
                 m[r] = m[ring].mean(axis=0)
         return m
 
+    # ------------------------------------------------------------ expressions
+
+    def _expression_fields(self) -> dict[str, np.ndarray]:
+        """The expression and gaze controls' displacement fields (N, 2), face units at the control's maximum.
+
+        Each is one muscle (group) of Waters' model: a linear muscle pulls the
+        skin at its insertion along its fibres, and the pull falls off
+        smoothly through the skin it drags (Waters 1987).  Here the insertion's
+        travel is prescribed on the nodes of the features the muscle moves (a
+        brow, a lid, the lips), and the falloff is the harmonic fill over the
+        region the muscle reaches; the rest of the skin stays put.  The fields
+        are linear, so they add to each other and to the speech controls.
+        ``surprise``'s jaw share goes through ``jaw_open`` (:meth:`jaw_opening`).
+
+        References
+        ----------
+        K. Waters, "A muscle model for animating three-dimensional facial
+        expression", SIGGRAPH 1987, Computer Graphics 21(4), 17-24.
+        P. Ekman and W. V. Friesen, *Facial Action Coding System*, 1978 (the AU
+        numbers in the comments).
+        """
+        cfg = self.config
+        up_lift = lambda m: (0.0, -1.0)  # noqa: E731 - the whole brow, along -v
+        out: dict[str, np.ndarray] = {}
+        # frontalis (AU1+2): the brows and the forehead above them slide up; the hairline stays
+        out["brow_raise"] = self._brow_field(up_lift, cfg.brow_up)
+        # corrugator (AU4): brows down and drawn together, most at the inner ends
+        frown = lambda m: (cfg.frown_in * (1.0 - m), cfg.frown_down * (1.0 - 0.5 * m))  # noqa: E731
+        out["brow_frown"] = self._brow_field(frown, 1.0)
+        # zygomatic major (AU12, the old smile field) with the cheeks and lower lids lifting (AU6)
+        out["smile"] = self._smile_field() + self._cheek_field(cfg.cheek_up, cfg.squint)
+        # depressor anguli oris (AU15): the corners down; the inner brows up (AU1), the "sad brows"
+        # by horizontal position t like the smile, so the lip corners' thin wedge is carried
+        sad_mouth = lambda s, t: (0.0, cfg.sad_down * min(t * t, 1.0))  # noqa: E731
+        inner_up = lambda m: (0.15 * (1.0 - m) ** 2, -(1.0 - m) ** 2)  # noqa: E731
+        out["sad"] = (self._fill(self._lip_cons(sad_mouth, sad_mouth, sad_mouth, sad_mouth, perioral=self._peri),
+                                 *self._mouth_region()[::-1])
+                      + self._brow_field(inner_up, cfg.sad_brow))
+        # surprise: the upper lids wide (levator palpebrae, AU5); its brows (AU1+2) and its jaw
+        # (AU26) go through brow_raise and jaw_open (_shared_muscles)
+        out["surprise"] = self._lid_field(cfg.surprise_lid, 0.0)
+        # anger: a glare (AU5) with tensed lower lids (AU7), lips pressed thin and narrowed
+        # (AU23/24: the outer contours come in towards the inner ones, which stay); its brows
+        # (AU4) go through brow_frown (_shared_muscles)
+        pr = cfg.anger_press
+        # the lower lip's red is pressed up and thin (AU24 pushes it against the upper); the upper
+        # lip keeps its height, which upper_lip_raise already thins for F and V; the thin lip
+        # corners keep their shape: the pressing falls off as (1 - s^2)^2
+        press_lo = lambda s, t: (-0.3 * pr * t, -pr * (1 - s * s) ** 2)  # noqa: E731
+        narrow = lambda s, t: (-0.3 * pr * t, 0.0)  # noqa: E731
+        out["anger"] = (self._lid_field(cfg.anger_lid, cfg.anger_lower_lid)
+                        + self._fill(self._lip_cons(narrow, narrow, narrow, press_lo, perioral=self._peri),
+                                     *self._mouth_region()[::-1]))
+        out["disgust"] = self._disgust_field(cfg.disgust_nose)
+        out["gaze_x"], out["gaze_y"] = self._gaze_fields()
+        return out
+
+    def _brow_field(self, fn, amount: float) -> np.ndarray:
+        """Both brows moved by ``amount * fn(m)`` = (towards the midline, along v), m = 0 at the inner end, 1 outer.
+
+        The forehead above and the lid crease below follow harmonically; the
+        hairline, the face outline, the lids' edges and second rows, the eye
+        corners and everything below the eye line stay put.
+        """
+        g, f0, wf = self._groups, self._f0, self.wireframe
+        cons: dict[int, np.ndarray] = {}
+        for side, inward in (("l", 1.0), ("r", -1.0)):
+            # the brow's own row; the skin above it (brow_*_upper) is free, so the forehead's
+            # compression is spread from the brow to the hairline
+            nodes = wf.group(f"brow_{side}").astype(np.int64)
+            u = f0[nodes, 0]
+            inner, outer = (u.max(), u.min()) if inward > 0 else (u.min(), u.max())
+            m = np.clip((u - inner) / (outer - inner), 0.0, 1.0)
+            for i, mm in zip(nodes, m):
+                d_in, d_v = fn(float(mm))
+                cons[int(i)] = amount * np.array([inward * d_in, d_v])
+        keep = np.r_[g.face_outline, g.margin, g.border, g.nose, g.eye_canthi["l"], g.eye_canthi["r"],
+                     *(np.r_[g.lids[s][0], g.lids[s][1], g.lids[s][2], g.eye_below[s]] for s in ("l", "r"))]
+        movable = self._skin & (f0[:, 1] < 0.0)
+        movable[keep] = False
+        free = np.flatnonzero(movable)
+        return self._fill(cons, np.setdiff1d(np.flatnonzero(self._skin), free), free)
+
+    def _lid_profile(self, lid: np.ndarray) -> np.ndarray:
+        """(K,) 1 - s^2 along a corner-to-corner lid row, s = -1 .. 1 by position along the eye line."""
+        u = self._f0[lid, 0]
+        s = (u - 0.5 * (u[0] + u[-1])) / (0.5 * (u[-1] - u[0]))
+        return np.clip(1.0 - s * s, 0.0, 1.0)
+
+    def _lid_field(self, upper_lift: float, lower_lift: float) -> np.ndarray:
+        """Both eyes: the upper lids' edges lift by ``upper_lift``, the lower lids rise by ``lower_lift`` (face units).
+
+        The upper lid retracts under its fold: its second and crease rows
+        follow by ``lift_row2_follow`` and ``lift_row3_follow``; the skin below
+        the lower lid follows it harmonically.  The eye corners stay put.
+        """
+        cfg, g = self.config, self._groups
+        cons: dict[int, np.ndarray] = {}
+        free = []
+        for side in ("l", "r"):
+            upper, lower, row2 = g.lids[side]
+            w = self._lid_profile(upper)
+            for k in range(len(upper)):
+                cons[int(upper[k])] = np.array([0.0, -upper_lift * w[k]])
+                cons[int(lower[k])] = np.array([0.0, -lower_lift * w[k]]) if 0 < k < len(upper) - 1 else np.zeros(2)
+            for k, i in enumerate(row2):
+                cons[int(i)] = np.array([0.0, -cfg.lift_row2_follow * upper_lift * w[k + 1]])
+            for k, i in enumerate(self._lid_row3(side)):
+                cons[int(i)] = np.array([0.0, -cfg.lift_row3_follow * upper_lift * w[k + 1]])
+            free.append(g.eye_below[side])
+        free = np.concatenate(free)
+        return self._fill(cons, np.setdiff1d(np.flatnonzero(self._skin), free), free)
+
+    def _cheek_field(self, cheek_up: float, squint: float) -> np.ndarray:
+        """The smile's cheeks: the cheek nodes above the mouth corners lift (and spread a little),
+        the lower lids rise by ``squint`` (orbicularis oculi); the skin between follows."""
+        g, f0, wf = self._groups, self._f0, self.wireframe
+        v_corner = float(f0[np.r_[wf.group("mouth_corner_l"), wf.group("mouth_corner_r")], 1].mean())
+        cons: dict[int, np.ndarray] = {}
+        for side, out_sign in (("l", -1.0), ("r", 1.0)):
+            upper, lower, _ = g.lids[side]
+            w = self._lid_profile(upper)
+            for k in range(1, len(lower) - 1):
+                cons[int(lower[k])] = np.array([0.0, -squint * w[k]])
+            for i in wf.group(f"cheek_{side}"):
+                if f0[i, 1] < v_corner:
+                    cons[int(i)] = cheek_up * np.array([0.3 * out_sign, -1.0])
+        lips = np.r_[g.upper_outer, g.lower_outer, g.upper_inner, g.lower_inner, g.perioral]
+        keep = np.r_[g.face_outline, g.margin, g.border, g.nose, g.jaw, lips, g.eyes_all]
+        movable = self._skin & (f0[:, 1] > 0.0) & (f0[:, 1] < v_corner + 0.1)
+        movable[keep] = False
+        movable[np.r_[g.eye_below["l"], g.eye_below["r"]]] = True
+        free = np.flatnonzero(movable)
+        return self._fill(cons, np.setdiff1d(np.flatnonzero(self._skin), free), free)
+
+    def _disgust_field(self, nose: float) -> np.ndarray:
+        """Levator labii alaeque nasi (AU9): the nose wings rise and the cheeks beside the nose follow;
+        the lips (their lift goes through ``upper_lip_raise``), the eyes and everything above stay."""
+        g, f0, wf = self._groups, self._f0, self.wireframe
+        cons: dict[int, np.ndarray] = {}
+        v_bridge = float(f0[wf.ibug68[30], 1])  # nose tip's top: the bridge above it stays
+        for i in g.nose:
+            if f0[i, 1] > v_bridge:
+                # wings (off the midline) rise most, the tip least
+                off = min(abs(float(f0[i, 0])) / 0.16, 1.0)
+                cons[int(i)] = np.array([0.0, -nose * (0.3 + 0.7 * off)])
+        lips = np.r_[g.upper_outer, g.lower_outer, g.upper_inner, g.lower_inner]
+        band = self._skin & (f0[:, 1] > float(f0[np.r_[g.eye_below["l"], g.eye_below["r"]], 1].max()))
+        band &= f0[:, 1] < float(f0[lips, 1].min())
+        band[np.r_[g.face_outline, g.margin, g.border, g.jaw, g.eyes_all, g.nose, lips]] = False
+        free = np.flatnonzero(band)
+        return self._fill(cons, np.setdiff1d(np.flatnonzero(self._skin), free), free)
+
+    def _gaze_fields(self) -> tuple[np.ndarray, np.ndarray]:
+        """(gaze_x, gaze_y) fields: the eyeball centre nodes travel; for gaze_y the upper lids ride along.
+
+        The renderer (``render/eyes.py``) reads the iris offset from the centre
+        node, so the travel is the iris's travel.  Both eyes turn together
+        (conjugate gaze).
+        """
+        cfg, g, f0 = self.config, self._groups, self._f0
+        gx = np.zeros((self._n, 2))
+        for side, (centre, _, _) in eyeball_parts(self.wireframe).items():
+            opening = self.wireframe.group(f"eye_{side}_opening")
+            half_w = 0.5 * float(np.ptp(f0[opening, 0]))
+            gx[centre] = (cfg.gaze_travel_x * half_w, 0.0)
+        # looking down the lids lower with the cornea, looking up they lift: one linear field
+        gy = self._lid_field(-cfg.gaze_lid_follow * cfg.gaze_travel_y, 0.0)
+        for side, (centre, _, _) in eyeball_parts(self.wireframe).items():
+            gy[centre] = (0.0, cfg.gaze_travel_y)
+        return gx, gy
+
+    def _lid_close_fields(self, side: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What a blink does per unit of lid gap left by the other controls.
+
+        Returns (upper (P,), lower (P,), nodes (K,), psi (K, P), rest gap (P, 2) pixels):
+        a blink ``b`` adds ``b * psi @ delta`` to the nodes, ``delta`` being each
+        lid pair's gap change from the rest gap (not counting the blink's own).
+        Pair k's unit field moves like the blink field: the upper edge by
+        ``1 - beta_k``, the lower by ``-beta_k``, the second and crease rows by
+        their follow shares, the skin below the lid harmonically.
+        """
+        cfg, g = self.config, self._groups
+        upper, lower, row2 = g.lids[side]
+        row3 = self._lid_row3(side)
+        beta = self._lid_meeting_shares(upper, lower, row2, cfg.blink_lower_share)
+        free = g.eye_below[side]
+        fixed = np.setdiff1d(np.flatnonzero(self._skin), free)
+        cols = []
+        for k in range(1, len(upper) - 1):
+            cons = {int(i): np.zeros(1) for i in np.r_[upper, lower, row2, row3]}
+            cons[int(upper[k])] = np.array([1.0 - beta[k]])
+            cons[int(lower[k])] = np.array([-beta[k]])
+            cons[int(row2[k - 1])] = np.array([cfg.lid_row2_follow * (1.0 - beta[k])])
+            if len(row3):
+                cons[int(row3[k - 1])] = np.array([cfg.lid_row3_follow * (1.0 - beta[k])])
+            ci = np.fromiter(cons.keys(), dtype=np.int64, count=len(cons))
+            fx = np.setdiff1d(fixed, ci)
+            known = np.r_[ci, fx]
+            vals = np.r_[np.concatenate(list(cons.values())), np.zeros(len(fx))][:, None]
+            cols.append(self._harmonic(known, vals, np.setdiff1d(free, ci))[:, 0])
+        psi = np.stack(cols, axis=1)
+        nodes = np.flatnonzero(np.abs(psi).max(axis=1) > 0)
+        p0 = self.rest.astype(np.float64)
+        g0 = (p0[lower[1:-1]] - p0[upper[1:-1]]).astype(np.float32)
+        return upper[1:-1], lower[1:-1], nodes, psi[nodes].astype(np.float32), g0
+
     # ------------------------------------------------------------ fold safety
 
     def _set_bases(self, img: np.ndarray) -> None:
         b = img.copy()
         b[_I["jaw_open"]] *= self.jaw_limit
+        b[_EXPRESSION_ROWS] *= self.expression_limit
         self._bases = b.reshape(N_CONTROLS, -1).astype(np.float32)
         # the arc's term goes with the square of the angle's sine, so with the square of the limit
         self._jaw_arc = (self.jaw_limit ** 2 * self._jaw_arc_full).astype(np.float32)
 
     def _min_area_ratio(self, c: np.ndarray) -> float:
+        return float(self._area_ratios(c).min())
+
+    def _area_ratios(self, c: np.ndarray) -> np.ndarray:
+        """Smallest posed-to-rest area ratio of any skin triangle, per control vector (F,)."""
         p = self.pose_many(c)
-        t = self._skin_tris
+        # only triangles with a moving corner can change area (most of the skin stays put
+        # for any one region's controls): a few times less work for the checks
+        moved = np.any(p != self.rest, axis=(0, 2))
+        sel = moved[self._skin_tris].any(axis=1)
+        if not sel.any():
+            return np.ones(len(p))
+        t = self._skin_tris[sel]
         a = p[:, t[:, 0]], p[:, t[:, 1]], p[:, t[:, 2]]
         area = 0.5 * ((a[1][..., 0] - a[0][..., 0]) * (a[2][..., 1] - a[0][..., 1])
                       - (a[1][..., 1] - a[0][..., 1]) * (a[2][..., 0] - a[0][..., 0]))
-        return float((area / self._skin_rest_area).min())
+        return (area / self._skin_rest_area[sel]).min(axis=1)
 
     def _jaw_check(self, lim: float) -> bool:
         self.jaw_limit = lim
@@ -742,20 +1101,62 @@ class Rig:
         c = _corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"], with_zero=True)
         return self._min_area_ratio(c) >= self.config.min_area_ratio
 
+    def _expression_check(self, lim: float) -> bool:
+        self.expression_limit = lim
+        self._set_bases(self._bases_full)
+        # each region's controls at every corner together (the fields are local, so regions that
+        # share no skin cannot fold each other); tests/test_expressions.py checks all 20 together
+        eyes = _corner_controls([], ["brow_raise", "brow_frown", "sad", "surprise", "anger", "smile", "disgust",
+                                     "gaze_y", "blink_l"])
+        eyes[:, _I["blink_r"]] = eyes[:, _I["blink_l"]]
+        mouth = _corner_controls([], ["smile", "sad", "anger", "disgust", "surprise", "jaw_open", "lip_close",
+                                      "lip_round", "lip_width", "upper_lip_raise", "lower_lip_drop"])
+        c = np.vstack([eyes, mouth])
+        r = self._area_ratios(c)
+        # half the fold budget, or half what the speech controls alone leave (their corners, the
+        # vectors with no expression, take the thin lip corners close to the budget on some photos)
+        speech = ~c[:, _EXPRESSION_ROWS].any(axis=1)
+        return bool(r.min() >= 0.5 * min(self.config.min_area_ratio, float(r[speech].min())))
+
     @staticmethod
-    def _safe_limit(ok) -> float:
-        """Largest factor in (0, 1] for which ``ok`` holds, by bisection (1 if it already holds)."""
+    def _safe_limit(ok, steps: int = 14) -> float:
+        """Largest factor in (0, 1] for which ``ok`` holds, by ``steps`` of bisection (1 if it already holds)."""
         if ok(1.0):
             return 1.0
         if not ok(0.0):
             ok(1.0)  # this knob cannot help; leave the amplitude alone
             return 1.0
         lo, hi = 0.0, 1.0
-        for _ in range(14):
+        for _ in range(steps):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if ok(mid) else (lo, mid)
         ok(lo)
         return lo
+
+
+def eyeball_parts(wireframe: Wireframe) -> dict[str, tuple[int, np.ndarray, np.ndarray]]:
+    """Each eyeball fan's nodes: ``{side: (centre, upper ring, lower ring)}``.
+
+    The centre is the fan's hub (the node inside every fan triangle); the
+    upper ring is the ring nodes above the hub along the face's v axis (the
+    rig moves them with the upper lid), the lower ring the others, which only
+    ever move rigidly with the head: the renderer measures the eyeball's
+    frame on them.
+    """
+    fr = face_frame(wireframe)
+    out = {}
+    for side in ("l", "r"):
+        tris = wireframe.layer(f"eyeball_{side}")
+        ids, counts = np.unique(tris, return_counts=True)
+        centre = int(ids[np.argmax(counts)])
+        if counts.max() != len(tris):
+            raise ValueError(f"cannot rig this wireframe: eyeball_{side} must be a fan about one hub node")
+        ring = ids[ids != centre].astype(np.int64)
+        v = fr.to_face(wireframe.nodes[ring])[:, 1] - fr.to_face(wireframe.nodes[centre])[1]
+        # a small tolerance keeps the ring's corner nodes (at the hub's height) in the rigid half
+        eps = 0.01
+        out[side] = (centre, ring[v < -eps], ring[v >= -eps])
+    return out
 
 
 def _corner_controls(main: list[str], others: list[str], with_zero: bool = False) -> np.ndarray:

@@ -20,8 +20,8 @@ import numpy as np
 
 from .fitfile import Fit
 
-__all__ = ["SheetLayout", "sheet_poses", "face_box", "layout", "contact_sheet", "CELL_ASPECT",
-           "BACKGROUND", "MIN_CELL"]
+__all__ = ["SheetLayout", "sheet_poses", "expression_poses", "face_box", "layout", "contact_sheet",
+           "expression_sheet", "CELL_ASPECT", "BACKGROUND", "MIN_CELL"]
 
 #: Width / height of a cell's face image.
 CELL_ASPECT = 0.8
@@ -58,6 +58,23 @@ def sheet_poses() -> list[tuple[str, np.ndarray]]:
                     else shape.value, vec))
     out.append(("blink", POSES["blink"].copy()))
     out.append(("smile", POSES["smile"].copy()))
+    return out
+
+
+def expression_poses() -> list[tuple[str, np.ndarray]]:
+    """(label, control vector (C,)) for each cell of the expression sheet.
+
+    Rest, the six expressions (``facemap.expressions``), the two brow
+    controls alone, the four gaze directions, and a half blink looking right
+    (the lids closing over a moved iris).
+    """
+    from .controls import controls
+    from .expressions import EXPRESSION_POSES, GAZE_POSES
+
+    out = [("rest", controls())]
+    out += [(k, v.copy()) for k, v in EXPRESSION_POSES.items()]
+    out += [(k, v.copy()) for k, v in GAZE_POSES.items()]
+    out.append(("half blink, right", controls(gaze_x=1.0, blink_l=0.6, blink_r=0.6)))
     return out
 
 
@@ -240,16 +257,7 @@ def contact_sheet(photo_bgr: np.ndarray, fit: Fit, *, size: tuple[int, int] | No
     """
     import cv2
 
-    from render.offscreen import OffscreenRenderer
-
-    from .rig import Rig
-
-    photo_bgr = np.asarray(photo_bgr)
-    if photo_bgr.ndim != 3 or photo_bgr.shape[2] != 3 or photo_bgr.dtype != np.uint8:
-        raise ValueError(f"photo must be (H, W, 3) uint8, got {photo_bgr.shape} {photo_bgr.dtype}")
-    ph, pw = photo_bgr.shape[:2]
-    if (fit.width, fit.height) != (pw, ph):
-        raise ValueError(f"the fit is for a {fit.width}x{fit.height} photo, but the photo is {pw}x{ph}")
+    photo_bgr = _check_photo(photo_bgr, fit)
     if size is None and not (MIN_CELL <= int(cell_width) <= 2048):
         raise ValueError(f"cell_width must be {MIN_CELL}-2048, got {cell_width}")
     poses = sheet_poses()
@@ -261,31 +269,96 @@ def contact_sheet(photo_bgr: np.ndarray, fit: Fit, *, size: tuple[int, int] | No
         aspect = CELL_ASPECT
         lay = layout(n, cell_width=cell_width, aspect=aspect)
     box = face_box(fit, aspect=aspect)
+    cells = _render_cells(photo_bgr, fit, poses, lay, aspect, msaa=msaa, backend=backend, context=context)
+    photo_rgb = cv2.cvtColor(photo_bgr, cv2.COLOR_BGR2RGB)
+    cells.append(("photo", _photo_cell(photo_rgb, fit, box, lay.cell)))
+    return _paste(cells, lay)
 
+
+def _check_photo(photo_bgr: np.ndarray, fit: Fit) -> np.ndarray:
+    photo_bgr = np.asarray(photo_bgr)
+    if photo_bgr.ndim != 3 or photo_bgr.shape[2] != 3 or photo_bgr.dtype != np.uint8:
+        raise ValueError(f"photo must be (H, W, 3) uint8, got {photo_bgr.shape} {photo_bgr.dtype}")
+    ph, pw = photo_bgr.shape[:2]
+    if (fit.width, fit.height) != (pw, ph):
+        raise ValueError(f"the fit is for a {fit.width}x{fit.height} photo, but the photo is {pw}x{ph}")
+    return photo_bgr
+
+
+def _render_cells(photo_bgr: np.ndarray, fit: Fit, poses, lay: SheetLayout, aspect: float, *, msaa: int,
+                  backend, context) -> list[tuple[str, np.ndarray]]:
+    """[(label, cell image (h, w, 3) RGB)] of one face in each pose, the same crop (``face_box``) each."""
+    from render.mesh import letterbox
+    from render.offscreen import OffscreenRenderer
+
+    from .rig import Rig
+
+    ph, pw = photo_bgr.shape[:2]
+    box = face_box(fit, aspect=aspect)
     # Render the whole photo at the scale that makes the box one cell, within the GL's limits.
     s = lay.cell[0] / (box[2] - box[0])
     s = min(s, _MAX_RENDER / max(pw, ph))
     rw, rh = max(16, round(pw * s)), max(16, round(ph * s))
-    from render.mesh import letterbox
-
     lx, ly, lw, lh = letterbox((pw, ph), (rw, rh))
     sx, sy = lw / pw, lh / ph
     rbox = (lx + box[0] * sx, ly + box[1] * sy, lx + box[2] * sx, ly + box[3] * sy)
-
     rig = Rig(fit.wireframe)
-    sheet = np.empty((lay.size[1], lay.size[0], 3), np.uint8)
-    sheet[:] = BACKGROUND
     cells: list[tuple[str, np.ndarray]] = []
     with OffscreenRenderer(photo_bgr, fit.wireframe, size=(rw, rh), msaa=msaa, backend=backend,
                            context=context) as r:
         for label, vec in poses:
             frame = r.render(rig.pose(vec))[..., :3].copy()
             cells.append((label, _crop(frame, rbox, lay.cell)))
-    photo_rgb = cv2.cvtColor(photo_bgr, cv2.COLOR_BGR2RGB)
-    cells.append(("photo", _photo_cell(photo_rgb, fit, box, lay.cell)))
+    return cells
+
+
+def _paste(cells: list[tuple[str, np.ndarray]], lay: SheetLayout) -> np.ndarray:
+    sheet = np.empty((lay.size[1], lay.size[0], 3), np.uint8)
+    sheet[:] = BACKGROUND
     cw, ch = lay.cell
     for k, (label, img) in enumerate(cells):
         x, y = lay.origin(k)
         sheet[y:y + ch, x:x + cw] = img
         _put_label(sheet, label, x, y + ch, cw, lay.label_height)
     return sheet
+
+
+def expression_sheet(faces, *, cell_width: int = 160, msaa: int = 4, backend: str | None = None,
+                     context=None) -> np.ndarray:
+    """The expressions and gaze directions of one or more fitted faces, one face per row.
+
+    Parameters
+    ----------
+    faces : sequence of (photo_bgr, fit)
+        Each photo (H, W, 3) uint8 BGR and its fit.
+    cell_width : int
+        Width of each cell's face image, pixels.
+    msaa, backend, context
+        As for :func:`contact_sheet`.
+
+    Returns
+    -------
+    ndarray of shape (H, W, 3), uint8
+        RGB; each row the cells of :func:`expression_poses`, in order.
+
+    Examples
+    --------
+    ``facemap sheet PHOTO --expressions -o sheet.png`` writes one face's.
+    """
+    faces = list(faces)
+    if not faces:
+        raise ValueError("expression_sheet needs at least one face")
+    if not MIN_CELL <= int(cell_width) <= 2048:
+        raise ValueError(f"cell_width must be {MIN_CELL}-2048, got {cell_width}")
+    poses = expression_poses()
+    cw = int(cell_width)
+    ch = round(cw / CELL_ASPECT)
+    gap, lh = max(2, cw // 40), _label_height(cw)
+    cols, rows = len(poses), len(faces)
+    lay = SheetLayout((cols * cw + (cols + 1) * gap, rows * (ch + lh) + (rows + 1) * gap), (cw, ch), lh, gap,
+                      cols, rows)
+    cells = []
+    for photo_bgr, fit in faces:
+        cells += _render_cells(_check_photo(photo_bgr, fit), fit, poses, lay, CELL_ASPECT, msaa=msaa,
+                               backend=backend, context=context)
+    return _paste(cells, lay)

@@ -6,11 +6,12 @@ the photo, see :func:`photo_filter`); one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
 layer group; the mouth interior's mask and colours measured on the photo
 (:mod:`render.mouth`).  Per frame: the node positions go into one dynamic
-vertex buffer (N x 2 float32, written in place) and three draw calls paint,
+vertex buffer (N x 2 float32, written in place) and four draw calls paint,
 back to front, the mouth interior (on the cavity triangles: cavity, tongue,
-teeth from the photo or synthesized), the photo-textured layers (eyeballs,
-then the skin with the surround) and, once the face moves, the anti-aliasing
-strips along the lip and lid openings (:mod:`render.fringe`).
+teeth from the photo or synthesized), the eyeballs (the photo's iris moved by
+the gaze over its whites, :mod:`render.eyes`), the skin with the surround and,
+once the face moves, the anti-aliasing strips along the lip and lid openings
+(:mod:`render.fringe`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from facemap.types import Wireframe
 from .errors import RenderError
 from .fringe import Fringe, build_fringe
 from .mesh import MeshData, View, build_mesh, view
+from .eyes import EyeLook, eye_look
 from .mouth import MouthLook, mouth_look
 from .programs import load_program
 
@@ -96,7 +98,9 @@ class Renderer:
             raise RenderError(f"photo {w}x{h} exceeds this GL's texture size limit {limit}")
         self.mesh: MeshData = build_mesh(wireframe, (w, h))
         self.mouth: MouthLook = mouth_look(np.asarray(photo), wireframe)
+        self.eyes: EyeLook = eye_look(np.asarray(photo), wireframe)
         self.fringe: Fringe = build_fringe(wireframe, (w, h))
+        self._wireframe = wireframe
         self._objects: list = []
         try:
             self._build(rgba)
@@ -126,8 +130,24 @@ class Renderer:
         self.prog_mouth = keep(load_program(ctx, "mouth"))
         self.prog_lines = keep(load_program(ctx, "lines"))
         self.prog_fringe = keep(load_program(ctx, "fringe"))
-        for p in (self.prog_face, self.prog_mouth, self.prog_fringe):
+        self.prog_eye = keep(load_program(ctx, "eye"))
+        for p in (self.prog_face, self.prog_mouth, self.prog_fringe, self.prog_eye):
             p["u_photo"].value = 0
+        # the eyes' layers (render/eyes.py), sRGB like the photo so they filter in linear light
+        ey = self.eyes
+        self.eye_textures = []
+        for unit, (name, data) in enumerate((("u_sclera", ey.sclera), ("u_iris", ey.iris)), start=2):
+            tex = keep(ctx.texture(ey.atlas_size, 4, np.ascontiguousarray(data).tobytes(),
+                                   internal_format=GL_SRGB8_ALPHA8, alignment=1))
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = False
+            self.eye_textures.append((unit, tex))
+            self.prog_eye[name].value = unit
+        pe = self.prog_eye
+        pe["u_photo_size"].value = (float(w), float(h))
+        pe["u_atlas_size"].value = tuple(float(v) for v in ey.atlas_size)
+        pe["u_eye_box"].write(np.ascontiguousarray(ey.boxes, np.float32).tobytes())
+        pe["u_atlas_x"].write(np.ascontiguousarray(ey.atlas_x, np.float32).tobytes())
         pm = self.prog_mouth
         pm["u_mask"].value = 1
         pm["u_mask_box"].value = (float(bx), float(by), float(bw), float(bh))
@@ -139,8 +159,9 @@ class Renderer:
         pm["u_lip_colour"].value = tuple(float(v) for v in mo.colours["lip"])
         pm["u_teeth_colour"].value = tuple(float(v) for v in mo.colours["teeth"])
 
-        # Two draw calls a frame (a software GL pays per call): the mouth interior in one, the
-        # photo-textured layers in the other, each index buffer in painter's order.
+        # Three draw calls a frame for the face (a software GL pays per call): the mouth interior,
+        # the eyeballs (their own shader: the gaze moves the iris) and the photo-textured skin,
+        # in painter's order.
         n = m.n_nodes
         self._pos = keep(ctx.buffer(reserve=n * 8, dynamic=True))
         self._pos.write(m.rest.tobytes())
@@ -148,11 +169,18 @@ class Renderer:
         # the interior is drawn on the cavity fan, which rides on the lips and so always covers
         # their opening; the teeth groups are rigid reference nodes for the shader's maps
         mouth = m.triangles["cavity"]
-        photo = np.vstack([m.triangles[k] for k in ("eyeballs", "skin")])
+        eyes = m.triangles["eyeballs"]
+        photo = m.triangles["skin"]
+        # per node: rest position (pixels, exact) and which eye, for the eye shader's rest frame
+        eye_attr = np.zeros((n, 3), np.float32)
+        eye_attr[:, :2] = m.rest
+        eye_attr[np.unique(self._wireframe.layer("eyeball_r")), 2] = 1.0
+        self._eye_static = keep(ctx.buffer(eye_attr.tobytes()))
         self._vaos: dict[str, moderngl.VertexArray] = {}
         self._counts: dict[str, int] = {}
         for name, prog, tris, static in (
                 ("mouth", self.prog_mouth, mouth, []),
+                ("eyes", self.prog_eye, eyes, [(self._static, "2f", "in_uv"), (self._eye_static, "3f", "in_rest")]),
                 ("photo", self.prog_face, photo, [(self._static, "2f", "in_uv")])):
             ibo = keep(ctx.buffer(np.ascontiguousarray(tris, np.uint32).tobytes()))
             self._vaos[name] = keep(ctx.vertex_array(prog, [(self._pos, "2f", "in_pos")] + static,
@@ -239,7 +267,7 @@ class Renderer:
             ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
         key = (vw.transform, srgb_target)
         if key != self._last_view:
-            for p in (self.prog_face, self.prog_mouth, self.prog_lines, self.prog_fringe):
+            for p in (self.prog_face, self.prog_mouth, self.prog_lines, self.prog_fringe, self.prog_eye):
                 p["u_view"].value = vw.transform
                 p["u_encode_srgb"].value = not srgb_target
             self._last_view = key
@@ -263,6 +291,11 @@ class Renderer:
             else:
                 uni.value = value
         self._vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
+        for unit, tex in self.eye_textures:
+            tex.use(unit)
+        for name, value in self.eyes.frame_uniforms(pos).items():
+            self.prog_eye[name].write(value.tobytes())
+        self._vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
         self._vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
         if nodes is not None:  # at rest the strips are fully transparent: skip them
             self._fringe_pos.write(self.fringe.vertices(pos, self.image_size[0] / vw.viewport[2]))

@@ -78,7 +78,7 @@ def test_no_skin_triangle_folds_anywhere_in_range(rig):
 
 
 def test_named_poses(rig):
-    assert set(POSES) == {"rest", "jaw-open", "smile", "blink"}
+    assert {"rest", "jaw-open", "smile", "blink"} <= set(POSES)
     for name, c in POSES.items():
         assert c.shape == (N_CONTROLS,) and c.dtype == np.float32
         assert min_area_ratio(rig, rig.pose(c)[None])[0] > 0.05, name
@@ -124,9 +124,14 @@ def test_blink_closes_the_lids_and_the_lash_band_slides_with_the_edge(rig):
                                       rig.rest[wf.group(f"eye_{other}_upper_lid")])
 
 
+# what moves the eyeball fans (issue 12): the gaze (the hub) and the lids' lift (the upper ring)
+EYE_MOVERS = [CONTROL_NAMES.index(n) for n in ("gaze_x", "gaze_y", "surprise", "anger", "smile")]
+
+
 def test_eyeballs_never_move_with_the_face(rig):
     balls = np.r_[rig.wireframe.group("eyeball_l"), rig.wireframe.group("eyeball_r")]
     c = random_controls(500, 5, head=False)
+    c[:, EYE_MOVERS] = 0
     c[::2, CONTROL_NAMES.index("blink_l")] = 1.0
     p = rig.pose_many(c)
     np.testing.assert_array_equal(p[:, balls], np.broadcast_to(rig.rest[balls], p[:, balls].shape))
@@ -150,7 +155,7 @@ def test_lower_teeth_move_rigidly_with_the_jaw_upper_teeth_not_at_all(rig):
     assert _affine_residual(rig.rest[lt], p[:, lt]).max() < 1e-2
     d = fr.to_face(p[:, lt]) - fr.to_face(rig.rest[lt])
     assert np.abs(d[..., 0]).max() < 1e-4
-    jaw = rig.jaw_limit * c[:, CONTROL_NAMES.index("jaw_open")].astype(np.float64)
+    jaw = rig.jaw_limit * rig.jaw_opening(c).astype(np.float64)  # jaw_open and surprise's share
     cfg = rig.config
     sin = jaw * cfg.jaw_drop / cfg.jaw_depth_chin
     y = fr.to_face(rig.rest[lt])[:, 1]

@@ -27,7 +27,8 @@ from render.errors import RenderError
 
 __all__ = ["add_commands", "parse_size", "parse_controls", "load_photo_and_wireframe", "write_image"]
 
-_POSE_NAMES = ("rest", "jaw-open", "smile", "blink")
+_POSE_NAMES = ("rest", "jaw-open", "smile", "blink", "sad", "surprised", "angry", "disgusted", "brows-up", "frown",
+               "look-left", "look-right", "look-up", "look-down")
 
 
 
