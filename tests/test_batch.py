@@ -4,9 +4,11 @@ Every run is real: espeak-ng, the GL renderer, ffmpeg, worker processes and
 (for the cluster) ``distributed.LocalCluster`` with two worker processes on
 loopback.  Videos are small (160 x 160 at 10 fps, short texts).  Worker
 kills are real: the test sends SIGKILL to the pid a job reports when it
-starts, while that job runs (its worker is still setting up the face's rig,
-which takes seconds).  The fit cache is a temporary folder
-(``$FACEMAP_CACHE``), inherited by every worker.
+starts, while that job runs (in the local pool its worker is still fitting
+the photo and setting up its rig, which take seconds; on the cluster the job
+renders six seconds of speech, against milliseconds for the start event to
+arrive).  The fit cache is a temporary folder (``$FACEMAP_CACHE``),
+inherited by every worker.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ pytestmark = [pytest.mark.gl, pytest.mark.slow]
 
 SMALL = {"size": "160x160", "fps": 10}
 HELLO = "Hello there."
+MORNING = "Good [smile] morning."  # an expression tag: batch passes the text as speak takes it
+LONG = "Hello there. This is a longer sentence, so that the job is still running when its worker is killed."
 
 
 def _facemap(*argv, env=None, check=False):
@@ -55,6 +59,8 @@ def inputs(tmp_path_factory):
     data = (d / "corrupt.wav").read_bytes()
     (d / "corrupt.wav").write_bytes(data[:12] + b"JUNK" + data[16:30])  # header cut mid-chunk
     (d / "cues.tsv").write_text("0.00\tX\n0.10\tB\n0.30\tD\n0.50\tX\n0.70\tX\n")
+    # read from beside the timeline (as facemap animate does): the cluster must ship it too
+    (d / "cues.expr.tsv").write_text("time_ms\tcontrol\tvalue\n100\tsmile\t0.8\n")
     mp = pytest.MonkeyPatch()
     mp.setenv("FACEMAP_CACHE", str(d / "cache"))
     yield d
@@ -65,9 +71,10 @@ def _jobs(d: Path) -> list[dict]:
     """The shared job list: three good text jobs over two faces, a timeline job, two bad jobs."""
     return [
         {"photo": "astronaut.jpg", "text": HELLO, **SMALL, "output": "hello.mp4"},
-        {"photo": "astronaut.jpg", "text": "Good morning.", "voice": "en", "rate": 190, **SMALL,
+        {"photo": "astronaut.jpg", "text": MORNING, "voice": "en", "rate": 190, **SMALL,
          "output": "morning.mp4"},
-        {"photo": "hopper.jpg", "text": HELLO, **SMALL, "output": "hopper.mp4"},
+        # the job whose worker is killed: long enough (six seconds of speech) to be running when the kill lands
+        {"photo": "hopper.jpg", "text": LONG, **SMALL, "output": "hopper.mp4"},
         {"photo": "grey.png", "text": HELLO, **SMALL, "output": "grey.mp4"},
         {"photo": "astronaut.jpg", "audio": "corrupt.wav", **SMALL, "output": "corrupt.mp4"},
         {"photo": "hopper.jpg", "timeline": "cues.tsv", **SMALL, "output": "cues.mp4"},
@@ -135,14 +142,19 @@ def test_local_pool_isolates_bad_jobs_and_survives_a_killed_worker(local_run):
 
 
 def test_batch_video_is_the_speak_video(local_run, inputs, tmp_path):
-    """A batch job's MP4 is byte-identical to ``facemap speak``'s for the same inputs (same fit from the cache)."""
+    """A batch job's MP4 is byte-identical to ``facemap speak``'s (and ``animate``'s) for the same inputs."""
     _, out, _ = local_run
     ref = tmp_path / "ref.mp4"
     for name, args in (("hello.mp4", []), ("morning.mp4", ["--voice", "en", "--rate", "190"])):
-        r = _facemap("speak", inputs / "astronaut.jpg", HELLO if name == "hello.mp4" else "Good morning.",
+        r = _facemap("speak", inputs / "astronaut.jpg", HELLO if name == "hello.mp4" else MORNING,
                      "--size", "160x160", "--fps", "10", *args, "-o", ref)
         assert r.returncode == 0, r.stderr
         assert ref.read_bytes() == (out / name).read_bytes(), name
+    # a timeline job is ``facemap animate`` (its expression track read from beside the timeline)
+    r = _facemap("animate", inputs / "hopper.jpg", "--timeline", inputs / "cues.tsv", "--size", "160x160",
+                 "--fps", "10", "-o", ref)
+    assert r.returncode == 0, r.stderr
+    assert ref.read_bytes() == (out / "cues.mp4").read_bytes()
 
 
 def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs):

@@ -4,8 +4,10 @@ The coordinator reads every input file once and sends the bytes: cluster
 workers share no disk with it.  The task graph is
 
 * one **fit task** per distinct photo (and fit.json): it loads the fit from
-  the worker machine's fit cache or fits the photo and stores it there, and
-  returns the photo's bytes with its fit.json; the scheduler moves that
+  the worker machine's fit cache or fits the photo and stores it there,
+  sets up the face's rig in that machine's rig cache (``facemap.rigcache``:
+  the other workers on the machine load it), and returns the photo's bytes
+  with its fit.json; the scheduler moves that
   result to whichever workers need it, so each photo is fitted once per
   batch (again only if the worker holding the result dies);
 * one **render task** per job, depending on its photo's fit task: it makes
@@ -32,6 +34,7 @@ from pathlib import Path
 
 from ..errors import FacemapError
 from ..files import write_atomic
+from .jobs import beside
 from .runner import MAX_ATTEMPTS, Book
 
 __all__ = ["run_cluster", "connect"]
@@ -79,13 +82,19 @@ def _fit_task(digest: str, name: str, photo: bytes, fit_json: bytes | None, cach
         try:
             face = w.face(p, f, remember=False)  # a temporary path: the render tasks keep it by digest
             text = face.path.read_text()  # the fit.json as stored: the render tasks read it as a local job does
+            w.rig(face)  # set up once here, into this machine's rig cache, before the render tasks start
         except Exception as e:
             raise JobFailure(_renamed(one_line(e), d, origin), is_transient(e)) from None
     return digest, name, photo, text, face.hit
 
 
-def _render_task(job, face: tuple, inputs: dict[str, tuple[str, bytes]], topic: str, index: int) -> tuple:
-    """On a worker: (video bytes, figures) of one job; ``inputs``: field -> (file name, bytes)."""
+def _render_task(job, face: tuple, inputs: dict[str, tuple[str, bytes, dict]], topic: str, index: int,
+                 cache_dir: str | None) -> tuple:
+    """On a worker: (video bytes, figures) of one job.
+
+    ``inputs``: field -> (the job's file name, its bytes, {name: bytes} of the
+    files read beside it, e.g. a timeline's expression track).
+    """
     from distributed import get_worker
 
     from .worker import JobFailure, is_transient, one_line, state
@@ -96,14 +105,18 @@ def _render_task(job, face: tuple, inputs: dict[str, tuple[str, bytes]], topic: 
     except ValueError:  # not on a Dask worker (run directly): nothing to tell
         pass
     digest, name, photo, fit_text, hit = face
-    w = state()
+    w = state(cache_dir)  # the fit tasks' worker state: one GL context, one set of faces
     with tempfile.TemporaryDirectory(prefix="facemap-job-") as d:
         d = Path(d)
         origin, changes = {}, {}
-        for field_name, (orig, data) in inputs.items():
-            p = d / f"{field_name}-{Path(orig).name}"
+        for field_name, (orig, data, beside) in inputs.items():
+            folder = d / field_name  # the file keeps its name, and the files beside it theirs
+            folder.mkdir()
+            p = folder / Path(orig).name
             p.write_bytes(data)
-            origin[p.name] = orig
+            for side_name, side_data in beside.items():
+                (folder / side_name).write_bytes(side_data)
+            origin[f"{field_name}{os.sep}{p.name}"] = orig
             changes[field_name] = p
         local = replace(job, **changes)
         out = d / f"video{Path(job.output).suffix}"
@@ -166,11 +179,12 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
                     key=f"facemap-fit-{digest[:16]}-{run_id}-{len(fit_futures)}", pure=False)
                 first_of[key] = i
             if i not in inputs_of:
-                inputs_of[i] = {n: (str(getattr(job, n)), read(getattr(job, n)))
+                inputs_of[i] = {n: (str(getattr(job, n)), read(getattr(job, n)),
+                                    {s.name: read(s) for s in beside(job, n)})
                                 for n in ("audio", "timeline") if getattr(job, n) is not None}
             tries[i] = tries.get(i, 0) + 1
             fut = client.submit(_render_task, replace(job, photo=Path(job.photo.name), fit=None),
-                                fit_futures[key], inputs_of[i], topic, i,
+                                fit_futures[key], inputs_of[i], topic, i, cache_dir,
                                 key=f"facemap-job-{job.line}-{run_id}-{tries[i]}", pure=False)
             futures[fut.key] = (i, key)
             return fut

@@ -32,12 +32,12 @@ import hashlib
 import io
 import json
 import os
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path, PurePosixPath
 
 from ..errors import FacemapError
 
-__all__ = ["Job", "JobError", "JobListError", "load_jobs", "parse_jobs", "job_hash", "JOB_FIELDS",
+__all__ = ["Job", "JobError", "JobListError", "load_jobs", "parse_jobs", "job_hash", "beside", "JOB_FIELDS",
            "REPORT_NAME", "STATE_DIR"]
 
 #: Names the batch keeps for itself inside the output directory.
@@ -485,12 +485,18 @@ def job_hash(job: Job, *, digests: dict[Path, str] | None = None) -> str:
     for name in _PATHS:
         p = getattr(job, name)
         d[name] = None if p is None else digest(p)
+        d[f"{name}_beside"] = {s.name: digest(s) for s in beside(job, name)}
     d["fit_key"] = fit_key(d["photo"])
     text = json.dumps(d, sort_keys=True, default=list, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def job_fields(job: Job) -> dict:
-    """The job as JSON-ready fields (paths as strings), e.g. for the report."""
-    return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
-            for k, v in asdict(job).items() if v is not None}
+def beside(job: Job, name: str) -> list[Path]:
+    """Files read with the job's file ``name`` from beside it: a timeline's ``NAME.expr.tsv`` expressions."""
+    p = getattr(job, name)
+    if name != "timeline" or p is None:
+        return []
+    from ..speech.expression import EXPR_SUFFIX
+
+    side = p.with_name(p.stem + EXPR_SUFFIX)
+    return [side] if side.is_file() and not p.name.lower().endswith(EXPR_SUFFIX) else []

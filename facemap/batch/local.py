@@ -4,10 +4,13 @@ The coordinator (the ``facemap batch`` process) sends each idle worker the
 next job that may run and watches every worker's pipe and process sentinel:
 
 * **Fitted once.**  The first job of a photo (without its own fit.json)
-  fits it and stores the fit in the fit cache; other jobs of that photo
-  wait until the worker reports the fit loaded, then load it from the cache.
+  fits it and sets up its rig, storing both in the caches; other jobs of
+  that photo wait until the worker reports them stored, then load them.
   If that fit fails for good (no face), the photo's other jobs fail with the
   same message without running.
+* **Faces stay with a worker.**  An idle worker takes a job of a face it
+  has loaded first (photo, fit and rig), then one of a face no other worker
+  has, then any.
 * **A dying worker** (killed, out of memory, a crash in the GL driver) is
   seen by its sentinel: its job is tried once more on another worker (a
   replacement process is started) and the dead worker's temporary files are
@@ -28,7 +31,7 @@ import os
 import shutil
 import signal
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
 
@@ -76,6 +79,7 @@ class _Proc:
     conn: object
     tmpdir: Path
     job: int | None = None
+    faces: set = field(default_factory=set)  # faces (photo keys) it has loaded
 
 
 def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None,
@@ -126,23 +130,44 @@ def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None
         else:
             book.failed(i, msg)
 
-    def next_job() -> int | None:
-        """The first queued job that may start now (its photo's fit made or not being made)."""
-        for k, i in enumerate(queue):
+    def face_of(i: int) -> str:
+        key = photo_keys.get(i)
+        return key if key is not None else f"file:{book.jobs[i].photo}:{book.jobs[i].fit}"
+
+    def next_job(p: _Proc) -> int | None:
+        """The queued job ``p`` should run next, or None while every queued job waits for a fit.
+
+        A job waits while another worker fits its photo.  Of the others, a
+        job of a face ``p`` has loaded comes first (its rig is made: setting
+        one up costs seconds), then a face no worker has loaded, then any.
+        """
+        others = set().union(*(q.faces for q in procs if q is not p))
+        best = None
+        for k, i in enumerate(list(queue)):
             key = photo_keys.get(i)
             st = fits.get(key) if key is not None else "ready"
             if isinstance(st, tuple):  # the photo's fit failed for good: so does this job
-                del queue[k]
+                queue.remove(i)
                 book.failed(i, st[1])
-                return next_job()
+                continue
             if st == "fitting":
                 continue
-            if key is not None and st is None:
-                fits[key] = "fitting"
-                fit_owner[key] = i
-            del queue[k]
-            return i
-        return None
+            face = face_of(i)
+            rank = 0 if face in p.faces else 1 if face not in others else 2
+            if best is None or rank < best[0]:
+                best = (rank, i)
+                if rank == 0:
+                    break
+        if best is None:
+            return None
+        i = best[1]
+        key = photo_keys.get(i)
+        if key is not None and fits.get(key) is None:
+            fits[key] = "fitting"
+            fit_owner[key] = i
+        queue.remove(i)
+        p.faces.add(face_of(i))
+        return i
 
     def remove(p: _Proc) -> None:
         procs.remove(p)
@@ -158,7 +183,7 @@ def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None
         while queue or any(p.job is not None for p in procs):
             for p in procs:
                 if p.job is None and p.proc.is_alive():
-                    i = next_job()
+                    i = next_job(p)
                     if i is None:
                         break
                     tries[i] += 1

@@ -176,6 +176,7 @@ def run_batch(jobs: list[Job], outdir: str | os.PathLike, config: BatchConfig = 
             clear_marker(outdir, jobs[i])
         book = Book(outdir, jobs, records, hashes, pending, on_event=on_event, progress=config.progress)
         tmp = outdir / STATE_DIR / "tmp"
+        shutil.rmtree(tmp, ignore_errors=True)  # a killed run's leftovers
         try:
             if config.scheduler:
                 from .cluster import run_cluster

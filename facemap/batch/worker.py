@@ -4,7 +4,11 @@ A worker (a process of the local pool, or a Dask worker) holds one offscreen
 GL context, the faces it has loaded (photo, fit and rig), the detector
 networks once used, and a speech fork server (``speechfork``: each job's
 speech is made as a fresh process makes it); all of them are reused for
-every job it runs.  :func:`state` gives the calling thread's
+every job it runs.  A face's rig (``facemap.rig.Rig``, seconds to set
+up) comes from the rig cache (``facemap.rigcache``): the first job of a
+photo sets it up and stores it, before the photo's other jobs start, and
+every other worker on the machine loads it in milliseconds.
+:func:`state` gives the calling thread's
 :class:`Worker` (GL contexts are current per thread; a Dask worker started
 with ``--nthreads 1`` has one).
 """
@@ -95,6 +99,8 @@ class Worker:
 
     def __init__(self, cache_dir: str | os.PathLike | None = None) -> None:
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        # rigs beside the fits, as facemap.rigcache keeps them (None: its default, $FACEMAP_CACHE/rigs)
+        self.rig_dir = None if cache_dir is None else Path(cache_dir).parent / "rigs"
         self._gl = None
         self._faces: dict[tuple, Face] = {}
         self._rigs: dict[int, tuple] = {}  # id(fit) -> (fit, Rig): the fit is kept so its id stays its own
@@ -173,8 +179,9 @@ class Worker:
         Parameters
         ----------
         fitted : callable(hit), optional
-            Called once the face is loaded, before the speech and the render
-            (the coordinator then lets other jobs of the photo start).
+            Called once the face and its rig are loaded (and stored), before
+            the speech and the render: the coordinator then lets the photo's
+            other jobs start.
         face : Face, optional
             The face to draw, already loaded (default :meth:`face` of the job's photo).
 
@@ -195,11 +202,11 @@ class Worker:
             if face is None:
                 face = self.face(job.photo, job.fit)
             st.fit = face.seconds
+            rig = self.rig(face, st)
             if fitted is not None:
-                fitted(face.hit)
+                fitted(face.hit)  # the fit and the rig are stored: the photo's other jobs may start
             spoken = self.speech.say(job)  # as a fresh process makes it (see facemap.batch.speechfork)
-            make_video(job, face.photo, face.fit, output, spoken=spoken, context=self.gl, rig=self.rig(face, st),
-                       times=st)
+            make_video(job, face.photo, face.fit, output, spoken=spoken, context=self.gl, rig=rig, times=st)
         except Exception as e:
             raise JobFailure(one_line(e), is_transient(e)) from e
         self.jobs_run += 1
@@ -207,13 +214,13 @@ class Worker:
                 "bytes": os.path.getsize(output), "pid": os.getpid()}
 
     def rig(self, face: Face, times: StageTimes | None = None):
-        """The ``facemap.rig.Rig`` of ``face``'s fit, made once per fit (it takes as long as a fit)."""
-        from ..rig import Rig
+        """The ``facemap.rig.Rig`` of ``face``'s fit: kept by this worker, else from the rig cache (set up there once)."""
+        from ..rigcache import cached_rig
 
         key = id(face.fit)
         if key not in self._rigs or self._rigs[key][0] is not face.fit:
             t0 = time.perf_counter()
-            self._rigs[key] = (face.fit, Rig(face.fit.wireframe))
+            self._rigs[key] = (face.fit, cached_rig(face.fit.wireframe, directory=self.rig_dir))
             if times is not None:
                 times.extra["rig"] = round(time.perf_counter() - t0, 4)
         return self._rigs[key][1]
