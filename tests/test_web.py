@@ -543,8 +543,11 @@ def test_kiosk_page_idles_with_the_kiosks_own_blinks_and_motion(browser, astrona
     s = KioskSession(Face(photo, fit, Rig(wf)), WallOutput(), config=KioskConfig(seed=5))
     srv = make_server(s, "127.0.0.1", 0).start()
     try:
-        browser.get(srv.url + "/?size=128x128")
+        browser.get(srv.url + "/")  # no ?size: the canvas takes the window's pixels, the face letterboxed
         _wait_page(browser)
+        assert browser.execute_script("const c = document.getElementById('face'); "
+                                      "return [c.width, c.height, innerWidth, innerHeight].join()") \
+            == ",".join(map(str, browser.execute_script("return [innerWidth, innerHeight]") * 2))
         _poll(browser, "return facemap.kiosk.lastFrame && facemap.kiosk.lastFrame.idle", 10,
               "a frame drawn with the first idle chunk")
         rows = []
