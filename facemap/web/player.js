@@ -769,7 +769,13 @@
                    })).then(b => audioBuffer(this.ctx, b)),
       ]).catch(e => { u.state = 'failed'; u.error = String(e); return [null, null]; });
       if (!track || u.state === 'stopped') return;
-      if (this.current && this.current.source) this.current.source.stop();
+      const prev = this.current;  // the host moved on (this page was late): the previous one ends here
+      if (prev) {
+        const src0 = prev.source;
+        if (prev.state === 'speaking') prev.state = 'done';
+        this._finish(prev);
+        if (src0) src0.stop();
+      }
       const src = this.ctx.createBufferSource();
       src.buffer = audio;
       src.connect(this.ctx.destination);
@@ -801,6 +807,12 @@
         if (this.bodyNames.has(n) && d !== 0) off.push([j, d]);
       });
       this.fade = off.length ? { t: this.sessionMs(), off } : null;
+      // a kiosk's page runs for days: a finished utterance keeps its figures, not its sound and track,
+      // and only the newest ones are remembered
+      delete u.track; delete u.source; delete u.mouthRef;
+      u.frames = u.frames.slice(-30);
+      const ids = Object.keys(this.utterances);
+      for (const id of ids.slice(0, Math.max(0, ids.length - 32))) delete this.utterances[id];
     }
 
     _clip(c) {
