@@ -399,8 +399,7 @@ class Rig:
         self.jaw_limit = self._safe_limit(self._jaw_check)
         self._set_bases(img)
         self.head_limit = self._safe_limit(self._head_check)
-        # 1/32 steps: each check poses a few thousand corners
-        self.expression_limit = self._safe_limit(self._expression_check, steps=5)
+        self.expression_limit = self._expression_limit()
         self._set_bases(img)
 
     # ------------------------------------------------------------------ public
@@ -1101,9 +1100,8 @@ class Rig:
         c = _corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"], with_zero=True)
         return self._min_area_ratio(c) >= self.config.min_area_ratio
 
-    def _expression_check(self, lim: float) -> bool:
-        self.expression_limit = lim
-        self._set_bases(self._bases_full)
+    def _expression_limit(self) -> float:
+        """The expression fold limit: bisection on the corners that come close, then checked on all."""
         # each region's controls at every corner together (the fields are local, so regions that
         # share no skin cannot fold each other); tests/test_expressions.py checks all 20 together
         eyes = _corner_controls([], ["brow_raise", "brow_frown", "sad", "surprise", "anger", "smile", "disgust",
@@ -1116,7 +1114,22 @@ class Rig:
         # half the fold budget, or half what the speech controls alone leave (their corners, the
         # vectors with no expression, take the thin lip corners close to the budget on some photos)
         speech = ~c[:, _EXPRESSION_ROWS].any(axis=1)
-        return bool(r.min() >= 0.5 * min(self.config.min_area_ratio, float(r[speech].min())))
+        need = 0.5 * min(self.config.min_area_ratio, float(r[speech].min()))
+        if r.min() >= need:
+            return 1.0
+        # the bisection poses only the corners that came within 3x of the bound at full amplitude
+        # (a few dozen of the 2560): a smaller amplitude moves every node less
+        close = c[r < 3.0 * need]
+
+        def ok(lim: float, cc: np.ndarray = close) -> bool:
+            self.expression_limit = lim
+            self._set_bases(self._bases_full)
+            return bool(self._area_ratios(cc).min() >= need)
+
+        lim = self._safe_limit(ok, steps=6)
+        while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
+            lim *= 0.8
+        return lim
 
     @staticmethod
     def _safe_limit(ok, steps: int = 14) -> float:
