@@ -566,3 +566,28 @@ def test_kiosk_page_idles_with_the_kiosks_own_blinks_and_motion(browser, astrona
     finally:
         srv.close()
         s.close()
+
+
+def test_export_plays_from_a_static_web_server(browser, demo):
+    """The same folder behind a plain static server (python -m http.server): the same first frame as file://."""
+    import functools
+    from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+
+    browser.get((demo / "index.html").as_uri() + "?autoplay=0")
+    _wait_page(browser)
+    local = _canvas(browser, "facemap.player.renderAt(500)")
+    class Quiet(SimpleHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+    srv = ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(demo)))
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    try:
+        browser.get(f"http://127.0.0.1:{srv.server_address[1]}/index.html?autoplay=0")
+        _wait_page(browser)
+        served = _canvas(browser, "facemap.player.renderAt(500)")
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert np.array_equal(local, served)
