@@ -109,12 +109,12 @@ def _render_task(job, face: tuple, inputs: dict[str, tuple[str, bytes, dict]], t
     with tempfile.TemporaryDirectory(prefix="facemap-job-") as d:
         d = Path(d)
         origin, changes = {}, {}
-        for field_name, (orig, data, beside) in inputs.items():
+        for field_name, (orig, data, extra) in inputs.items():
             folder = d / field_name  # the file keeps its name, and the files beside it theirs
             folder.mkdir()
             p = folder / Path(orig).name
             p.write_bytes(data)
-            for side_name, side_data in beside.items():
+            for side_name, side_data in extra.items():
                 (folder / side_name).write_bytes(side_data)
             origin[f"{field_name}{os.sep}{p.name}"] = orig
             changes[field_name] = p

@@ -31,6 +31,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path, PurePosixPath
@@ -227,15 +228,15 @@ def _convert(name: str, value, from_csv: bool):
             raise ValueError(f"{name} must be a whole number, got {json.dumps(value)}")
         return int(value)
     if name in _FLOAT:
+        # JSON: a number (not a string, not true/false); CSV: a cell that reads as a finite number
+        ok = isinstance(value, str) if from_csv else isinstance(value, (int, float)) and not isinstance(value, bool)
         try:
-            if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-                raise ValueError
-            v = float(value) if not isinstance(value, str) or from_csv else None
-            if v is None or v != v or v in (float("inf"), float("-inf")):
-                raise ValueError
-            return v
+            v = float(value) if ok else math.nan
         except ValueError:
-            raise ValueError(f"{name} must be a number, got {json.dumps(value)}") from None
+            v = math.nan
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be a number, got {json.dumps(value)}")
+        return v
     if name in _BOOL:
         if isinstance(value, bool):
             return value

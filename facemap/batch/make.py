@@ -24,7 +24,13 @@ __all__ = ["Spoken", "say", "make_video", "StageTimes"]
 
 @dataclass
 class StageTimes:
-    """Seconds spent in each stage of one job (``fit`` is filled by the worker)."""
+    """Seconds spent in each stage of one job (``fit`` is filled by the worker).
+
+    ``render`` is drawing and reading back frames, ``encode`` the rest of
+    ``render_video`` (posing, set-up, waiting for ffmpeg); ``extra`` holds
+    ``rig`` (setting up or loading the face's rig) and what ``render_video``
+    reports besides (``setup``, ``encoder_cpu``: ffmpeg's CPU seconds).
+    """
 
     speech: float = 0.0
     fit: float = 0.0
@@ -151,4 +157,6 @@ def make_video(job: Job, photo, fit, output: str | os.PathLike, *, spoken: Spoke
     st.render += rt.render
     st.encode += time.perf_counter() - t1 - rt.render
     st.frames += rt.frames
+    st.extra["setup"] = round(st.extra.get("setup", 0.0) + rt.setup, 4)
+    st.extra["encoder_cpu"] = round(st.extra.get("encoder_cpu", 0.0) + rt.encoder_cpu, 4)
     return path

@@ -214,7 +214,7 @@ class Worker:
                 "bytes": os.path.getsize(output), "pid": os.getpid()}
 
     def rig(self, face: Face, times: StageTimes | None = None):
-        """The ``facemap.rig.Rig`` of ``face``'s fit: kept by this worker, else from the rig cache (set up there once)."""
+        """The ``facemap.rig.Rig`` of ``face``'s fit: kept by this worker, else from the rig cache (set up once)."""
         from ..rigcache import cached_rig
 
         key = id(face.fit)
