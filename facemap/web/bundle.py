@@ -6,6 +6,7 @@ frame.  So the page gets the control track and the rig's own fields, and
 poses each frame itself with ``facemap.rig.Rig.pose_many``'s formula::
 
     p = rest + c @ bases + jaw_open**2 * jaw_arc
+    p[lid] += blink * psi @ (p[lid_lo] - p[lid_up] - (1 - blink) * g0)   # per eye
     p += lip_close * phi @ (p[pairs_lo] - p[pairs_up] + seal)
     p = head(p, head_dx, head_dy, head_roll)       # rigid, faded by head_w
 
@@ -15,9 +16,11 @@ The rules that combine controls before the fields (a blend driving a shared
 muscle) stay in Python: tracks reach the page resolved (:func:`resolve_controls`).
 :func:`check_rig_model` poses a few control vectors both ways and refuses a
 rig whose formula has grown terms the page does not know.  The mouth
-interior's per-frame uniforms (:meth:`render.mouth.MouthLook.frame_uniforms`)
-and the edge strips (:meth:`render.fringe.Fringe.vertices`) are likewise
-computed in the page from the same objects' arrays.
+interior's and the eyes' per-frame uniforms (:meth:`render.mouth.MouthLook.frame_uniforms`,
+:meth:`render.eyes.EyeLook.frame_uniforms`) and the edge strips
+(:meth:`render.fringe.Fringe.vertices`) are likewise computed in the page from
+the same objects' arrays; the photo beyond the border ring (the mesh's
+backdrop) comes as static vertices.
 
 Arrays travel as ``{"dtype", "shape", "z"}``: little-endian bytes, zlib
 compressed (the fields are mostly zeros), base64; the page inflates them with
@@ -46,7 +49,7 @@ __all__ = ["FaceBundle", "face_bundle", "track_payload", "audio_payload", "encod
 
 FORMAT_VERSION = 1
 _DTYPES = {"f32": "<f4", "f64": "<f8", "u32": "<u4", "i32": "<i4", "u8": "u1", "i16": "<i2"}
-# Control vectors the rig check poses: each control alone at both ends, and a few mixtures.
+# Seed of the seeded mixtures among the control vectors the rig check poses.
 _CHECK_SEED = 14
 
 
