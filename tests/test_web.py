@@ -414,10 +414,10 @@ def test_kiosk_page_mouth_moves_within_300_ms_of_say_on_the_audio_clock(browser,
     print(f"audio clock - mouth: median {np.median(lag):.1f} ms, max {lag.max():.1f} ms; "
           f"page frame {frame:.1f} ms; clock rate {np.median([v['rate'] for v in samples]):.3f}")
     # the pose drawn was the audio clock's when drawn: since then the clock ran on with the wall clock,
-    # up to the clock's own step (the output timestamps move a render quantum of ~10 ms at a time)
+    # up to the clock's own step (the output timestamps move an audio callback, 10-20 ms, at a time)
     jitter = np.abs(lag - since)
     print(f"|(clock - mouth) - time since the frame|: max {jitter.max():.1f} ms")
-    assert np.all(jitter < 12.0)
+    assert np.all(jitter < 20.0)
     assert np.median(lag) <= frame  # the mouth is at most one frame behind the sound
     assert all(0.9 < v["rate"] < 1.1 for v in samples)
     box = mouth_box_mask(s.face.fit.wireframe, (256, 256))
