@@ -269,10 +269,13 @@ def test_jsonl_and_csv_give_the_same_jobs(inputs):
     assert j.output == "hopper-1.mp4" and j.kind == "speak"
 
 
-def test_command_line_exit_status_summary_and_report(inputs, tmp_path):
+def test_command_line_exit_status_summary_and_report(inputs, local_run, tmp_path):
+    r = _facemap("fit", inputs / "astronaut.jpg", "-o", inputs / "astro.fit.json")
+    assert r.returncode == 0, r.stderr
     jobs = _write_jsonl(inputs / "cli.jsonl", [
         {"photo": "astronaut.jpg", "text": HELLO, **SMALL, "output": "sub/one.mp4"},
         {"photo": "grey.png", "text": HELLO, **SMALL, "output": "grey.mp4"},
+        {"photo": "astronaut.jpg", "fit": "astro.fit.json", "text": HELLO, **SMALL, "output": "given-fit.mp4"},
     ])
     out = tmp_path / "cli"
     r = _facemap("batch", jobs, "-o", out)
@@ -280,15 +283,19 @@ def test_command_line_exit_status_summary_and_report(inputs, tmp_path):
     r = _facemap("batch", jobs, "-o", out, "--mkdir", "--workers", "1")
     assert r.returncode == 1, r.stderr  # one job failed
     summary = r.stdout.strip().splitlines()[-1]
-    assert summary.startswith("batch: 2 jobs: 1 done, 1 failed in ") and "report.jsonl" in summary
+    assert summary.startswith("batch: 3 jobs: 2 done, 1 failed in ") and "report.jsonl" in summary
     assert "cli.jsonl:2 (grey.mp4) failed: " in r.stderr and "no face found" in r.stderr
     assert (out / "sub" / "one.mp4").stat().st_size > 1000
     assert (out / "sub" / "one.mp4").stat().st_mode & 0o777 == 0o666 & ~_umask()
     report = [json.loads(x) for x in (out / "report.jsonl").read_text().splitlines()]
-    assert [(x["output"], x["status"]) for x in report] == [("sub/one.mp4", "done"), ("grey.mp4", "failed")]
+    assert [(x["output"], x["status"], x["fit"]) for x in report] == [
+        ("sub/one.mp4", "done", "hit"), ("grey.mp4", "failed", None), ("given-fit.mp4", "done", "file")]
     assert set(report[0]) >= {"status", "output", "seconds", "error", "attempts", "job_hash"}
+    # the same face from the job's own fit.json (as speak --fit): the same video as from the cache
+    hello = (local_run[1] / "hello.mp4").read_bytes()
+    assert (out / "given-fit.mp4").read_bytes() == hello == (out / "sub" / "one.mp4").read_bytes()
     r = _facemap("batch", jobs, "-o", out, "--resume", "--workers", "1")
-    assert r.stdout.strip().splitlines()[-1].startswith("batch: 2 jobs: 0 done, 1 skipped (already made), 1 failed")
+    assert r.stdout.strip().splitlines()[-1].startswith("batch: 3 jobs: 0 done, 2 skipped (already made), 1 failed")
 
 
 def _umask() -> int:
