@@ -51,11 +51,11 @@ from .types import Wireframe, signed_areas
 __all__ = ["Rig", "RigConfig", "FaceFrame", "face_frame", "eyeball_parts", "POSES"]
 
 _I = {name: k for k, name in enumerate(CONTROL_NAMES)}
-# the controls whose amplitudes the expression fold limit scales (Rig.expression_limit)
 # controls that pull on another control's muscle (Rig._shared_muscles)
 _SHARED_FROM = [_I["surprise"], _I["anger"], _I["disgust"], _I["smile"]]
-_EXPRESSION_ROWS = [_I[n] for n in ("smile", "brow_raise", "brow_frown", "sad", "surprise", "anger", "disgust",
-                                    "gaze_y")]
+# the controls whose amplitudes the expression fold limit scales (Rig.expression_limit); not the gaze,
+# whose lid travel is small and folds nothing on its own (its corners are checked with the rest)
+_EXPRESSION_ROWS = [_I[n] for n in ("smile", "brow_raise", "brow_frown", "sad", "surprise", "anger", "disgust")]
 
 #: Named control vectors (shape (C,), float32) used by the CLI and the viewer.
 POSES: dict[str, np.ndarray] = {
@@ -237,12 +237,12 @@ class RigConfig:
     lip_seal: float = 0.004
     min_area_ratio: float = 0.2
     brow_up: float = 0.065
-    frown_down: float = 0.035
-    frown_in: float = 0.03
+    frown_down: float = 0.045
+    frown_in: float = 0.035
     cheek_up: float = 0.035
     squint: float = 0.012
     sad_down: float = 0.05
-    sad_brow: float = 0.05
+    sad_brow: float = 0.06
     surprise_brow: float = 1.0
     surprise_lid: float = 0.022
     surprise_jaw: float = 0.3

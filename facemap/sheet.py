@@ -286,7 +286,7 @@ def _check_photo(photo_bgr: np.ndarray, fit: Fit) -> np.ndarray:
 
 
 def _render_cells(photo_bgr: np.ndarray, fit: Fit, poses, lay: SheetLayout, aspect: float, *, msaa: int,
-                  backend, context) -> list[tuple[str, np.ndarray]]:
+                  backend, context, margin: float = 0.25) -> list[tuple[str, np.ndarray]]:
     """[(label, cell image (h, w, 3) RGB)] of one face in each pose, the same crop (``face_box``) each."""
     from render.mesh import letterbox
     from render.offscreen import OffscreenRenderer
@@ -294,7 +294,7 @@ def _render_cells(photo_bgr: np.ndarray, fit: Fit, poses, lay: SheetLayout, aspe
     from .rig import Rig
 
     ph, pw = photo_bgr.shape[:2]
-    box = face_box(fit, aspect=aspect)
+    box = face_box(fit, aspect=aspect, margin=margin)
     # Render the whole photo at the scale that makes the box one cell, within the GL's limits.
     s = lay.cell[0] / (box[2] - box[0])
     s = min(s, _MAX_RENDER / max(pw, ph))
@@ -359,6 +359,7 @@ def expression_sheet(faces, *, cell_width: int = 160, msaa: int = 4, backend: st
                       cols, rows)
     cells = []
     for photo_bgr, fit in faces:
+        # a tight crop: the expressions are in the brows, the lids and the mouth
         cells += _render_cells(_check_photo(photo_bgr, fit), fit, poses, lay, CELL_ASPECT, msaa=msaa,
-                               backend=backend, context=context)
+                               backend=backend, context=context, margin=0.05)
     return _paste(cells, lay)

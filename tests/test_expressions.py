@@ -213,3 +213,24 @@ def test_render_cli_takes_every_new_control(name, tmp_path, astronaut_face, gl_c
     a, b = cv2.imread(str(rest)), cv2.imread(str(out))
     assert a.shape == b.shape == (256, 256, 3)
     assert np.any(a != b), f"--controls {name}={value} changed nothing"
+
+
+def test_sheet_cli_draws_the_expressions(tmp_path, astronaut_face, gl_context):
+    from facemap.cli.main import main
+    from facemap.fitfile import Fit, save_fit
+    from facemap.sheet import expression_poses
+
+    photo, wf = astronaut_face
+    p, fit, out = tmp_path / "face.png", tmp_path / "fit.json", tmp_path / "sheet.png"
+    cv2.imwrite(str(p), photo)
+    save_fit(Fit(wireframe=wf, width=256, height=256, features=np.zeros((5, 2))), fit)
+    try:
+        assert main(["sheet", str(p), "--fit", str(fit), "-o", str(out), "--expressions", "--msaa", "0"]) == 0
+    finally:
+        gl_context.make_current()
+    img = cv2.imread(str(out))
+    n = len(expression_poses())
+    cw, gap = 160, 4
+    assert img.shape[1] == n * cw + (n + 1) * gap  # one row, a cell per pose
+    cells = [img[gap:gap + 200, gap + k * (cw + gap):gap + k * (cw + gap) + cw].astype(int) for k in range(n)]
+    assert all(np.abs(c - cells[0]).max() > 20 for c in cells[1:])  # every pose differs from rest

@@ -94,8 +94,9 @@ def test_the_upper_lid_rides_with_a_vertical_look(eye_frames):
     for name, (wf, rig, _, _) in eye_frames.items():
         lid = wf.group("eye_l_upper_lid")[1:-1]
         dv = lambda c: ((rig.pose(controls(**c))[lid] - rig.rest[lid]) @ rig.frame.v).mean()  # noqa: E731
-        assert dv(dict(gaze_y=-1)) < -0.01 * rig.frame.scale  # looking up lifts it
-        assert dv(dict(gaze_y=1)) > 0.01 * rig.frame.scale  # looking down lowers it
+        full = rig.config.gaze_lid_follow * rig.config.gaze_travel_y * rig.frame.scale  # at the lid's middle
+        assert dv(dict(gaze_y=-1)) < -0.4 * full, name  # looking up lifts it (the mean of a 1 - s^2 profile)
+        assert dv(dict(gaze_y=1)) > 0.4 * full, name  # looking down lowers it
 
 
 def test_closed_lids_hide_the_moved_iris(eye_frames):

@@ -3,8 +3,9 @@
 ``facemap render PHOTO [--fit fit.json] -o frame.png [--size WxH] [--pose NAME] [--controls N=V,...] [--wireframe]``
     One posed frame to an image file (written atomically: temp file + rename);
     ``--controls`` overrides entries of the ``--pose`` vector by name.
-``facemap sheet PHOTO [--fit fit.json] -o sheet.png [--size WxH]``
-    The contact sheet (``facemap.sheet``): the face in every mouth shape, blink and smile.
+``facemap sheet PHOTO [--fit fit.json] -o sheet.png [--size WxH | --expressions]``
+    The contact sheet (``facemap.sheet``): the face in every mouth shape, blink and smile;
+    with ``--expressions``, in every expression and gaze direction.
 ``facemap view PHOTO [--fit fit.json] [--size WxH]``
     The face in a window (W: wireframe, 1-4: poses, Esc/Q: quit).
 
@@ -64,6 +65,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_fit_options(c)
     c.add_argument("-o", "--output", required=True, help="image to write (.png; .jpg also works)")
     c.add_argument("--size", type=parse_size, help="sheet size WxH (default: 240-pixel-wide cells)")
+    c.add_argument("--expressions", action="store_true",
+                   help="the expression sheet instead: rest, the six expressions, the brows, the four gaze "
+                        "directions and a half blink (facemap.sheet.expression_sheet)")
     _gl_args(c)
     c.set_defaults(func=_cmd_sheet)
 
@@ -164,14 +168,19 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_sheet(args: argparse.Namespace) -> int:
     from facemap.files import load_photo_and_fit
-    from facemap.sheet import contact_sheet
+    from facemap.sheet import contact_sheet, expression_sheet
 
     ext = Path(args.output).suffix.lower()
     if ext not in (".png", ".jpg", ".jpeg"):
         raise FacemapError(f"{args.output}: a sheet is written as .png (or .jpg), not {ext or 'no extension'!r}")
+    if args.expressions and args.size is not None:
+        raise FacemapError("--size and --expressions do not go together (the expression sheet has fixed cells)")
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
     try:
-        rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
+        if args.expressions:
+            rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend)
+        else:
+            rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
     except ValueError as e:
         raise FacemapError(str(e)) from None
     out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]), png_compression=9)
