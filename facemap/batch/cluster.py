@@ -149,15 +149,11 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
 
     try:
         client.subscribe_topic(topic, on_start)
-        data: dict[Path, bytes] = {}
-
         def read(p: Path) -> bytes:
-            if p not in data:
-                try:
-                    data[p] = p.read_bytes()
-                except OSError as e:
-                    raise FacemapError(f"{p}: cannot read ({e.strerror or e})") from None
-            return data[p]
+            try:
+                return p.read_bytes()
+            except OSError as e:
+                raise FacemapError(f"{p}: cannot read ({e.strerror or e})") from None
 
         from .worker import file_sha256
 
@@ -218,6 +214,8 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
                 if not book.records[i].attempts:
                     book.records[i].attempts = 1
                 _fail_or_retry(book, i, msg, transient, tries, lambda: ac.add(submit(i)))
+            if book.records[i].status in ("done", "failed"):
+                inputs_of.pop(i, None)  # the job's audio and timeline bytes are no longer needed here
             fut.release()
     finally:
         try:
