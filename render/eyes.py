@@ -42,7 +42,8 @@ __all__ = ["EyeLook", "eye_look", "Iris", "find_iris", "IRIS_TO_OPENING"]
 #: Iris radius / eye opening width (corner to corner): the iris is about 11.7 mm across
 #: (Hashemi et al. 2015, white-to-white) and the palpebral fissure about 28-30 mm long.
 IRIS_TO_OPENING = 0.2
-# Box around each eye opening, in eye distances: room for the iris's travel and the lids' lift.
+# Box around each eye opening, in eye distances (plus 0.3 opening widths): room for the iris's travel
+# and the lids' lift.
 _PAD = 0.08
 # Atlas gap between the two eyes' boxes, texels (no sample of one eye reads the other's texels).
 _GAP = 4
@@ -232,23 +233,26 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
     # sclera: where the iris was, and past the rest opening (the eyeball a lifted lid uncovers),
     # the whites, a little shaded (the lids shade the eyeball); the seams softened over a couple
     # of pixels.  (Inpainting from the few visible whites of a small eye drew in lid skin.)
-    hole = ((d <= iris.radius + 1.5) if found else np.zeros_like(opening)) | ~opening
+    hole = ((d <= 1.12 * iris.radius + 1.5) if found else np.zeros_like(opening)) | ~opening  # the soft limbus too
     lin = _srgb_to_linear(rgb)
     # the eyeball under a lid is in its shade: the whites a lifted lid uncovers darker than the open ones
-    shade = np.where(opening, 0.92, 0.6)
+    shade = np.where(opening, 0.92, 0.4)
     shade = cv2.GaussianBlur(shade, (0, 0), 1.0)
     fill = white[None, None, :] * shade[..., None]
     if found:
         # where the iris was: each row's whites on either side of it, interpolated across (keeps
         # the photo's shading of the whites under the lids, and its tint)
         fill = fill.copy()
-        keep = opening & ~hole
+        # from a pixel inside the opening's edge (the lash shadow would streak the rows), then
+        # blurred a little across the rows
+        keep = cv2.erode(opening.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~hole
         for y in range(h):
             xs = np.flatnonzero(keep[y])
             gap = np.flatnonzero(hole[y] & opening[y])
             if len(xs) == 0 or len(gap) == 0:
                 continue
             fill[y, gap] = np.stack([np.interp(gap, xs, lin[y, xs, c]) for c in range(3)], axis=-1)
+        fill = np.where(hole[..., None], cv2.GaussianBlur(fill, (0, 0), 1.2), fill)
     soft = cv2.GaussianBlur(hole.astype(np.float64), (0, 0), 1.0)[..., None]
     soft = np.maximum(soft, hole[..., None])
     lin = lin * (1 - soft) + fill * soft
@@ -282,13 +286,16 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
     wf = wireframe
     nodes = wf.nodes.astype(np.float64)
     h, w = photo_bgr.shape[:2]
-    pad = _PAD * face_frame(wf).scale
+    scale = face_frame(wf).scale
     parts = eyeball_parts(wf)
     boxes, layers, irises, centres, rigid, found_iris = [], [], [], [], [], []
     for side in ("l", "r"):
         centre, upper_ring, lower_ring = parts[side]
         opening_pts = nodes[wf.group(f"eye_{side}_opening")]
         ring = nodes[np.r_[upper_ring, lower_ring]]
+        width = float(np.ptp(opening_pts[:, 0]))
+        # room for the whole iris disc (its top and bottom hide under the lids) and its travel
+        pad = _PAD * scale + 0.3 * width
         lo = np.minimum(opening_pts.min(axis=0), ring.min(axis=0)) - pad
         hi = np.maximum(opening_pts.max(axis=0), ring.max(axis=0)) + pad
         x0, y0 = (int(np.clip(np.floor(v), 0, m - 1)) for v, m in zip(lo, (w, h)))
