@@ -454,7 +454,7 @@ class Rig:
             if np.any(b):
                 up, lo, idx, psi, g0 = self._lid_close[side]
                 delta = p[:, lo] - p[:, up] - (1.0 - b)[:, None, None] * g0  # (F, P, 2)
-                p[:, idx] += b[:, None, None] * np.einsum("np,fpd->fnd", psi, delta)
+                p[:, idx] += b[:, None, None] * (psi @ delta)  # (K, P) @ (F, P, 2): a small matmul
         # lip_close: close the gap left by everything else (bilinear term).
         gap = p[:, self._pairs_lo] - p[:, self._pairs_up] + self._seal  # (F, P, 2)
         p += c[:, _I["lip_close"], None, None] * np.einsum("np,fpd->fnd", self._phi, gap)
