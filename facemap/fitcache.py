@@ -172,7 +172,7 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
     NoFaceFound, FeatureError
         With the photo's path in the message, as :func:`facemap.fit` raises them.
     """
-    from .fitfile import save_fit
+    from .fitfile import load_fit, save_fit
     from .image import load_image
 
     photo = load_image(photo_path)  # first: its errors name a bad photo best
@@ -201,7 +201,10 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
     try:
         store.parent.mkdir(parents=True, exist_ok=True)
         save_fit(fit, store)
-    except (OSError, FacemapError) as e:
+        # the fit as stored (node positions to fit.json's 3 decimals), so that the first command
+        # on a photo makes exactly what every later one, loading it, makes
+        fit = dataclasses.replace(load_fit(store), landmarks=fit.landmarks)
+    except (OSError, FacemapError, ValueError) as e:
         # A cache that cannot be written costs a refit next time, nothing more.
         print(f"facemap: note: cannot store the fit in {store.parent} ({e}); it will be fitted again next time",
               file=sys.stderr)

@@ -32,7 +32,8 @@ def test_second_call_loads_the_stored_fit(photo, tmp_path):
     assert not a.hit and a.path.is_file() and a.path.parent == cache
     b = cached_fit(photo, directory=cache, quiet=True)
     assert b.hit and b.path == a.path
-    np.testing.assert_allclose(b.fit.nodes, a.fit.nodes, atol=1e-3)  # fit.json keeps 3 decimals
+    # the first call returns the fit as stored, so the first command's video is every later one's
+    np.testing.assert_array_equal(b.fit.nodes, a.fit.nodes)
     assert b.fit.source["photo_sha256"] == photo_digest(photo) == a.digest
     # --refit fits again (the fit is deterministic, so the nodes agree) and replaces the stored one
     c = cached_fit(photo, directory=cache, refit=True, quiet=True)
