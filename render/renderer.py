@@ -116,7 +116,9 @@ class Renderer:
         ctx, m, keep = self.ctx, self.mesh, self._keep
         w, h = self.image_size
         self.photo = keep(ctx.texture((w, h), 4, rgba.tobytes(), internal_format=GL_SRGB8_ALPHA8))
-        self.photo.build_mipmaps()
+        # mipmaps only once a frame shrinks the photo (most renders are at its own size, and
+        # building them costs about 0.1 s on llvmpipe for a 512x512 photo)
+        self._mipmapped = False
         self.photo.filter = photo_filter(1.0)
         self._photo_filter = self.photo.filter
         self.photo.repeat_x = self.photo.repeat_y = False  # the border ring may reach past the image edge
@@ -163,14 +165,16 @@ class Renderer:
         # the eyeballs (their own shader: the gaze moves the iris) and the photo-textured skin,
         # in painter's order.
         n = m.n_nodes
-        self._pos = keep(ctx.buffer(reserve=n * 8, dynamic=True))
-        self._pos.write(m.rest.tobytes())
-        self._static = keep(ctx.buffer(np.ascontiguousarray(m.uv, np.float32).tobytes()))
+        # the nodes, then the backdrop's static vertices (never rewritten: a frame writes N nodes)
+        self._pos = keep(ctx.buffer(reserve=(n + len(m.backdrop)) * 8, dynamic=True))
+        self._pos.write(np.vstack([m.rest, m.backdrop]).astype(np.float32).tobytes())
+        back_uv = m.backdrop / np.array(m.image_size, np.float32)
+        self._static = keep(ctx.buffer(np.vstack([m.uv, back_uv]).astype(np.float32).tobytes()))
         # the interior is drawn on the cavity fan, which rides on the lips and so always covers
         # their opening; the teeth groups are rigid reference nodes for the shader's maps
         mouth = m.triangles["cavity"]
         eyes = m.triangles["eyeballs"]
-        photo = m.triangles["skin"]
+        photo = np.vstack([m.backdrop_triangles, m.triangles["skin"]])
         # per node: rest position (pixels, exact) and which eye, for the eye shader's rest frame
         eye_attr = np.zeros((n, 3), np.float32)
         eye_attr[:, :2] = m.rest
@@ -274,6 +278,9 @@ class Renderer:
 
         filt = photo_filter(vw.viewport[2] / self.image_size[0])
         if filt != self._photo_filter:
+            if filt[0] != moderngl.LINEAR and not self._mipmapped:
+                self.photo.build_mipmaps()
+                self._mipmapped = True
             self.photo.filter = self._photo_filter = filt
         self.photo.use(0)
         self.mouth_mask.use(1)

@@ -146,7 +146,8 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: i
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from facemap.rig import POSES, Rig
+    from facemap.rig import POSES
+    from facemap.rigcache import cached_rig
 
     from render.offscreen import OffscreenRenderer
 
@@ -155,7 +156,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     vec = POSES[args.pose].copy()
     for name, x in overrides.items():
         vec[CONTROL_NAMES.index(name)] = x
-    nodes = Rig(wf).pose(vec) if args.pose != "rest" or overrides else None
+    nodes = cached_rig(wf).pose(vec) if args.pose != "rest" or overrides else None
     with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend) as r:
         rgba = r.render(nodes, overlay=args.wireframe)
         out = write_image(args.output, rgba)
