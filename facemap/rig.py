@@ -1082,10 +1082,9 @@ class Rig:
         sel = moved[self._skin_tris].any(axis=1)
         if not sel.any():
             return np.ones(len(p))
-        t = self._skin_tris[sel]
-        a = p[:, t[:, 0]], p[:, t[:, 1]], p[:, t[:, 2]]
-        area = 0.5 * ((a[1][..., 0] - a[0][..., 0]) * (a[2][..., 1] - a[0][..., 1])
-                      - (a[1][..., 1] - a[0][..., 1]) * (a[2][..., 0] - a[0][..., 0]))
+        q = p[:, self._skin_tris[sel]]  # (F, T, 3, 2): one gather
+        e1, e2 = q[:, :, 1] - q[:, :, 0], q[:, :, 2] - q[:, :, 0]
+        area = 0.5 * (e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0])
         return (area / self._skin_rest_area[sel]).min(axis=1)
 
     def _jaw_check(self, lim: float) -> bool:
@@ -1110,7 +1109,11 @@ class Rig:
         mouth = _corner_controls([], ["smile", "sad", "anger", "disgust", "surprise", "jaw_open", "lip_close",
                                       "lip_round", "lip_width", "upper_lip_raise", "lower_lip_drop"])
         c = np.vstack([eyes, mouth])
-        r = self._area_ratios(c)
+        # each set on its own: a set's moving triangles are fewer than both sets' together
+        ratios = lambda cc: np.concatenate([self._area_ratios(cc[:len(eyes)]),  # noqa: E731
+                                            self._area_ratios(cc[len(eyes):])]) if len(cc) == len(c) \
+            else self._area_ratios(cc)
+        r = ratios(c)
         # half the fold budget, or half what the speech controls alone leave (their corners, the
         # vectors with no expression, take the thin lip corners close to the budget on some photos)
         speech = ~c[:, _EXPRESSION_ROWS].any(axis=1)
@@ -1124,7 +1127,7 @@ class Rig:
         def ok(lim: float, cc: np.ndarray = close) -> bool:
             self.expression_limit = lim
             self._set_bases(self._bases_full)
-            return bool(self._area_ratios(cc).min() >= need)
+            return bool(ratios(cc).min() >= need)
 
         lim = self._safe_limit(ok, steps=6)
         while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
