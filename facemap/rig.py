@@ -14,6 +14,20 @@ product plus three cheap nonlinear terms:
   interior can show between two coincident edges.
 * ``head_dx``, ``head_dy``, ``head_roll`` move the whole face rigidly, falling
   off smoothly across the surround to the border ring, which never moves.
+* ``blink_l``, ``blink_r`` close the lid gap the other controls leave (a
+  surprised face still closes its eyes; a squint does not cross the lids):
+  bilinear like ``lip_close``.
+
+Expressions (``brow_raise``, ``brow_frown``, ``smile``, ``sad``, ``surprise``,
+``anger``, ``disgust``) are Waters-style muscles: each pulls the features it
+inserts on (brows, lids, lip corners, nose wings) and drags the skin of its
+region harmonically, so they add to each other and to the speech controls.
+Blends pull on the muscles they share (surprise on ``brow_raise`` and
+``jaw_open``, anger on ``brow_frown``, disgust on ``upper_lip_raise``; a smile
+leaves ``lip_width`` only what the corners have left), each sum saturating at
+full contraction.  ``gaze_x``, ``gaze_y`` move the eyeball fans' hubs (the
+renderer moves the photo's iris by them, ``render/eyes.py``) and, vertically,
+the upper lids with the cornea.
 
 Rules (after K. Waters and T. Levergood, "DECface: an automatic lip-synchronization
 algorithm for synthetic faces", DEC CRL 93/4, 1993): the jaw drops, and the
@@ -319,6 +333,18 @@ class Rig:
     jaw_limit, head_limit : float
         Factors in (0, 1] applied to the jaw and head amplitudes so that no skin
         triangle folds on this photo (1 unless the face is cramped by the border).
+    expression_limit : float
+        The same for the expressions (not the gaze): every corner of each
+        region's controls keeps its skin triangles at half the fold budget, or
+        half what the speech controls alone leave (1 on most photos).
+    eyeballs : dict
+        :func:`eyeball_parts` of the wireframe: each fan's hub (carries the
+        gaze), upper ring (rides with the lid) and lower ring (rigid).
+
+    References
+    ----------
+    K. Waters, "A muscle model for animating three-dimensional facial
+    expression", SIGGRAPH 1987, Computer Graphics 21(4), 17-24.
     """
 
     def __init__(self, wireframe: Wireframe, config: RigConfig | None = None) -> None:
