@@ -122,6 +122,10 @@ class Worker:
         from render.context import create_offscreen
 
         if self._gl is None or self._gl.released:
+            # as render_video does: llvmpipe rasterises in this worker's thread (dirty rectangles
+            # are small, and the encoder and the other workers want the cores); bench/batch.py,
+            # 2 workers: 218 jobs/min against 201 with llvmpipe's own threads.  A user's setting stands.
+            os.environ.setdefault("LP_NUM_THREADS", "0")
             self._gl = create_offscreen()
         return self._gl
 
