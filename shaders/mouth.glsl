@@ -112,12 +112,12 @@ void main() {
     // cavity: dark, a little lighter near the lips, darkest at the back
     float open_h = max(du + dl, 1e-3);
     float depth = clamp(min(du, dl) / (0.35 * open_h + 0.03), 0.0, 1.0);
-    vec4 col = vec4(lip * mix(0.12, 0.012, sqrt(depth)) * corner_u, 1.0);
+    vec4 col = vec4(lip * mix(0.2, 0.035, sqrt(depth)) * corner_u, 1.0);
 
     // tongue (on the jaw), behind the lower teeth
-    float tongue_top = mid_l - 0.08 + 0.55 * ml.x * ml.x;  // its back shows above the lower teeth
-    float t_in = smoothstep(tongue_top - px, tongue_top + px, ml.y) * (1.0 - smoothstep(0.8, 0.95, axl));
-    float t_light = mix(0.55, 0.25, smoothstep(0.0, 0.3, ml.y - tongue_top));
+    float tongue_top = mid_l - 0.2 + 0.6 * ml.x * ml.x;  // its back shows above the lower teeth
+    float t_in = smoothstep(tongue_top - 2.0 * px, tongue_top + 2.0 * px, ml.y) * (1.0 - smoothstep(0.75, 0.95, axl));
+    float t_light = mix(0.3, 0.6, smoothstep(0.0, 0.15, ml.y - tongue_top));
     col = over(vec4(lip * 0.75 * t_light * corner_l, t_in), col);
 
     // lower teeth (on the jaw): edge a little behind the upper edge, gums below
