@@ -11,7 +11,7 @@ Run: ``python bench/speak.py``.
 ``--whole-process`` times the command as a user runs it instead: ``facemap
 speak`` at 512x512 and 1280x720 and ``facemap render PHOTO --fit fit.json``
 (the start-up), each run ``--runs`` times in fresh processes after one
-warm-up (which stores the photo's fit), beside a bare
+warm-up (which stores the photo's fit and compiles the modules' bytecode), beside a bare
 ``moderngl.create_standalone_context(backend="egl")`` process; with
 ``--baseline DIR`` (another checkout, e.g. a ``git worktree`` of an older
 commit) the same commands of that checkout run alternately with these, so
@@ -173,6 +173,9 @@ def whole_process(runs: int, baseline: Path | None) -> None:
     import os
 
     env = dict(os.environ)
+    # as a user's install runs: modules load from compiled bytecode (written by the warm-up runs
+    # below), not compiled from source each time, as they are where PYTHONDONTWRITEBYTECODE is set
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     speech_s = synthesize(TEXT).duration / 1000.0
     sizes = {"512x512": [], "1280x720": ["--size", "1280x720"]}
     checkouts = {"this": ROOT}
@@ -191,6 +194,8 @@ def whole_process(runs: int, baseline: Path | None) -> None:
             for extra in sizes.values():  # warm-up: stores the fit, fills the OS caches
                 _timed([sys.executable, "-m", "facemap", "speak", str(PHOTO), TEXT, "-o", str(d / "w.mp4"), *extra],
                        co, env)
+            _timed([sys.executable, "-m", "facemap", "render", str(PHOTO), "--fit", str(fits[name]), "-o",
+                    str(d / "w.png")], co, env)
         for _ in range(runs):
             bare.append(_timed(bare_cmd, d, env))
             for name, co in checkouts.items():  # alternately, so both see the same load

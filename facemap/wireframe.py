@@ -24,7 +24,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import triangle as tr
 
 from ._paths import WIREFRAME
 from .types import Wireframe, signed_areas
@@ -100,6 +99,8 @@ def tile_surround(nodes: np.ndarray, margin: np.ndarray, border: np.ndarray) -> 
     J. R. Shewchuk, "Triangle: Engineering a 2D Quality Mesh Generator and
     Delaunay Triangulator", Applied Computational Geometry, 1996.
     """
+    import triangle as tr  # here: a C extension most commands, loading a tiled fit, never need
+
     idx = np.concatenate([margin, border]).astype(np.int64)
     pts = np.asarray(nodes, dtype=np.float64)[idx]
     nm, nb = len(margin), len(border)
@@ -147,7 +148,11 @@ def retile_surround(wf: Wireframe, width: int, height: int, *, pad: float = 0.05
         y0 = max(y0, m[:, 1].min() - reach * size)
         x1 = min(x1, m[:, 0].max() + reach * size)
         y1 = min(y1, m[:, 1].max() + reach * size)
-    nodes[border] = border_ring(x0, y0, x1, y1, per_side=len(border) // 4)
+    ring = border_ring(x0, y0, x1, y1, per_side=len(border) // 4)
+    if ("surround" in wf.layers and np.allclose(nodes[border], ring, rtol=0.0, atol=1e-3)
+            and np.all(signed_areas(nodes, wf.triangles[wf.layers["surround"]]) > 0)):
+        return wf  # already tiled for this frame, none flipped (a stored fit): nothing to re-make
+    nodes[border] = ring
     sur = tile_surround(nodes, margin, border)
     keep = [k for k in wf.layers if k != "surround"]
     tris = [wf.triangles[wf.layers[k]] for k in keep]

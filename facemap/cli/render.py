@@ -36,7 +36,11 @@ _POSE_NAMES = ("rest", "jaw-open", "smile", "blink", "sad", "surprised", "angry"
 
 def _gl_args(p, *, backend: bool = True) -> None:
     """The OpenGL options the rendering commands share."""
-    p.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=4, help="anti-aliasing samples (default 4)")
+    # The lip and lid edges, the only geometric edges inside the photo, are anti-aliased by the
+    # edge strips (render/fringe.py, tested against supersampling): a jaw-open frame with and without
+    # 4x MSAA differs by 0.005/255 on average, and MSAA costs the first frame about 50 ms.
+    p.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=0,
+                   help="multisample anti-aliasing samples (default 0: the lip and lid edges are smoothed anyway)")
     if backend:
         p.add_argument("--backend", choices=("egl", "osmesa", "glfw"),
                        help="OpenGL context (default: $FACEMAP_GL or the first that works)")
