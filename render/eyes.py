@@ -35,7 +35,7 @@ import numpy as np
 from facemap.rig import eyeball_parts, face_frame
 from facemap.types import Wireframe
 
-from .mouth import _poly_mask, _srgb_to_linear
+from .mouth import _poly_mask, _srgb_to_linear, _to_rest
 
 __all__ = ["EyeLook", "eye_look", "Iris", "find_iris", "IRIS_TO_OPENING"]
 
@@ -190,9 +190,7 @@ class EyeLook:
             if np.array_equal(p[rigid], self.rest[rigid]):
                 to_rest = np.eye(3)  # exactly: the rest pose must sample the photo exactly as the skin does
             else:
-                fwd = np.eye(3)
-                fwd[:2, :] = (self._pinv[k] @ p[rigid]).T
-                to_rest = np.linalg.inv(fwd)
+                to_rest = _to_rest(p[rigid], self._pinv[k])
             s = to_rest[:2, :2] @ p[c] + to_rest[:2, 2] - self.rest[c]
             if self.irises[k].radius <= 0:
                 s[:] = 0.0

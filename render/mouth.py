@@ -130,18 +130,11 @@ class MouthLook:
         for name, poly in (("_w_upper", self.rest_lip_upper), ("_w_lower", self.rest_lip_lower)):
             object.__setattr__(self, name, _resample_weights(poly, LIP_POINTS))
 
-    @staticmethod
-    def _to_rest(posed: np.ndarray, pinv: np.ndarray) -> np.ndarray:
-        """3x3 affine map posed -> rest: the inverse of the least-squares map rest -> posed."""
-        fwd = np.eye(3)
-        fwd[:2, :] = (pinv @ posed).T  # posed = [x y 1] @ (pinv @ posed), x, y at rest
-        return np.linalg.inv(fwd)
-
     def frame_uniforms(self, nodes: np.ndarray) -> dict:
         """Uniform values for one pose (node positions (N, 2), pixels)."""
         p = np.asarray(nodes, np.float64)
-        up = self._to_rest(p[self.upper_idx], self._pinv_upper)
-        lo = self._to_rest(p[self.lower_idx], self._pinv_lower)
+        up = _to_rest(p[self.upper_idx], self._pinv_upper)
+        lo = _to_rest(p[self.lower_idx], self._pinv_lower)
 
         # the lips in the skull's frame (the upper teeth's), mouth units: the shadow under the upper lip
         def lip(idx, weights):
@@ -156,6 +149,17 @@ class MouthLook:
             "u_lip_upper": lip(self.lip_upper, self._w_upper),
             "u_lip_lower": lip(self.lip_lower, self._w_lower),
         }
+
+
+def _to_rest(posed: np.ndarray, pinv: np.ndarray) -> np.ndarray:
+    """3x3 affine map posed -> rest: the inverse of the least-squares map rest -> posed.
+
+    ``pinv`` is the pseudo-inverse of the rest points ``[x y 1]`` (K, 3), fixed at rest, so a
+    frame's fit is one small matrix product; ``posed`` (K, 2) are the same points posed.
+    """
+    fwd = np.eye(3)
+    fwd[:2, :] = (pinv @ posed).T  # posed = [x y 1] @ (pinv @ posed), x, y at rest
+    return np.linalg.inv(fwd)
 
 
 def mouth_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> MouthLook:

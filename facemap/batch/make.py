@@ -1,7 +1,7 @@
 """One job's video: the ``speak`` / ``lipsync`` / ``animate`` pipeline as a library call.
 
 :func:`make_video` runs what the commands run for the same inputs (speech
-with its tags -> accents -> ``rest_ends`` -> ``render_video``, as
+with its tags -> :func:`facemap.speech.rest.rested_clip` -> ``render_video``, as
 ``facemap.cli.speech._render``), so a batch job's video is the video
 ``facemap speak PHOTO TEXT ...`` makes, byte for byte; the difference is
 that it draws with a GL context and a rig the caller keeps.  When the
@@ -130,25 +130,19 @@ def make_video(job: Job, photo, fit, output: str | os.PathLike, *, spoken: Spoke
     Path
         ``output``.
     """
-    from ..speech.motion import MotionConfig, accents
-    from ..speech.rest import RestEnds, pad_audio, rest_ends
+    from ..speech.rest import RestEnds, rested_clip
     from ..video import RenderTimes, VideoSettings, render_video
 
     st = times if times is not None else StageTimes()
     t0 = time.perf_counter()
     s = spoken if spoken is not None else say(job)
     settings = VideoSettings(fps=job.fps, size=job.size, msaa=job.msaa)
-    motion = MotionConfig(job.motion)
-    accent = s.accent
-    if accent is None and motion.active:
-        accent = accents(s.timeline, audio=s.audio, sample_rate=s.sample_rate)
-    # Rest at both ends: the speech starts after the lead-in, the video ends a tail after the mouth settles.
-    rested = rest_ends(s.timeline, fps=job.fps, audio_ms=s.duration_ms, rest=RestEnds(job.lead_in, job.tail),
-                       blinks=job.blinks, idle=job.idle, seed=job.seed, motion=motion, accent=accent,
-                       expressions=s.expressions, expression_ramp=job.expression_ramp)
-    audio = s.audio
-    if audio is not None:
-        audio = pad_audio(audio, s.sample_rate, rested.lead_in)
+    # the commands' own clip (facemap.cli.speech makes it with the same function)
+    clip = rested_clip(s.timeline, s.audio, s.sample_rate, s.duration_ms, fps=job.fps,
+                       rest=RestEnds(job.lead_in, job.tail), blinks=job.blinks, idle=job.idle, seed=job.seed,
+                       motion=job.motion, expressions=s.expressions, accent=s.accent,
+                       expression_ramp=job.expression_ramp)
+    rested, audio = clip.rested, clip.audio
     t1 = time.perf_counter()
     st.speech += t1 - t0
     rt = RenderTimes()

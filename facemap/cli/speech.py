@@ -154,26 +154,16 @@ def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expression
 
 
 def rested_clip(args, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None):
-    """The clip every command here makes of a timeline: (RestedTrack, timeline, expressions, audio),
-    the last three delayed by the lead-in.
+    """The clip every command here makes of a timeline, with the command's options:
+    (RestedTrack, timeline, expressions, audio), the last three delayed by the lead-in
+    (:func:`facemap.speech.rest.rested_clip`)."""
+    from ..speech.rest import RestEnds
+    from ..speech.rest import rested_clip as clip
 
-    Rest at both ends: the speech starts after the lead-in, the clip ends a tail after the mouth
-    settles; blinks, idle and speech motion and the expressions as the options say.
-    """
-    from ..speech.motion import MotionConfig, accents
-    from ..speech.rest import RestEnds, pad_audio, rest_ends
-
-    motion = MotionConfig(args.motion)
-    if accent is None and motion.active:
-        accent = accents(timeline, audio=audio, sample_rate=sample_rate)
-    rested = rest_ends(timeline, fps=args.fps, audio_ms=duration_ms, rest=RestEnds(args.lead_in, args.tail),
-                       blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed, motion=motion,
-                       accent=accent, expressions=expressions, expression_ramp=args.expression_ramp)
-    if expressions:
-        expressions = expressions.shifted(rested.lead_in)
-    if audio is not None:
-        audio = pad_audio(audio, sample_rate, rested.lead_in)
-    return rested, timeline.shifted(rested.lead_in), expressions, audio
+    c = clip(timeline, audio, sample_rate, duration_ms, fps=args.fps, rest=RestEnds(args.lead_in, args.tail),
+             blinks=not args.no_blinks, idle=not args.no_idle, seed=args.seed, motion=args.motion,
+             expressions=expressions, accent=accent, expression_ramp=args.expression_ramp)
+    return c.rested, c.timeline, c.expressions, c.audio
 
 
 def _cmd_speak(args) -> int:

@@ -48,7 +48,7 @@ from .timeline import Timed, Timeline, ms_to_samples
 from .track import ControlTrack, frame_times
 from .visemes import MOUTH_INDEX, Viseme, VisemeTimeline, to_visemes
 
-__all__ = ["RestEnds", "RestedTrack", "rest_ends", "pad_audio", "rest_frames", "SETTLE_TOL",
+__all__ = ["RestEnds", "RestedTrack", "RestedClip", "rest_ends", "rested_clip", "pad_audio", "rest_frames", "SETTLE_TOL",
            "DEFAULT_LEAD_IN", "DEFAULT_TAIL"]
 
 #: Default lead-in and tail, milliseconds (raised to two frames at low frame rates).
@@ -175,6 +175,67 @@ class RestedTrack:
     def duration_ms(self) -> float:
         """``n_frames / fps`` in milliseconds (what ``render_video`` takes)."""
         return self.n_frames * 1000.0 / self.fps
+
+
+@dataclass(frozen=True, eq=False)
+class RestedClip:
+    """A whole clip of speech at rest at both ends: what a video (or a web export) is made of.
+
+    Attributes
+    ----------
+    rested : RestedTrack
+        The control track and the clip's length.
+    timeline : Timeline
+        The speech's timeline, delayed by the lead-in (clip time).
+    expressions : ExpressionTrack or None
+        Delayed likewise.
+    audio : ndarray of shape (S,), int16, or None
+        The speech with the lead-in's silence in front.
+    """
+
+    rested: RestedTrack
+    timeline: Timeline
+    expressions: ExpressionTrack | None
+    audio: np.ndarray | None
+
+
+def rested_clip(timeline: Timeline, audio: np.ndarray | None, sample_rate: int | None, duration_ms: float, *,
+                fps: float, rest: RestEnds = RestEnds(), blinks: bool = True, idle: bool = True, seed: int = 0,
+                motion: str | MotionConfig | None = None, expressions: ExpressionTrack | None = None,
+                accent: Timeline | None = None, expression_ramp: int = DEFAULT_RAMP) -> RestedClip:
+    """The clip ``speak``, ``lipsync``, ``animate``, ``export-web`` and ``batch`` make of a timeline.
+
+    :func:`rest_ends` on the timeline (speech motion, blinks, idle, the
+    expressions), the stressed syllables found from the timeline and audio
+    when the motion needs them and none are given (``accent``), and the
+    timeline, expressions and audio delayed by the lead-in.
+
+    Parameters
+    ----------
+    timeline : Timeline
+        What is said, ms from the start of the speech.
+    audio : ndarray of shape (S,), int16, or None
+    sample_rate : int or None
+    duration_ms : float
+        Length of the speech's audio (or of the timeline), ms.
+    fps, rest, blinks, idle, seed, expression_ramp
+        As for :func:`rest_ends`.
+    motion : str or MotionConfig, optional
+        ``"none"``, ``"subtle"``, ``"lively"`` or a configuration.
+    expressions : ExpressionTrack, optional
+    accent : Timeline, optional
+        Stressed syllables (espeak-ng's, for text).
+    """
+    motion = motion if isinstance(motion, MotionConfig) or motion is None else MotionConfig(motion)
+    if accent is None and motion is not None and motion.active:
+        accent = accents(timeline, audio=audio, sample_rate=sample_rate)
+    rested = rest_ends(timeline, fps=fps, audio_ms=duration_ms, rest=rest, blinks=blinks, idle=idle, seed=seed,
+                       motion=motion, accent=accent, expressions=expressions, expression_ramp=expression_ramp)
+    if expressions:
+        expressions = expressions.shifted(rested.lead_in)
+    if audio is not None:
+        audio = pad_audio(audio, sample_rate, rested.lead_in)
+    return RestedClip(rested, timeline.shifted(rested.lead_in), expressions, audio)
 
 
 def pad_audio(audio: np.ndarray, sample_rate: int, lead_in: int) -> np.ndarray:
