@@ -84,33 +84,16 @@ class Damage:
         self._oy = float(vy) if not on_screen else float(vy + vhei)
         self._flip = on_screen
         self._pixel = iw / vwid  # one target pixel in photo pixels (the fringe's width)
-        fr = renderer.fringe
-        self._fringe_tris = fr.triangles.astype(np.intp)
-        self._fringe_rest = fr.vertices(self._rest, self._pixel).copy()
-        self._mouth_rest = {k: np.asarray(v).copy() for k, v in renderer.mouth.frame_uniforms(self._rest).items()}
-        self._mouth_rest["u_seam_fade"] = np.asarray(self._seam_fade(self._rest))
-        # the eyes' program has per-frame uniforms too (functions of the nodes): when they differ
-        # from rest, all of the eyeball layer is redrawn
-        self._eyes = getattr(renderer, "eyes", None)
+        self._fringe_tris = renderer.fringe.triangles.astype(np.intp)
         self._eyeballs = np.unique(m.triangles["eyeballs"]).astype(np.intp)
-        self._eyes_rest = None if self._eyes is None else {
-            k: np.asarray(v).copy() for k, v in self._eyes.frame_uniforms(self._rest).items()}
+        rest = renderer.frame_state(self._rest, self._pixel)
+        self._fringe_rest = rest.fringe.copy()
+        self._mouth_rest = {k: np.asarray(v).copy() for k, v in rest.mouth.items()}
+        self._eyes_rest = {k: np.asarray(v).copy() for k, v in rest.eyes.items()}
 
-    def _seam_fade(self, pos: np.ndarray) -> float:
-        # the same value Renderer.draw gives the mouth shader
-        x = 1.0 - self._renderer.mesh.photo_mix(pos, fade=0.02)
-        return x * x * (3.0 - 2.0 * x)
-
-    def _mouth_changed(self, pos: np.ndarray) -> bool:
-        now = self._renderer.mouth.frame_uniforms(pos)
-        now["u_seam_fade"] = self._seam_fade(pos)
-        return any(not np.array_equal(np.asarray(v), self._mouth_rest[k]) for k, v in now.items())
-
-    def _eyes_changed(self, pos: np.ndarray) -> bool:
-        if self._eyes is None:
-            return False
-        now = self._eyes.frame_uniforms(pos)
-        return any(not np.array_equal(np.asarray(v), self._eyes_rest[k]) for k, v in now.items())
+    @staticmethod
+    def _differ(now: dict, rest: dict) -> bool:
+        return any(not np.array_equal(np.asarray(v), rest[k]) for k, v in now.items())
 
     def photo_box(self, nodes: np.ndarray) -> tuple[float, float, float, float] | None:
         """(x0, y0, x1, y1) in photo pixels of everything that changed, or None."""
@@ -123,11 +106,12 @@ class Damage:
         if hit.any():
             idx = np.unique(self._photo_tris[hit])
             boxes += [pos[idx], self._rest[idx]]
-        if moved[self._cavity].any() or self._mouth_changed(pos):
+        state = self._renderer.frame_state(pos, self._pixel)  # kept for the draw that follows
+        if moved[self._cavity].any() or self._differ(state.mouth, self._mouth_rest):
             boxes += [pos[self._cavity], self._rest[self._cavity]]
-        if self._eyes_changed(pos):
+        if self._differ(state.eyes, self._eyes_rest):
             boxes += [pos[self._eyeballs], self._rest[self._eyeballs]]
-        fv = self._renderer.fringe.vertices(pos, self._pixel)
+        fv = state.fringe
         diff = np.any(fv != self._fringe_rest, axis=1)
         if diff.any():
             idx = np.unique(self._fringe_tris[diff[self._fringe_tris].any(axis=1)])

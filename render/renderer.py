@@ -17,6 +17,8 @@ once the face moves, the anti-aliasing strips along the lip and lid openings
 from __future__ import annotations
 
 
+from dataclasses import dataclass
+
 import cv2
 import moderngl
 import numpy as np
@@ -30,7 +32,7 @@ from .eyes import EyeLook, eye_look
 from .mouth import MouthLook, mouth_look
 from .programs import load_program
 
-__all__ = ["Renderer", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
+__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
 
 GL_SRGB8_ALPHA8 = 0x8C43
 GL_FRAMEBUFFER_SRGB = 0x8DB9
@@ -65,6 +67,25 @@ def photo_to_rgba(photo: np.ndarray) -> np.ndarray:
     if a.shape[0] < 2 or a.shape[1] < 2:
         raise RenderError(f"photo is too small: {a.shape[1]}x{a.shape[0]}")
     return cv2.cvtColor(a, cv2.COLOR_BGR2RGBA)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameState:
+    """One frame's per-frame inputs besides the nodes (:meth:`Renderer.frame_state`).
+
+    Attributes
+    ----------
+    mouth : dict
+        The mouth program's uniforms (``u_seam_fade`` included).
+    eyes : dict
+        The eye program's uniforms.
+    fringe : ndarray of shape (V, 3), float32
+        The edge strips' vertices: x, y (photo pixels) and alpha.
+    """
+
+    mouth: dict
+    eyes: dict
+    fringe: np.ndarray
 
 
 class Renderer:
@@ -206,6 +227,7 @@ class Renderer:
         self._counts["fringe"] = fr.triangles.size
         self._pos_scratch = np.empty((n, 2), np.float32)
         self._last_view: tuple | None = None
+        self._state: tuple | None = None
         self._views: dict[tuple, View] = {}
 
     # ------------------------------------------------------------------ frame
@@ -286,12 +308,8 @@ class Renderer:
         self.mouth_mask.use(1)
         self.prog_mouth["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
             *(float(v) for v in interior_probe), 1.0)
-        # a closed photo's lip seam gives way to the synthetic interior over the lips' first
-        # 0.02 eye distances of parting: smoothly (zero slope at rest), so a frame is a
-        # continuous function of the controls and a tiny motion changes next to nothing
-        x = 1.0 - m.photo_mix(pos, fade=0.02)
-        self.prog_mouth["u_seam_fade"].value = x * x * (3.0 - 2.0 * x)
-        for name, value in self.mouth.frame_uniforms(pos).items():
+        state = self.frame_state(pos, self.image_size[0] / vw.viewport[2])
+        for name, value in state.mouth.items():
             uni = self.prog_mouth[name]
             if isinstance(value, np.ndarray):
                 uni.write(value.tobytes())
@@ -300,12 +318,12 @@ class Renderer:
         self._vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
         for unit, tex in self.eye_textures:
             tex.use(unit)
-        for name, value in self.eyes.frame_uniforms(pos).items():
+        for name, value in state.eyes.items():
             self.prog_eye[name].write(value.tobytes())
         self._vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
         self._vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
         if nodes is not None:  # at rest the strips are fully transparent: skip them
-            self._fringe_pos.write(self.fringe.vertices(pos, self.image_size[0] / vw.viewport[2]))
+            self._fringe_pos.write(state.fringe)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
             self._vaos["fringe"].render(moderngl.TRIANGLES, vertices=self._counts["fringe"])
@@ -314,6 +332,28 @@ class Renderer:
             for name in ("inner", "skin"):
                 self.prog_lines["u_color"].value = _EDGE_COLOURS[name]
                 self._vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
+
+    def frame_state(self, pos: np.ndarray, pixel: float) -> "FrameState":
+        """What a frame's programs get besides the node positions, for nodes ``pos`` (N, 2).
+
+        ``pixel`` is one target pixel in photo pixels (the edge strips' width).
+        The last result is kept: :class:`render.dirty.Damage` asks for the
+        frame's state before :meth:`draw` draws it, and both get one computation.
+        """
+        pos = np.ascontiguousarray(pos, np.float32)
+        key = (pos.tobytes(), float(pixel))
+        if self._state is not None and self._state[0] == key:
+            return self._state[1]
+        mouth = self.mouth.frame_uniforms(pos)
+        # a closed photo's lip seam gives way to the synthetic interior over the lips' first
+        # 0.02 eye distances of parting: smoothly (zero slope at rest), so a frame is a
+        # continuous function of the controls and a tiny motion changes next to nothing
+        x = 1.0 - self.mesh.photo_mix(pos, fade=0.02)
+        mouth["u_seam_fade"] = x * x * (3.0 - 2.0 * x)
+        state = FrameState(mouth=mouth, eyes=self.eyes.frame_uniforms(pos),
+                           fringe=self.fringe.vertices(pos, pixel).copy())
+        self._state = (key, state)
+        return state
 
     def release(self) -> None:
         """Free every GL object this renderer made (its context must be current)."""
