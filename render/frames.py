@@ -91,22 +91,25 @@ class DamagedFrames:
         self.pixels_drawn = 0
         self.frames = 0
 
-    def _paste(self, dst: np.ndarray, src: np.ndarray, rect) -> None:
+    def _views(self, frame: np.ndarray, rect) -> list[np.ndarray]:
+        """Views of ``rect`` (x, y, w, h) in a whole frame: the RGBA block, or the Y, U, V blocks."""
         x, y, w, h = rect
         if self.pixel_format == "rgba":
-            dst[y:y + h, x:x + w] = src if src is not self.rest else self.rest[y:y + h, x:x + w]
-            return
-        W, H = self.size
-        dy, du, dv = _planes(dst, W, H)
-        if src is self.rest:
-            sy, su, sv = _planes(self.rest, W, H)
-            sy, su, sv = sy[y:y + h, x:x + w], su[y // 2:(y + h) // 2, x // 2:(x + w) // 2], \
-                sv[y // 2:(y + h) // 2, x // 2:(x + w) // 2]
-        else:
-            sy, su, sv = _planes(src, w, h)
-        dy[y:y + h, x:x + w] = sy
-        du[y // 2:(y + h) // 2, x // 2:(x + w) // 2] = su
-        dv[y // 2:(y + h) // 2, x // 2:(x + w) // 2] = sv
+            return [frame[y:y + h, x:x + w]]
+        py, pu, pv = _planes(frame, *self.size)
+        half = (slice(y // 2, (y + h) // 2), slice(x // 2, (x + w) // 2))
+        return [py[y:y + h, x:x + w], pu[half], pv[half]]
+
+    def _paste(self, dst: np.ndarray, region: np.ndarray, rect) -> None:
+        """Put ``region`` (the rectangle's own pixels, in this format) into the frame ``dst``."""
+        parts = [region] if self.pixel_format == "rgba" else _planes(region, rect[2], rect[3])
+        for d, s in zip(self._views(dst, rect), parts):
+            d[...] = s
+
+    def _restore(self, dst: np.ndarray, rect) -> None:
+        """Put the rest frame back into ``rect`` of ``dst``."""
+        for d, s in zip(self._views(dst, rect), self._views(self.rest, rect)):
+            d[...] = s
 
     def render(self, nodes: np.ndarray) -> np.ndarray:
         """The frame posed at ``nodes`` (N, 2): a ring buffer, valid for ``buffers`` frames."""
@@ -115,7 +118,7 @@ class DamagedFrames:
         buf = self._bufs[i]
         old = self._dirty[i]
         if old is not None:  # this buffer still holds an older frame's pixels there
-            self._paste(buf, self.rest, old)
+            self._restore(buf, old)
         rect = self.damage.rect(nodes)
         if rect is not None:
             self._r.draw(nodes, rect=rect)
