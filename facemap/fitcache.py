@@ -127,18 +127,19 @@ class CachedFit:
 
 def _load_matching(path: Path, digest: str, key: str | None, shape) -> object | None:
     """The Fit in ``path`` if it belongs to this photo (and key), else None; never raises."""
-    from .fitfile import FitFileError, load_fit
+    from .fitfile import FitFileError, fit_from_json
 
     try:
-        source = json.loads(path.read_text()).get("source") or {}
-    except (OSError, ValueError, AttributeError):
+        d = json.loads(path.read_text())  # read and parsed once: this is on every command's start
+        source = d.get("source") or {}
+    except (OSError, ValueError, AttributeError, RecursionError):
         return None
     if not isinstance(source, dict) or source.get("photo_sha256") != digest:
         return None
     if key is not None and source.get("key") != key:
         return None
     try:
-        fit = load_fit(path)
+        fit = fit_from_json(d, path)
     except FitFileError:
         return None
     if (fit.width, fit.height) != (shape[1], shape[0]):

@@ -132,6 +132,11 @@ def load_fit(path: str | os.PathLike) -> Fit:
         raise FitFileError(f"{path}: cannot read the fit file ({e.strerror or e})") from None
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise FitFileError(f"{path}: not a JSON fit file ({e})") from None
+    return fit_from_json(d, path)
+
+
+def fit_from_json(d, path: str | os.PathLike = "fit.json") -> Fit:
+    """The Fit in a parsed fit.json ``d`` (``path`` names it in errors); ``FitFileError`` on anything wrong."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise FitFileError(f"{path}: not a facemap fit file (format must be {FORMAT!r})")
     if d.get("version") != VERSION:
