@@ -149,10 +149,9 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     stats = times if times is not None else RenderTimes()
 
     if context is None:
-        # llvmpipe rasterises in the calling thread: a dirty rectangle is too small to share out
-        # (bench/render.py: 400 against 313 frames/s at 512x512 with its two threads), and the
-        # encoder wants the other core.  Read when the context is made; a user's setting stands.
-        os.environ.setdefault("LP_NUM_THREADS", "0")
+        from render.context import rasterise_in_calling_thread
+
+        rasterise_in_calling_thread()
     with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context) as r:
         # the writer may hold up to queue + 1 frames while the next is drawn into another buffer
         source = DamagedFrames(r, pixel_format="yuv420p", buffers=ENCODER_QUEUE + 2)

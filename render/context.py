@@ -36,7 +36,7 @@ import moderngl
 
 from .errors import GLBackendError
 
-__all__ = ["GLContext", "BACKENDS", "ENV_VAR", "create_offscreen", "create_window", "backend_order",
+__all__ = ["GLContext", "BACKENDS", "ENV_VAR", "create_offscreen", "rasterise_in_calling_thread", "create_window", "backend_order",
            "bind_default_framebuffer"]
 
 BACKENDS = ("egl", "osmesa", "glfw")
@@ -148,6 +148,19 @@ def backend_order(backend: str | None = None) -> tuple[str, ...]:
         src = "backend" if backend is not None else f"${ENV_VAR}"
         raise GLBackendError(f"unknown OpenGL backend {name!r} (from {src}); choose one of {', '.join(BACKENDS)}")
     return (name,)
+
+
+def rasterise_in_calling_thread() -> None:
+    """Ask llvmpipe to rasterise in the drawing thread, for contexts made after this call.
+
+    For frames that are read back and encoded (videos, batch jobs): their dirty
+    rectangles are too small to share out, and the encoder wants the other
+    core (``bench/export_split.py``: 2.5 against 3.6 ms a frame at 512x512).
+    A window keeps the driver's threads (whole frames, nothing else to run).
+    llvmpipe reads ``LP_NUM_THREADS`` when a context is made; a user's own
+    setting stands.
+    """
+    os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
 def create_offscreen(backend: str | None = None) -> GLContext:

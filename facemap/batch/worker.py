@@ -119,13 +119,11 @@ class Worker:
     @property
     def gl(self):
         """The worker's offscreen GL context, made on first use."""
-        from render.context import create_offscreen
+        from render.context import create_offscreen, rasterise_in_calling_thread
 
         if self._gl is None or self._gl.released:
-            # as render_video does: llvmpipe rasterises in this worker's thread (dirty rectangles
-            # are small, and the encoder and the other workers want the cores); bench/batch.py,
-            # 2 workers: 218 jobs/min against 201 with llvmpipe's own threads.  A user's setting stands.
-            os.environ.setdefault("LP_NUM_THREADS", "0")
+            # as render_video does (bench/batch.py, 2 workers: 218 jobs/min against 201 without)
+            rasterise_in_calling_thread()
             self._gl = create_offscreen()
         return self._gl
 
