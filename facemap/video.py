@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -90,7 +90,6 @@ class RenderTimes:
     encoder_cpu: float = 0.0
     frames: int = 0
     pixels: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 #: Frames queued between the renderer and the encoder's writer thread.

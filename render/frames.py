@@ -83,7 +83,6 @@ class DamagedFrames:
         self.pixel_format = pixel_format
         self.damage = Damage(offscreen.renderer, (w, h), even=yuv)
         rest_rgba = offscreen.render(offscreen.rest.copy()).copy()
-        self._rest_rgba = rest_rgba
         self.rest = rgba_to_yuv420p(rest_rgba) if yuv else rest_rgba
         self._bufs = [self.rest.copy() for _ in range(buffers)]
         self._dirty: list[tuple[int, int, int, int] | None] = [None] * buffers
