@@ -46,8 +46,11 @@ weighted average of their neighbours (edge weights 1/length), i.e. the
 solution of a discrete Laplace equation on the mesh.  That keeps the fields as
 smooth as the mesh allows and avoids the sharp gradients that fold triangles.
 Where the photo leaves little room between the face and the image border, the
-jaw and head amplitudes are scaled down at construction so that no skin
-triangle folds anywhere in the control ranges.
+jaw, lip, head and expression amplitudes are scaled down at construction
+(in that order, each with the ones before it in force) so that no skin
+triangle folds anywhere in the control ranges; a rest mesh that is already
+folded, or a face that no limit makes safe, is a :class:`FaceNotAnimatable`
+error rather than a crash.
 
 Coordinates follow ``facemap.types``: image pixels, x right, y down.
 """
@@ -59,17 +62,30 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .controls import CONTROL_NAMES, CONTROLS, N_CONTROLS, clip, controls
+from .errors import FacemapError
 from .expressions import EXPRESSION_POSES, GAZE_POSES
 from .types import Wireframe, signed_areas
 
-__all__ = ["Rig", "RigConfig", "FaceFrame", "face_frame", "eyeball_parts", "POSES"]
+__all__ = ["Rig", "RigConfig", "FaceNotAnimatable", "FaceFrame", "face_frame", "eyeball_parts", "POSES"]
 
 _I = {name: k for k, name in enumerate(CONTROL_NAMES)}
+
+
+class FaceNotAnimatable(FacemapError):
+    """The fitted face cannot be posed without folding its mesh, whatever the control limits."""
+
 # controls that pull on another control's muscle (Rig._shared_muscles)
 _SHARED_FROM = [_I["surprise"], _I["anger"], _I["disgust"], _I["smile"]]
 # the controls whose amplitudes the expression fold limit scales (Rig.expression_limit); not the gaze,
 # whose lid travel is small and folds nothing on its own (its corners are checked with the rest)
 _EXPRESSION_ROWS = [_I[n] for n in ("smile", "brow_raise", "brow_frown", "sad", "surprise", "anger", "disgust")]
+# the lip controls the lip fold limit scales (Rig.lip_limit); lip_close is relative (it closes whatever
+# gap the others leave), so it is checked at its corners but never scaled
+_LIP_ROWS = [_I[n] for n in ("lip_width", "lip_round", "upper_lip_raise", "lower_lip_drop")]
+_LIP_CORNERS = ["lip_close", "lower_lip_drop", "lip_width", "lip_round", "upper_lip_raise"]
+# below this posed-to-rest area ratio a triangle counts as folded or collapsed (a pixel-thin sliver
+# that shows the texture smeared); tests/test_expressions.py holds every face to it
+_FOLD_FLOOR = 0.02
 
 #: Named control vectors (shape (C,), float32) used by the CLI and the viewer.
 POSES: dict[str, np.ndarray] = {
@@ -330,9 +346,11 @@ class Rig:
         Rest-pose node positions, pixels.
     frame : FaceFrame
         The face's axes; ``frame.scale`` is the inter-ocular distance in pixels.
-    jaw_limit, head_limit : float
-        Factors in (0, 1] applied to the jaw and head amplitudes so that no skin
-        triangle folds on this photo (1 unless the face is cramped by the border).
+    lip_limit, jaw_limit, head_limit : float
+        Factors in (0, 1] applied to the lip (width, round, upper raise, lower
+        drop), jaw and head amplitudes so that no skin triangle folds on this
+        photo at any corner of those controls' box (1 unless the face is
+        cramped by the border).
     expression_limit : float
         The same for the expressions (not the gaze): every corner of each
         region's controls keeps its skin triangles at half the fold budget, or
@@ -418,15 +436,26 @@ class Rig:
         self._bases_full = img
         self._head_w = self._head_weights()
         self._pivot = fr.origin + fr.scale * cfg.head_roll_pivot * fr.v
+        self.lip_limit = 1.0
         self.jaw_limit = 1.0
         self.head_limit = 1.0
         self.expression_limit = 1.0
+        self._check_rest()
+        # the limits in order: each is found with those before it in force, and the speech
+        # controls (lips, jaw) take their share of the fold budget before the head and expressions
+        budget = self.config.min_area_ratio
+        # the jaw first, with the lips' own shapes off (lip_close, which only closes what the others
+        # leave, stays): it may use half the fold budget; then the lips on top of it, then the head
+        self.lip_limit = 0.0
         self._set_bases(img)
-        self.jaw_limit = self._safe_limit(self._jaw_check)
+        self.jaw_limit = self._ratio_limit(self._jaw_ratio, min(0.9, 2.0 * budget))
         self._set_bases(img)
-        self.head_limit = self._safe_limit(self._head_check)
+        self.lip_limit = self._ratio_limit(self._lip_ratio, budget)
+        self._set_bases(img)
+        self.head_limit = self._ratio_limit(self._head_ratio, budget)
         self.expression_limit = self._expression_limit()
         self._set_bases(img)
+        self._check_limits()
 
     # ------------------------------------------------------------------ public
 
@@ -1091,6 +1120,7 @@ class Rig:
     def _set_bases(self, img: np.ndarray) -> None:
         b = img.copy()
         b[_I["jaw_open"]] *= self.jaw_limit
+        b[_LIP_ROWS] *= self.lip_limit
         b[_EXPRESSION_ROWS] *= self.expression_limit
         self._bases = b.reshape(N_CONTROLS, -1).astype(np.float32)
         # the arc's term goes with the square of the angle's sine, so with the square of the limit
@@ -1111,22 +1141,54 @@ class Rig:
         q = p[:, self._skin_tris[sel]]  # (F, T, 3, 2): one gather
         e1, e2 = q[:, :, 1] - q[:, :, 0], q[:, :, 2] - q[:, :, 0]
         area = 0.5 * (e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0])
-        return (area / self._skin_rest_area[sel]).min(axis=1)
+        r = (area / self._skin_rest_area[sel]).min(axis=1)
+        # a pose that is not finite is as bad as a fold (never a silent pass of a NaN comparison)
+        return np.where(np.isfinite(r), r, -np.inf)
 
-    def _jaw_check(self, lim: float) -> bool:
+    def _check_rest(self) -> None:
+        """A rest mesh with a folded or collapsed skin triangle has no fold-free pose: say so."""
+        a = self._skin_rest_area
+        bad = int(np.count_nonzero(~(a > 1e-6)))
+        if bad or not np.all(np.isfinite(self.rest)):
+            raise FaceNotAnimatable(f"this face's fitted mesh is folded at rest ({bad} skin triangles with no "
+                                    "positive area): it cannot be animated; refit it or correct it with facemap edit")
+
+    def _jaw_ratio(self, lim: float) -> float:
         self.jaw_limit = lim
         self._set_bases(self._bases_full)
-        c = _corner_controls(["jaw_open"], ["lip_close", "lower_lip_drop"])
-        # the jaw may use half the fold budget; the head motion below gets the rest
-        return self._min_area_ratio(c) >= min(0.9, 2.0 * self.config.min_area_ratio)
+        return self._min_area_ratio(_corner_controls(["jaw_open"], ["lip_close", "lower_lip_drop"]))
 
-    def _head_check(self, lim: float) -> bool:
+    def _lip_ratio(self, lim: float) -> float:
+        # the lips' shapes on top of the jaw (whose limit is already set): every corner of the mouth's
+        # speech controls (the thin triangles at the mouth corners and the chin's band are the first to go)
+        self.lip_limit = lim
+        self._set_bases(self._bases_full)
+        return self._min_area_ratio(_corner_controls([], ["jaw_open"] + _LIP_CORNERS))
+
+    def _head_ratio(self, lim: float) -> float:
         self.head_limit = lim
-        c = _corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"], with_zero=True)
-        return self._min_area_ratio(c) >= self.config.min_area_ratio
+        return self._min_area_ratio(_corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"],
+                                                    with_zero=True))
 
-    def _expression_limit(self) -> float:
-        """The expression fold limit: bisection on the corners that come close, then checked on all."""
+    def _ratio_limit(self, ratio, threshold: float, steps: int = 14) -> float:
+        """Largest factor in [0, 1] at which ``ratio(factor)`` (the smallest area ratio) keeps ``threshold``.
+
+        Where even factor 0 leaves less than the threshold (the controls before
+        this one took the budget), the bound is half of what factor 0 leaves; where
+        factor 0 leaves nothing (a fold this knob cannot undo) the amplitude is left
+        alone and :meth:`_check_limits` decides.
+        """
+        if ratio(1.0) >= threshold:
+            return 1.0
+        r0 = ratio(0.0)
+        if not r0 > 0.0:
+            ratio(1.0)
+            return 1.0
+        bound = min(threshold, 0.5 * r0)
+        return self._safe_limit(lambda lim: ratio(lim) >= bound, steps)
+
+    def _region_corners(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every corner of the eye region's and the mouth region's controls, (E, C) and (M, C)."""
         # each region's controls at every corner together (the fields are local, so regions that
         # share no skin cannot fold each other); tests/test_expressions.py checks all 20 together
         eyes = _corner_controls([], ["brow_raise", "brow_frown", "sad", "surprise", "anger", "smile", "disgust",
@@ -1134,16 +1196,28 @@ class Rig:
         eyes[:, _I["blink_r"]] = eyes[:, _I["blink_l"]]
         mouth = _corner_controls([], ["smile", "sad", "anger", "disgust", "surprise", "jaw_open", "lip_close",
                                       "lip_round", "lip_width", "upper_lip_raise", "lower_lip_drop"])
+        return eyes, mouth
+
+    def _expression_limit(self) -> float:
+        """The expression fold limit: bisection on the corners that come close, then checked on all."""
+        eyes, mouth = self._region_corners()
         c = np.vstack([eyes, mouth])
-        # each set on its own: a set's moving triangles are fewer than both sets' together
-        ratios = lambda cc: np.concatenate([self._area_ratios(cc[:len(eyes)]),  # noqa: E731
-                                            self._area_ratios(cc[len(eyes):])]) if len(cc) == len(c) \
-            else self._area_ratios(cc)
+
+        def ratios(cc: np.ndarray) -> np.ndarray:
+            # each set on its own: a set's moving triangles are fewer than both sets' together
+            if len(cc) == len(c):
+                return np.concatenate([self._area_ratios(cc[:len(eyes)]), self._area_ratios(cc[len(eyes):])])
+            return self._area_ratios(cc)
+
         r = ratios(c)
         # half the fold budget, or half what the speech controls alone leave (their corners, the
-        # vectors with no expression, take the thin lip corners close to the budget on some photos)
+        # vectors with no expression, take the thin lip corners close to the budget on some photos);
+        # the speech limits keep that positive, and where they could not (_check_limits says so)
+        # the expressions still get a positive bound rather than none
         speech = ~c[:, _EXPRESSION_ROWS].any(axis=1)
         need = 0.5 * min(self.config.min_area_ratio, float(r[speech].min()))
+        if not need > 0.0:
+            need = 0.5 * self.config.min_area_ratio
         if r.min() >= need:
             return 1.0
         # the bisection poses only the corners that came within 3x of the bound at full amplitude
@@ -1158,7 +1232,21 @@ class Rig:
         lim = self._safe_limit(ok, steps=6)
         while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
             lim *= 0.8
+        if not ok(lim, c):
+            lim = 0.0
+            ok(lim, c)
         return lim
+
+    def _check_limits(self) -> None:
+        """The limits found must leave every region's corners unfolded; a face where no limit can is an error."""
+        eyes, mouth = self._region_corners()
+        head = _corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"], with_zero=True)
+        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth, head))
+        if not worst > _FOLD_FLOOR:
+            raise FaceNotAnimatable(
+                f"this face cannot be animated without folding its mesh (smallest posed-to-rest triangle area "
+                f"ratio {worst:.3f} with every control limited): the face is too close to the photo's edge "
+                "or its fit is distorted; try a photo with more room around the face")
 
     @staticmethod
     def _safe_limit(ok, steps: int = 14) -> float:

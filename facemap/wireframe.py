@@ -34,6 +34,11 @@ VERSION = 1
 #: Band kept between the face's margin ring and the border ring of a fitted face, in face sizes
 #: (see :func:`retile_surround`): wide enough that the jaw and head motion stretch it gently.
 SURROUND_REACH = 0.5
+#: Least band between the margin ring and the border ring, in face sizes, even where that puts the
+#: ring past the photo's edge (a close-up): the jaw and head motion need room to stretch the skin
+#: below the chin and beside the cheeks without folding it; the part past the edge is never seen at
+#: rest, and the photo's texture is clamped at its edge.
+SURROUND_MIN_BAND = 0.25
 
 __all__ = ["SURROUND_REACH", "load_wireframe", "default_wireframe", "save_wireframe", "retile_surround", "border_ring",
            "tile_surround", "validate", "warp_triangles"]
@@ -116,7 +121,7 @@ def tile_surround(nodes: np.ndarray, margin: np.ndarray, border: np.ndarray) -> 
 
 
 def retile_surround(wf: Wireframe, width: int, height: int, *, pad: float = 0.05,
-                    reach: float | None = None) -> Wireframe:
+                    reach: float | None = None, min_band: float = SURROUND_MIN_BAND) -> Wireframe:
     """Place the border ring on the photo's frame (or near the face) and re-tile the surround layer.
 
     The border ring goes on the rectangle enclosing both the image
@@ -148,6 +153,14 @@ def retile_surround(wf: Wireframe, width: int, height: int, *, pad: float = 0.05
         y0 = max(y0, m[:, 1].min() - reach * size)
         x1 = min(x1, m[:, 0].max() + reach * size)
         y1 = min(y1, m[:, 1].max() + reach * size)
+    if not 0.0 <= min_band <= max(reach if reach is not None else min_band, min_band):
+        raise ValueError(f"min_band must be >= 0, got {min_band}")
+    if reach is not None and min_band > reach:
+        raise ValueError(f"min_band ({min_band}) must not exceed reach ({reach})")
+    x0 = min(x0, m[:, 0].min() - min_band * size)
+    y0 = min(y0, m[:, 1].min() - min_band * size)
+    x1 = max(x1, m[:, 0].max() + min_band * size)
+    y1 = max(y1, m[:, 1].max() + min_band * size)
     ring = border_ring(x0, y0, x1, y1, per_side=len(border) // 4)
     if ("surround" in wf.layers and np.allclose(nodes[border], ring, rtol=0.0, atol=1e-3)
             and np.all(signed_areas(nodes, wf.triangles[wf.layers["surround"]]) > 0)):

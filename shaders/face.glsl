@@ -20,6 +20,10 @@ in vec2 v_uv;
 out vec4 f_color;
 
 void main() {
-    f_color = output_color(texture(u_photo, v_uv).rgb);
+    // Past the photo's edge (a close-up's surround reaches beyond it, and motion can pull that part
+    // into view) the photo is mirrored at its edge rather than clamped: a reflection of the nearby
+    // hair or background instead of streaks of the edge pixels.  Inside [0, 1] this is the identity.
+    vec2 uv = 1.0 - abs(1.0 - abs(v_uv));
+    f_color = output_color(texture(u_photo, uv).rgb);
 }
 #endif

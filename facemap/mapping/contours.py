@@ -8,7 +8,11 @@ landmark nodes, at the same fractions of each landmark-to-landmark span as in
 the template, so the lips the viewer sees are smooth curves through the
 detected landmarks.  Then any skin triangle the fit folded (thin triangles
 beside the mouth corners can flip on an unusual mouth) is unfolded by moving
-its non-landmark nodes towards the mean of their neighbours.
+its non-landmark nodes towards the mean of their neighbours; where that is not
+enough (landmarks that cross each other), :func:`untangle` blends the whole
+mesh towards the reference wireframe placed by a shift and scale, which is
+fold-free, just far enough that nothing is folded: the fit never returns a
+folded skin triangle.
 
 References
 ----------
@@ -20,9 +24,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..types import Wireframe, signed_areas
+from dataclasses import dataclass
 
-__all__ = ["curve_lips", "unfold"]
+from ..errors import FeatureError
+from ..types import Wireframe, signed_areas
+from .affine import AxisAffine
+
+# Least area of a skin triangle after untangling, as a share of its area in the reference
+# wireframe scaled onto the face: a sliver this thin is not folded but shows nothing.
+_MIN_SHARE = 0.02
+
+__all__ = ["curve_lips", "unfold", "untangle", "Untangled"]
 
 
 def _catmull_rom_closed(keys: np.ndarray, per: int) -> np.ndarray:
@@ -102,3 +114,91 @@ def unfold(nodes: np.ndarray, wireframe: Wireframe, *, layers: tuple[str, ...] =
                 continue
             out[i] = 0.5 * out[i] + 0.5 * out[sorted(nbrs[int(i)])].mean(axis=0)
     return out
+
+
+@dataclass(frozen=True)
+class Untangled:
+    """Result of :func:`untangle`.
+
+    Attributes
+    ----------
+    nodes : ndarray of shape (N, 2), float64
+        Node positions, pixels; no skin triangle folded.
+    folded : int
+        Skin triangles folded (or thinner than the floor) before untangling.
+    blend : float
+        Share in [0, 1] of the way to the reference placement the mesh had to
+        move (0: the relaxation alone was enough).
+    landmark_shift : float
+        Largest movement of a landmark node, in eye distances.
+    """
+
+    nodes: np.ndarray
+    folded: int
+    blend: float
+    landmark_shift: float
+
+
+def _thin(nodes: np.ndarray, tris: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    return signed_areas(nodes, tris) <= floor
+
+
+def untangle(nodes: np.ndarray, wireframe: Wireframe, *, layers: tuple[str, ...] = ("skin",),
+             iterations: int = 50) -> Untangled:
+    """A fold-free mesh near ``nodes``: relaxation first, then a blend towards a fold-free placement.
+
+    Parameters
+    ----------
+    nodes : ndarray of shape (N, 2)
+        Fitted node positions, pixels.
+    wireframe : Wireframe
+        The reference wireframe (fold-free at its own nodes) whose topology
+        ``nodes`` carry.
+    layers, iterations
+        As :func:`unfold`.
+
+    Returns
+    -------
+    Untangled
+        Every triangle of ``layers`` keeps at least 2 % of its area in the
+        reference wireframe placed on the face by a least-squares shift and
+        scale in x and y (through the iBUG landmark nodes).
+
+    Notes
+    -----
+    The placement ``base`` is the reference wireframe under an axis-aligned
+    affine map with positive scales, so it folds nothing; the blend
+    ``(1 - t) nodes + t base`` is searched by bisection for the smallest
+    ``t`` (to 1/64) with no fold, then relaxed again.  ``t = 1`` always
+    succeeds, so the loop cannot fail.
+    """
+    p = unfold(nodes, wireframe, layers=layers, iterations=iterations)
+    tris = np.vstack([wireframe.layer(name) for name in layers])
+    ref = wireframe.nodes.astype(np.float64)
+    ib = wireframe.ibug68
+    try:
+        if not np.all(np.isfinite(p)):
+            raise ValueError("non-finite nodes")
+        fwd = AxisAffine.from_estimate(ref[ib], p[ib])
+    except ValueError as e:
+        # mirrored or upside-down landmarks: no shift and scale places the face the right way round
+        raise FeatureError("the landmarks found are mirrored, upside down or collapsed: "
+                           "they do not form an upright face") from e
+    base = fwd(ref)
+    floor = _MIN_SHARE * signed_areas(base, tris)
+    folded = int(np.count_nonzero(_thin(np.asarray(nodes, np.float64), tris, floor)))
+    iod = float(np.linalg.norm(p[ib[45]] - p[ib[36]])) or 1.0
+    if not _thin(p, tris, floor).any():
+        return Untangled(p, folded, 0.0, float(np.linalg.norm(p[ib] - np.asarray(nodes)[ib], axis=1).max()) / iod)
+    lo, hi = 0.0, 1.0
+    for _ in range(6):
+        mid = 0.5 * (lo + hi)
+        q = unfold((1 - mid) * p + mid * base, wireframe, layers=layers, iterations=iterations)
+        lo, hi = (lo, mid) if not _thin(q, tris, floor).any() else (mid, hi)
+    out = unfold((1 - hi) * p + hi * base, wireframe, layers=layers, iterations=iterations)
+    if _thin(out, tris, floor).any():  # the relaxation can only have helped; the plain blend at hi is safe
+        out = (1 - hi) * p + hi * base
+        if _thin(out, tris, floor).any():
+            out, hi = base, 1.0
+    shift = float(np.linalg.norm(out[ib] - np.asarray(nodes, np.float64)[ib], axis=1).max()) / iod
+    return Untangled(out, folded, hi, shift)

@@ -35,6 +35,7 @@ from .affine import AxisAffine
 from .crop import CropBox, feature_box
 from .detect import DETECTORS, detect
 from .features import features_from_ibug68
+from ..errors import FeatureError
 from ..fitfile import Fit
 from ..image import load_image
 from ..types import Landmarks, Wireframe
@@ -208,16 +209,36 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
         registered = True
         times["apply"] = _ms(t)
 
-    from .contours import curve_lips, unfold
+    from .contours import curve_lips
 
-    nodes = unfold(curve_lips(nodes, ref.wireframe), ref.wireframe)
+    nodes, notes = _fold_free(curve_lips(nodes, ref.wireframe), ref.wireframe)
     wf = retile_surround(ref.wireframe.with_nodes(nodes.astype(np.float32)), w, h, reach=SURROUND_REACH)
     times["total"] = _ms(t_all)
     return Fit(
         wireframe=wf, width=w, height=h, features=lm.features.points, detector=lm.scheme, init=init,
         registered=registered, timings_ms=times, residual_before=res_before, residual_after=res_after,
-        landmarks=lm, notes=lm.notes,
+        landmarks=lm, notes=lm.notes + notes,
     )
+
+
+# Past these the untangled mesh is no longer the face the detector found: the landmarks cross each
+# other (a mask, a drawing, a detection on something that is not a face), so the fit is refused.
+_MAX_BLEND = 0.5
+_MAX_LANDMARK_SHIFT = 0.3  # eye distances
+
+
+def _fold_free(nodes: np.ndarray, wf: Wireframe) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Nodes with no folded skin triangle (:func:`contours.untangle`), and a note if any had to be undone."""
+    from .contours import untangle
+
+    u = untangle(nodes, wf)
+    if u.blend > _MAX_BLEND or u.landmark_shift > _MAX_LANDMARK_SHIFT:
+        raise FeatureError(f"the landmarks found do not form a face that can be meshed ({u.folded} triangles "
+                           f"folded; undoing them moves a landmark {u.landmark_shift:.2f} eye distances)")
+    if not u.folded:
+        return u.nodes, ()
+    return u.nodes, (f"{u.folded} folded triangles of the fit undone (landmarks moved up to "
+                     f"{u.landmark_shift:.2f} eye distances)",)
 
 
 def _ms(t0: float) -> float:
