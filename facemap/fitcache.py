@@ -35,7 +35,7 @@ from ._paths import REFERENCE, WIREFRAME
 from .errors import FacemapError
 
 #: Bumped whenever a change to the fitting makes older cached fits wrong.
-CACHE_FORMAT = 2
+CACHE_FORMAT = 3  # 3: fits are untangled (no folded skin triangle)
 
 __all__ = ["CachedFit", "cache_dir", "cached_fit", "fit_key", "photo_digest", "sidecar_path"]
 
