@@ -8,7 +8,7 @@ code, so it is stored under ``$FACEMAP_CACHE/rigs/<key>.pickle`` (beside the
 fits of :mod:`facemap.fitcache`) and loaded the next time.
 
 The key hashes the wireframe's arrays, the configuration and the source of
-``facemap/rig.py`` and ``facemap/controls.py``: an edited rig never meets
+the ``facemap/rig/`` package and ``facemap/controls.py``: an edited rig never meets
 an old stored one.  Only files owned by this user are loaded (a pickle runs
 code when loaded, so a cache others can write to is not trusted).
 """
@@ -32,8 +32,11 @@ def _code_digest() -> str:
     from . import controls, rig
 
     h = hashlib.sha256()
-    for mod in (rig, controls):
-        h.update(Path(mod.__file__).read_bytes())
+    # every module of the rig package, in a fixed order, and the controls
+    files = sorted(Path(rig.__file__).parent.glob("*.py")) + [Path(controls.__file__)]
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
     return h.hexdigest()
 
 

@@ -1,0 +1,67 @@
+"""DECface-style animation rig: a control vector in, node positions out.
+
+The rig is built once per fitted wireframe (its nodes are the rest pose).  At
+construction it turns each control into a per-node displacement field, scaled
+by the face's inter-ocular distance and oriented along the face's own axes
+(the eye line and its perpendicular), so posing a frame is a small matrix
+product plus three cheap nonlinear terms:
+
+* ``lip_close`` moves the inner upper and lower lip contours onto each other.
+  How far they must travel depends on what the other controls did to the gap,
+  so its field is bilinear: ``lip_close * Phi @ gap(controls)``, with the gap
+  itself linear in the controls.  At ``lip_close=1`` the lips do not just
+  touch: they press ``lip_seal`` past each other, so no pixel of the mouth
+  interior can show between two coincident edges.
+* ``head_dx``, ``head_dy``, ``head_roll`` move the whole face rigidly, falling
+  off smoothly across the surround to the border ring, which never moves.
+* ``blink_l``, ``blink_r`` close the lid gap the other controls leave (a
+  surprised face still closes its eyes; a squint does not cross the lids):
+  bilinear like ``lip_close``.
+
+Expressions (``brow_raise``, ``brow_frown``, ``smile``, ``sad``, ``surprise``,
+``anger``, ``disgust``) are Waters-style muscles: each pulls the features it
+inserts on (brows, lids, lip corners, nose wings) and drags the skin of its
+region harmonically, so they add to each other and to the speech controls.
+Blends pull on the muscles they share (surprise on ``brow_raise`` and
+``jaw_open``, anger on ``brow_frown``, disgust on ``upper_lip_raise``; a smile
+leaves ``lip_width`` only what the corners have left), each sum saturating at
+full contraction.  ``gaze_x``, ``gaze_y`` move the eyeball fans' hubs (the
+renderer moves the photo's iris by them, ``render/eyes.py``) and, vertically,
+the upper lids with the cornea.
+
+Rules (after K. Waters and T. Levergood, "DECface: an automatic lip-synchronization
+algorithm for synthetic faces", DEC CRL 93/4, 1993): the jaw drops, and the
+chin, the jaw line, the lower lip, the lower teeth and the lower mouth cavity
+follow with a smooth falloff (the cheeks partly, nothing above the nose); the
+mouth corners follow the jaw part way; the lower teeth move rigidly with the
+jaw; the upper teeth never move relative to the skull; a blink slides the
+upper lid's lash band (the edge row and the second lid row above it) down onto
+the lower lid nearly rigidly, the crease row under the brow part way, the lower
+lid rising a little to meet it, while the eyeballs and the brows stay put; a
+smile pulls the mouth corners up and out.
+
+Smooth falloffs are harmonic interpolants: given the displacement of the
+driven nodes, the remaining skin nodes of a control's region take the
+weighted average of their neighbours (edge weights 1/length), i.e. the
+solution of a discrete Laplace equation on the mesh.  That keeps the fields as
+smooth as the mesh allows and avoids the sharp gradients that fold triangles.
+Where the photo leaves little room between the face and the image border, the
+jaw, lip, head and expression amplitudes are scaled down at construction
+(in that order, each with the ones before it in force) so that no skin
+triangle folds anywhere in the control ranges; a rest mesh that is already
+folded, or a face that no limit makes safe, is a :class:`FaceNotAnimatable`
+error rather than a crash.
+
+Coordinates follow ``facemap.types``: image pixels, x right, y down.
+"""
+
+from __future__ import annotations
+
+from .assembly import Rig
+from .config import RigConfig
+from .frame import FaceFrame, face_frame
+from .indices import _EXPRESSION_ROWS, _I, _SHARED_FROM, POSES  # noqa: F401 - the private rows: web.bundle, tests
+from .lids import eyeball_parts
+from .limits import FaceNotAnimatable, _corner_controls  # noqa: F401 - _corner_controls: tests
+
+__all__ = ["Rig", "RigConfig", "FaceNotAnimatable", "FaceFrame", "face_frame", "eyeball_parts", "POSES"]
