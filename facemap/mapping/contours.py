@@ -102,13 +102,14 @@ def unfold(nodes: np.ndarray, wireframe: Wireframe, *, layers: tuple[str, ...] =
     fixed[wireframe.ibug68] = True
     fixed[wireframe.group("border")] = True
     nbrs: dict[int, set[int]] = {}
-    for t in tris:
-        for a in t:
-            nbrs.setdefault(int(a), set()).update(int(b) for b in t if b != a)
     for _ in range(iterations):
         bad = tris[np.sign(signed_areas(out, tris)) != rest_sign]
         if not len(bad):
             break
+        if not nbrs:  # built only when something is folded (most fits have nothing to unfold)
+            for t in tris:
+                for a in t:
+                    nbrs.setdefault(int(a), set()).update(int(b) for b in t if b != a)
         for i in np.unique(bad):
             if fixed[i]:
                 continue
