@@ -1,12 +1,13 @@
-"""Fetch the two MediaPipe networks that ``facemap.mapping.detect_mesh`` runs.
+"""Fetch the three MediaPipe networks that ``facemap.mapping.detect_mesh`` and ``facemap.mapping.iris`` run.
 
 Run ``python scripts/fetch_models.py [--dest DIR]`` once after installing.  It
 
 1. downloads the ``mediapipe==0.10.21`` wheel from PyPI with pip
    (``pip download --no-deps --only-binary=:all:``, about 35 MB, into a
    temporary folder that is removed afterwards);
-2. takes out of it only ``face_detection_short_range.tflite`` (BlazeFace) and
-   ``face_landmark.tflite`` (Face Mesh), plus the wheel's Apache-2.0 LICENSE;
+2. takes out of it only ``face_detection_short_range.tflite`` (BlazeFace),
+   ``face_landmark.tflite`` (Face Mesh) and ``iris_landmark.tflite`` (MediaPipe
+   Iris), plus the wheel's Apache-2.0 LICENSE;
 3. checks each model against the SHA-256 pinned in ``facemap/mapping/models.py`` and
    writes it atomically (temporary file in the destination, then rename), so
    an interrupted run never leaves a half-written model behind;
@@ -21,7 +22,8 @@ wheel instead of pip (for machines without network access).
 On any failure it prints what went wrong and exits with status 1.
 
 The models are MediaPipe's (Copyright Google LLC, Apache License 2.0); see
-Bazarevsky et al. 2019 (BlazeFace) and Kartynnik et al. 2019 (Face Mesh).
+Bazarevsky et al. 2019 (BlazeFace), Kartynnik et al. 2019 (Face Mesh) and
+Ablavatski et al. 2020 (Iris).
 """
 
 from __future__ import annotations
@@ -72,7 +74,8 @@ wheel ({LICENSE_MEMBER}), is in the file LICENSE next to this NOTICE.
 
 References: Bazarevsky et al. 2019, "BlazeFace: Sub-millisecond Neural Face
 Detection on Mobile GPUs"; Kartynnik et al. 2019, "Real-time Facial Surface
-Geometry from Monocular Video on Mobile GPUs".
+Geometry from Monocular Video on Mobile GPUs"; Ablavatski et al. 2020,
+"Real-time Pupil Tracking from Monocular Video for Digital Puppetry".
 """
 
 

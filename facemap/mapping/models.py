@@ -1,7 +1,8 @@
 """Where facemap's downloaded network files are, and whether they are the right ones.
 
-facemap's learned face detector and landmarker (``facemap.mapping.detect_mesh``) run
-two of Google MediaPipe's TensorFlow Lite models through OpenCV's DNN module.
+facemap's learned face detector and landmarker (``facemap.mapping.detect_mesh``) and its
+iris finder (``facemap.mapping.iris``) run three of Google MediaPipe's TensorFlow Lite
+models through OpenCV's DNN module.
 The models are not in the repository: ``python scripts/fetch_models.py``
 takes them out of the MediaPipe wheel on PyPI (Apache-2.0) and puts them in
 :func:`facemap._paths.model_dir` (``$FACEMAP_MODELS``, else
@@ -17,6 +18,8 @@ Bazarevsky et al. 2019, "BlazeFace: Sub-millisecond Neural Face Detection on
 Mobile GPUs", arXiv:1907.05047.
 Kartynnik et al. 2019, "Real-time Facial Surface Geometry from Monocular
 Video on Mobile GPUs", arXiv:1907.06724.
+Ablavatski et al. 2020, "Real-time Pupil Tracking from Monocular Video for
+Digital Puppetry", arXiv:2006.11341.
 """
 
 from __future__ import annotations
@@ -55,12 +58,17 @@ MODEL_FILES: Mapping[str, tuple[str, str]] = {
         "face_landmark.tflite",
         "1055cb9d4a9ca8b8c688902a3a5194311138ba256bcc94e336d8373a5f30c814",
     ),
+    "iris_landmark": (
+        "iris_landmark.tflite",
+        "d1744d2a09c25f501d39eba4faff47e53ecca8852c5ce19bce8eeac39357521f",
+    ),
 }
 
 #: name -> path of the model inside the MediaPipe wheel.
 WHEEL_MEMBERS: Mapping[str, str] = {
     "face_detection_short_range": "mediapipe/modules/face_detection/face_detection_short_range.tflite",
     "face_landmark": "mediapipe/modules/face_landmark/face_landmark.tflite",
+    "iris_landmark": "mediapipe/modules/iris_landmark/iris_landmark.tflite",
 }
 
 #: The wheel's licence file (Apache-2.0), copied next to the models as LICENSE.
@@ -131,8 +139,8 @@ def model_path(name: str) -> Path:
     Parameters
     ----------
     name : str
-        A key of :data:`MODEL_FILES` (``"face_detection_short_range"`` or
-        ``"face_landmark"``).
+        A key of :data:`MODEL_FILES` (``"face_detection_short_range"``,
+        ``"face_landmark"`` or ``"iris_landmark"``).
 
     Returns
     -------
