@@ -20,7 +20,10 @@ the layers in only as the shift grows over its first pixel), so the rest pose
 stays the photo.
 
 Per photo (:func:`eye_look`): the layers as two small sRGB textures (both
-eyes side by side), the iris found as the darkest disc in each opening.
+eyes side by side), the iris given by the caller (centre and radius per eye:
+``facemap.mapping.iris.irises_for`` runs MediaPipe's iris model) or, where
+none is given (the model not installed), found as the darkest disc in each
+opening.
 Per frame (:meth:`EyeLook.frame_uniforms`): each eye's posed -> rest map, its
 iris shift and the layers' mix.
 """
@@ -272,7 +275,16 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
     return (np.round(sclera).astype(np.uint8), np.round(iris_layer).astype(np.uint8))
 
 
-def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
+def _check_irises(irises) -> np.ndarray:
+    a = np.asarray(irises, np.float64)
+    if a.shape != (2, 3) or not np.all(np.isfinite(a)):
+        raise ValueError(f"irises must be (2, 3) finite numbers (x, y, radius per eye), got shape {a.shape}")
+    if np.any(a[:, 2] < 0):
+        raise ValueError(f"iris radii must be >= 0 pixels, got {a[:, 2].tolist()}")
+    return a
+
+
+def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe, irises: np.ndarray | None = None) -> EyeLook:
     """Measure a photo's eyes for the eye shader (see the module docstring).
 
     Parameters
@@ -280,14 +292,25 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
     photo_bgr : ndarray of shape (H, W, 3), uint8
     wireframe : Wireframe
         Fitted to the photo; its nodes are the rest pose.
+    irises : ndarray of shape (2, 3), optional
+        Per eye (0 the image-left one) the iris centre ``(x, y)`` and radius,
+        photo pixels, as found in the photo (``facemap.mapping.iris``); a
+        radius of 0 on either eye keeps both still (closed or hidden eyes).
+        None: the darkest disc in each opening (:func:`find_iris`).
+
+    Raises
+    ------
+    ValueError
+        ``irises`` is not (2, 3) finite numbers with radii >= 0.
     """
+    given = None if irises is None else _check_irises(irises)
     wf = wireframe
     nodes = wf.nodes.astype(np.float64)
     h, w = photo_bgr.shape[:2]
     scale = face_frame(wf).scale
     parts = eyeball_parts(wf)
     boxes, layers, irises, centres, rigid, found_iris = [], [], [], [], [], []
-    for side in ("l", "r"):
+    for k, side in enumerate(("l", "r")):
         centre, upper_ring, lower_ring = parts[side]
         opening_pts = nodes[wf.group(f"eye_{side}_opening")]
         ring = nodes[np.r_[upper_ring, lower_ring]]
@@ -304,7 +327,12 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
         opening = _poly_mask(opening_pts, crop.shape[:2], off)
         gray = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float64) / 255.0
         width = float(np.linalg.norm(opening_pts[np.argmax(opening_pts[:, 0])] - opening_pts[np.argmin(opening_pts[:, 0])]))
-        iris = find_iris(cv2.GaussianBlur(gray, (0, 0), 0.7), opening, IRIS_TO_OPENING * width)
+        if given is None:
+            iris = find_iris(cv2.GaussianBlur(gray, (0, 0), 0.7), opening, IRIS_TO_OPENING * width)
+        else:
+            r = float(given[k, 2])
+            # the model's iris: "contrast" 1 (there is one to move) or 0 (the gaze is off)
+            iris = Iris(given[k, :2] - off, r if r > 0 else IRIS_TO_OPENING * width, 1.0 if r > 0 else 0.0)
         found_iris.append((crop, opening, iris, off))
         boxes.append((x0, y0, x1 - x0, y1 - y0))
         centres.append(centre)
@@ -312,6 +340,8 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
     # the eyes turn together: both move if either shows a clear iris (a shaded eye's darkest disc
     # is still its iris), neither if neither does
     found = max(i.contrast for _, _, i, _ in found_iris) >= _MIN_CONTRAST
+    if given is not None:
+        found = bool(np.all(given[:, 2] > 0))
     axis = face_frame(wf).u
     travel = []
     for (crop, opening, iris, off), side in zip(found_iris, ("l", "r")):

@@ -59,11 +59,14 @@ class OffscreenRenderer:
         by :meth:`close`.
     overlay : bool
         Default for :meth:`render`'s ``overlay`` (wireframe lines over the face).
+    irises : ndarray of shape (2, 3), optional
+        Per eye the iris centre (x, y) and radius, photo pixels (see
+        :class:`render.renderer.Renderer`).
     """
 
     def __init__(self, photo: np.ndarray, wireframe: Wireframe, *, size: tuple[int, int] | None = None,
                  msaa: int = 0, backend: str | None = None, context: GLContext | moderngl.Context | None = None,
-                 overlay: bool = False) -> None:
+                 overlay: bool = False, irises: np.ndarray | None = None) -> None:
         photo = np.asarray(photo)
         self.size = _check_size(size, photo.shape)
         if msaa not in (0, 2, 4, 8):
@@ -88,7 +91,7 @@ class OffscreenRenderer:
             limit = int(ctx.info.get("GL_MAX_RENDERBUFFER_SIZE", MAX_SIZE))
             if max(self.size) > limit:
                 raise RenderError(f"output size {self.size[0]}x{self.size[1]} exceeds this GL's limit {limit}")
-            self.renderer = Renderer(ctx, photo, wireframe)
+            self.renderer = Renderer(ctx, photo, wireframe, irises=irises)
             w, h = self.size
             # sRGB colour buffers: the GL encodes linear shader output, and resolves in linear light.
             # (Textures, not renderbuffers: moderngl's renderbuffers ignore internal_format.)
@@ -235,11 +238,12 @@ class OffscreenRenderer:
 
 def render_frame(photo: np.ndarray, wireframe: Wireframe, nodes: np.ndarray | None = None, *,
                  size: tuple[int, int] | None = None, msaa: int = 0, overlay: bool = False,
-                 backend: str | None = None, context: GLContext | moderngl.Context | None = None) -> np.ndarray:
+                 backend: str | None = None, context: GLContext | moderngl.Context | None = None,
+                 irises: np.ndarray | None = None) -> np.ndarray:
     """Render one frame: (H, W, 4) uint8 RGBA, top row first (a fresh array).
 
     See :class:`OffscreenRenderer` for the parameters; ``photo`` is BGR.
     """
     with OffscreenRenderer(photo, wireframe, size=size, msaa=msaa, backend=backend, context=context,
-                           overlay=overlay) as r:
+                           overlay=overlay, irises=irises) as r:
         return r.render(nodes).copy()

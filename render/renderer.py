@@ -102,6 +102,10 @@ class Renderer:
         Fitted to the photo (pixels); its nodes are the rest pose and give the
         texture coordinates.  The surround should reach the image border
         (:func:`facemap.wireframe.retile_surround`) so the skin covers the frame.
+    irises : ndarray of shape (2, 3), optional
+        Per eye the iris centre (x, y) and radius, photo pixels, for the eye
+        look (:func:`render.eyes.eye_look`; ``facemap.mapping.iris.irises_for``
+        finds them); None: the darkest disc in each eye.
 
     Notes
     -----
@@ -109,7 +113,8 @@ class Renderer:
     node positions and a few uniforms.  Call :meth:`release` when done.
     """
 
-    def __init__(self, ctx: moderngl.Context, photo: np.ndarray, wireframe: Wireframe) -> None:
+    def __init__(self, ctx: moderngl.Context, photo: np.ndarray, wireframe: Wireframe, *,
+                 irises: np.ndarray | None = None) -> None:
         self.ctx = ctx
         rgba = photo_to_rgba(photo)
         h, w = rgba.shape[:2]
@@ -119,7 +124,7 @@ class Renderer:
             raise RenderError(f"photo {w}x{h} exceeds this GL's texture size limit {limit}")
         self.mesh: MeshData = build_mesh(wireframe, (w, h))
         self.mouth: MouthLook = mouth_look(np.asarray(photo), wireframe)
-        self.eyes: EyeLook = eye_look(np.asarray(photo), wireframe)
+        self.eyes: EyeLook = eye_look(np.asarray(photo), wireframe, irises)
         self.fringe: Fringe = build_fringe(wireframe, (w, h))
         self._wireframe = wireframe
         self._objects: list = []
