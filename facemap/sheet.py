@@ -304,8 +304,10 @@ def _render_cells(photo_bgr: np.ndarray, fit: Fit, poses, lay: SheetLayout, aspe
     rbox = (lx + box[0] * sx, ly + box[1] * sy, lx + box[2] * sx, ly + box[3] * sy)
     rig = Rig(fit.wireframe)
     cells: list[tuple[str, np.ndarray]] = []
+    from .mapping.iris import irises_for
+
     with OffscreenRenderer(photo_bgr, fit.wireframe, size=(rw, rh), msaa=msaa, backend=backend,
-                           context=context) as r:
+                           context=context, irises=irises_for(photo_bgr, fit.wireframe)) as r:
         for label, vec in poses:
             frame = r.render(rig.pose(vec))[..., :3].copy()
             cells.append((label, _crop(frame, rbox, lay.cell)))

@@ -151,7 +151,10 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
         from render.context import rasterise_in_calling_thread
 
         rasterise_in_calling_thread()
-    with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context) as r:
+    from .mapping.iris import irises_for
+
+    with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context,
+                           irises=irises_for(photo_bgr, fit.wireframe)) as r:
         # the writer may hold up to queue + 1 frames while the next is drawn into another buffer
         source = DamagedFrames(r, pixel_format="yuv420p", buffers=ENCODER_QUEUE + 2)
         stats.setup += time.perf_counter() - t_setup

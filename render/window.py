@@ -68,13 +68,17 @@ class FaceWindow:
     dirty : bool
         Redraw only what changed since the last frame (see :meth:`draw`);
         False draws every frame whole (for comparison: the picture is the same).
+    irises : ndarray of shape (2, 3), optional
+        Per eye the iris centre (x, y) and radius, photo pixels (see
+        :class:`render.renderer.Renderer`).
     """
 
     def __init__(self, photo: np.ndarray, wireframe: Wireframe, *, size: tuple[int, int] | None = None,
                  title: str = "facemap", msaa: int = 0, rig: Rig | None = None,
                  poses: Mapping[str, np.ndarray] | None = None, clock: Callable[[], float] | None = None,
                  frame_source: Callable[[float], np.ndarray | None] | None = None, transition: float = 0.25,
-                 vsync: bool = True, visible: bool = True, dirty: bool = True) -> None:
+                 vsync: bool = True, visible: bool = True, dirty: bool = True,
+                 irises: np.ndarray | None = None) -> None:
         if transition < 0:
             raise ValueError(f"transition must be >= 0 seconds, got {transition}")
         photo = np.asarray(photo)
@@ -98,7 +102,7 @@ class FaceWindow:
                                  vsync=vsync)
         self.window = self._gl.window
         try:
-            self.renderer = Renderer(self._gl.ctx, photo, wireframe)
+            self.renderer = Renderer(self._gl.ctx, photo, wireframe, irises=irises)
             self.rig = rig or Rig(wireframe)
             self.poses = dict(poses or POSES)
             missing = [k for k in POSE_KEYS if k not in self.poses]

@@ -401,7 +401,9 @@ class EditorWindow:
         # The edited nodes are the new rest pose (texture coordinates), so the
         # photo stays put and only the wireframe moves.
         self.win._gl.make_current()
-        new = Renderer(self.win._gl.ctx, self.photo, wf)
+        from facemap.mapping.iris import irises_for
+
+        new = Renderer(self.win._gl.ctx, self.photo, wf, irises=irises_for(self.photo, wf))
         old, self.win.renderer = self.win.renderer, new
         old.release()
         self._drawn = wf

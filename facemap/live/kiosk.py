@@ -989,7 +989,9 @@ class Recorder:
             from render.offscreen import OffscreenRenderer
 
             def renderer_factory(photo, wf, size):
-                return OffscreenRenderer(photo, wf, size=size)
+                from facemap.mapping.iris import irises_for
+
+                return OffscreenRenderer(photo, wf, size=size, irises=irises_for(photo, wf))
 
         frames = list(self.frames)
         audio = self.audio()
@@ -1113,7 +1115,9 @@ def run_window(session: KioskSession, *, stop: threading.Event, size: tuple[int,
         win = holder["win"]
         f = session.faces[k]
         win._gl.make_current()
-        new = Renderer(win._gl.ctx, f.photo, f.fit.wireframe)
+        from facemap.mapping.iris import irises_for
+
+        new = Renderer(win._gl.ctx, f.photo, f.fit.wireframe, irises=irises_for(f.photo, f.fit.wireframe))
         old, win.renderer = win.renderer, new
         old.release()
         win.rig = f.rig

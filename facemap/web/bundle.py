@@ -328,7 +328,9 @@ def _eyes(photo: np.ndarray, wireframe: Wireframe, mesh) -> dict | None:
         from render.eyes import eye_look
     except ImportError:
         return None
-    ey = eye_look(photo, wireframe)
+    from facemap.mapping.iris import irises_for
+
+    ey = eye_look(photo, wireframe, irises_for(photo, wireframe))
     n = mesh.n_nodes
     rest = np.zeros((n, 3), np.float32)  # the eye shader's in_rest: rest position and which eye
     rest[:, :2] = mesh.rest
