@@ -30,6 +30,8 @@ References
 ----------
 Ablavatski et al. 2020, "Real-time Pupil Tracking from Monocular Video for
 Digital Puppetry", arXiv:2006.11341.
+Hashemi et al. 2015, "White-to-white corneal diameter distribution in an adult
+population", J. Curr. Ophthalmol. 27:21-24.
 """
 
 from __future__ import annotations
@@ -178,9 +180,13 @@ class Irises:
     def as_array(self) -> np.ndarray:
         """(2, 3) float64: per eye ``(x, y, radius)``, photo pixels; radius 0 where the gaze is off.
 
-        The form :func:`render.eyes.eye_look` takes.
+        The form :func:`render.eyes.eye_look` takes.  Both eyes get the mean of the two
+        radii: irises are one size (11.7 +- 0.5 mm, Hashemi et al. 2015) and the model's
+        radius of one eye varies by about 10 % with the crop, more than two eyes of one face
+        differ in the photo.
         """
-        return np.array([[*e.centre, e.radius if self.gaze else 0.0] for e in self.eyes], np.float64)
+        r = float(np.mean([e.radius for e in self.eyes])) if self.gaze else 0.0
+        return np.array([[*e.centre, r] for e in self.eyes], np.float64)
 
 
 @functools.lru_cache(maxsize=1)
@@ -280,7 +286,7 @@ def _measure(gray: np.ndarray, lids: np.ndarray, centre: np.ndarray, radius: flo
     return (white - float(g[seen].mean())) / max(white, 0.05), visible
 
 
-def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray) -> Irises:
+def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray, *, refine: int = 2) -> Irises:
     """Find the iris of both eyes with MediaPipe's iris model.
 
     Parameters
@@ -290,6 +296,9 @@ def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray) -> Irises:
     ibug68 : ndarray of shape (68, 2)
         The face's iBUG 300-W landmarks, photo pixels (only the eye corners
         36, 39, 42 and 45 are used: they place the model's crops).
+    refine : int
+        Passes run again on a crop placed by the previous pass's eye corners
+        (0: only the crop from the landmarks).
 
     Returns
     -------
@@ -340,6 +349,15 @@ def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray) -> Irises:
             raise ValueError(f"eye corners {i} and {j} coincide ({a} and {b})")
         m = _to_crop(a, b, flip=k == 1)
         eye, iris = _run_eye(image, m)
+        for _ in range(refine):
+            # again on a crop placed by the model's own corners (points 0 and 8; the right eye's
+            # are flipped back, so its 8 is the image-left one), as MediaPipe's tracker re-crops
+            # from the last frame's landmarks: the crop follows the eye, not the landmarker's guess
+            inv = cv2.invertAffineTransform(m)
+            c0, c8 = eye[[0, 8]] @ inv[:, :2].T + inv[:, 2]
+            shift = (c0 + c8) / 2 - (a + b) / 2
+            m = _to_crop(a + shift, b + shift, flip=k == 1)
+            eye, iris = _run_eye(image, m)
         inv = cv2.invertAffineTransform(m)
         to_photo = lambda q: q @ inv[:, :2].T + inv[:, 2]  # noqa: E731
         lids_crop = np.r_[eye[0:9], eye[15:8:-1]]
