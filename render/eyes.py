@@ -247,12 +247,24 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
         # from a pixel inside the opening's edge (the lash shadow would streak the rows), then
         # blurred a little across the rows
         keep = cv2.erode(opening.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~hole
+        done, todo = [], []
         for y in range(h):
             xs = np.flatnonzero(keep[y])
             gap = np.flatnonzero(hole[y] & opening[y])
-            if len(xs) == 0 or len(gap) == 0:
+            if len(gap) == 0:
+                continue
+            if len(xs) == 0:
+                todo.append((y, gap))
                 continue
             fill[y, gap] = np.stack([np.interp(gap, xs, lin[y, xs, c]) for c in range(3)], axis=-1)
+            done.append(y)
+        # rows the iris fills from lid to lid (no whites beside it: a large iris, a narrow eye): the
+        # nearest row that has whites, continued up or down, rather than one flat colour
+        if done:
+            rows = np.array(done)
+            for y, gap in todo:
+                near = int(rows[np.argmin(np.abs(rows - y))])
+                fill[y, gap] = fill[near, gap]
         fill = np.where(hole[..., None], cv2.GaussianBlur(fill, (0, 0), 1.2), fill)
     soft = cv2.GaussianBlur(hole.astype(np.float64), (0, 0), 1.0)[..., None]
     soft = np.maximum(soft, hole[..., None])
