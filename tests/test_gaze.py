@@ -8,6 +8,7 @@ import pytest
 
 from _faces import fitted_shared_faces
 from facemap.controls import controls
+from facemap.mapping.iris import irises_for
 from facemap.quality import polygon_mask
 from render.eyes import find_iris
 
@@ -42,7 +43,7 @@ def eye_frames(gl_context):
              "blink-right": dict(blink_l=1, blink_r=1, gaze_x=1)}
     out = {}
     for name, (img, wf, rig) in fitted_shared_faces().items():
-        with OffscreenRenderer(img, wf, context=gl_context) as r:
+        with OffscreenRenderer(img, wf, context=gl_context, irises=irises_for(img, wf)) as r:
             irises = [(i, t) for i, t in zip(r.renderer.eyes.irises, r.renderer.eyes.travel)]
             frames = {k: r.render(rig.pose(controls(**v)))[..., :3].copy() for k, v in poses.items()}
         out[name] = (wf, rig, irises, frames)
@@ -50,19 +51,29 @@ def eye_frames(gl_context):
     return out
 
 
-def _dark_centroid(frame, mask):
-    """Centroid (x, y) of the dark (iris) pixels in the opening, away from its lash-lined edge."""
-    g = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY).astype(np.float64) / 255
-    mask = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    ref = np.median(g[mask])
-    wgt = np.where(mask, np.clip(ref - g, 0, None), 0.0)
+def _motion(rest, posed, mask):
+    """From where the opening got lighter to where it got darker (x, y), pixels, luma-weighted.
+
+    An iris that moves leaves whites behind and darkens where it goes, however much of it the
+    lids then hide; the shading of the painted-in whites (lighter or darker than the photo's)
+    lies around where the iris was, so it moves the "lighter" end only.
+    """
+    g0, g1 = (cv2.cvtColor(f, cv2.COLOR_RGB2GRAY).astype(np.float64) / 255 for f in (rest, posed))
     ys, xs = np.nonzero(mask)
-    return np.array([(wgt[ys, xs] * xs).sum(), (wgt[ys, xs] * ys).sum()]) / max(wgt[ys, xs].sum(), 1e-9)
+    d = (g1 - g0)[ys, xs]
+    dark, light = np.clip(-d, 0, None), np.clip(d, 0, None)
+
+    def centroid(w):
+        return np.array([(w * xs).sum(), (w * ys).sum()]) / max(w.sum(), 1e-9)
+
+    return centroid(dark) - centroid(light)
 
 
-def test_irises_are_found_on_most_faces(eye_frames):
+def test_irises_are_found_on_every_face(eye_frames):
+    # MediaPipe's iris model (facemap.mapping.iris) finds the iris on all six, biden's shaded eyes
+    # included (the darkest-disc search found none there)
     found = [name for name, (_, _, irises, _) in eye_frames.items() if all(i.radius > 0 for i, _ in irises)]
-    assert len(found) >= 4, found  # a dark or shaded eye may have no iris to move; most do
+    assert len(found) == 6, found
 
 
 def test_the_iris_moves_the_way_the_gaze_says(eye_frames):
@@ -73,14 +84,14 @@ def test_the_iris_moves_the_way_the_gaze_says(eye_frames):
             if iris.radius <= 0:
                 continue
             m = polygon_mask(wf.nodes[wf.group(f"eye_{s}_opening")], frames["rest"].shape[:2])
-            c = {lab: _dark_centroid(frames[lab], m) for lab in ("rest", "left", "right")}
+            c = {lab: _motion(frames["rest"], frames[lab], m) for lab in ("left", "right")}
             u = rig.frame.u
             # the gaze is the photo's plus the control: an iris near a corner goes no further, and
             # one going into a corner hides under the skin there; measured where it has a radius of room
             if hi > iris.radius:
-                assert (c["right"] - c["rest"]) @ u > 0.3, (name, s, c)  # image right
+                assert c["right"] @ u > 0.3, (name, s, c)  # image right
             if lo < -iris.radius:
-                assert (c["left"] - c["rest"]) @ u < -0.3, (name, s, c)
+                assert c["left"] @ u < -0.3, (name, s, c)
             assert hi - lo > 4, (name, s, lo, hi)  # room to look somewhere
             checked += (hi > iris.radius) + (lo < -iris.radius)
             # the iris travels along the face's axes by the rig's amount (the shift the shader reads)
