@@ -213,6 +213,34 @@ def _linear_to_srgb(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055) * 255.0
 
 
+def _membrane(values: np.ndarray, unknown: np.ndarray, domain: np.ndarray, iters: int = 200) -> np.ndarray:
+    """``values`` (h, w, 3) with the ``unknown`` pixels relaxed towards the harmonic (membrane)
+    fill of the others, neighbours counted only inside ``domain`` (the eye opening: the lids do
+    not bleed in, their edge is a free boundary).
+
+    Jacobi iterations from the given values (the rows' interpolation, close already), so the
+    rows' own noise, which would show as streaks, is smoothed across them.
+
+    References
+    ----------
+    Perez, Gangnet & Blake 2003, "Poisson image editing", SIGGRAPH (the membrane interpolant
+    with a zero guidance field).
+    """
+    if not unknown.any():
+        return values
+    v = values.copy()
+    dom = domain.astype(np.float64)
+    pad = lambda a: np.pad(a, [(1, 1), (1, 1)] + [(0, 0)] * (a.ndim - 2))  # noqa: E731
+    dp = pad(dom)
+    count = dp[:-2, 1:-1] + dp[2:, 1:-1] + dp[1:-1, :-2] + dp[1:-1, 2:]
+    ok = unknown & (count > 0)
+    for _ in range(iters):
+        vp = pad(v * dom[..., None])
+        total = vp[:-2, 1:-1] + vp[2:, 1:-1] + vp[1:-1, :-2] + vp[1:-1, 2:]
+        v[ok] = total[ok] / count[ok][:, None]
+    return v
+
+
 def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool) -> tuple[np.ndarray, np.ndarray]:
     """(sclera RGBA, iris RGBA) uint8 of one eye box (BGR in, RGB out)."""
     h, w = opening.shape
@@ -265,6 +293,14 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
             for y, gap in todo:
                 near = int(rows[np.argmin(np.abs(rows - y))])
                 fill[y, gap] = fill[near, gap]
+        # the caruncle and the lashes' shadow (the darkest fifth of the whites) are no whites to fill
+        # from: relaxed too, so the fill takes the whites' colour, not a grey between them and the pink
+        kl = lin[keep] @ np.array([0.2126, 0.7152, 0.0722])
+        dark = np.zeros_like(keep)
+        if kl.size > 10:
+            dark[keep] = kl < np.quantile(kl, 0.2)
+        fill = np.where(dark[..., None], white[None, None, :] * 0.92, fill)
+        fill = _membrane(fill, (hole & opening & ~keep) | dark, opening)
         fill = np.where(hole[..., None], cv2.GaussianBlur(fill, (0, 0), 1.2), fill)
     soft = cv2.GaussianBlur(hole.astype(np.float64), (0, 0), 1.0)[..., None]
     soft = np.maximum(soft, hole[..., None])
