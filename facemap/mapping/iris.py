@@ -69,19 +69,21 @@ _N_IRIS = 5
 _CORNERS = ((36, 39), (42, 45))
 
 #: An eye is open when its lids are apart by at least this share of its width (corner to
-#: corner, the model's lid contour, measured across the levelled eye).  Open eyes measure
-#: 0.25-0.45, squints down to about 0.18, closed lids (a blink, a photo's closed eye) 0.02-0.10.
+#: corner, the model's lid contour, measured across the levelled eye).  Measured on the six
+#: development faces and the 38 corpus stills that fit: open eyes 0.15-0.42 (0.15 and 0.18 a
+#: squint, ``franck_02888``), closed ones 0.00-0.12 (``franck_03979``, ``franck_04000``); the
+#: renderer's blink 1 gives 0.03-0.12 where its lids meet.
 MIN_OPENNESS = 0.14
 #: ... and the opening's whites (luma, 75th percentile, outside 1.2 iris radii) are brighter
-#: than the iris (mean luma inside 0.8 radii) by this share of the whites: the development
-#: faces' and the corpus's open eyes measure 0.32-0.9 (a pencil drawing 0.25), a painted mask's
-#: eyes (the iris lighter than its surround) below 0, a half-closed eye's lashes about 0.2.
-MIN_CONTRAST = 0.15
+#: than the iris (mean luma inside 0.8 radii) by this share of the whites: open eyes measure
+#: 0.24-0.89 (0.24 the squint, 0.25 a pencil drawing), a painted mask's eyes (the iris lighter
+#: than its surround) -0.41, a skull mask's 0.00, a dark lens 0.16.
+MIN_CONTRAST = 0.2
 #: ... and the iris centre sits between the lids: at most this far down from the upper lid to
 #: the lower (0 on the upper lid, 1 on the lower, across the levelled eye, at the centre).
-#: The upper lid covers the iris's top, so open eyes measure 0.19-0.56; behind sunglasses the
-#: model puts the iris on or under the lower lid (0.94 and 1.14 on ``terminator_crop.jpg``).
-MAX_DEPTH = 0.8
+#: The upper lid covers the iris's top, so open eyes measure 0.29-0.60; behind sunglasses the
+#: model puts the iris on or under the lower lid (0.80 and 1.25 on ``terminator_crop.jpg``).
+MAX_DEPTH = 0.7
 #: ... and at least this share of the iris disc shows between the lids (a found iris mostly
 #: hidden under a drooping lid has too little to move).
 MIN_VISIBLE = 0.25
@@ -320,10 +322,10 @@ def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray, *, refine: int = 2) -
 
     * the model's lids are apart by at least 0.14 of the eye's width.  The
       model draws lids on any crop, closed eyes included, and those are
-      reliable: open eyes measure 0.25-0.45 and a closed one under 0.1;
-    * the opening's whites are brighter than the iris by at least 15 % of
-      their luma (a mask's painted eyes, the lashes of a half-closed eye fail);
-    * the iris centre lies between the lids, no lower than 0.8 of the way
+      reliable: open eyes measure 0.15-0.42 and closed ones 0.00-0.12;
+    * the opening's whites are brighter than the iris by at least 20 % of
+      their luma (a mask's painted eyes, a dark lens fail);
+    * the iris centre lies between the lids, no lower than 0.7 of the way
       down.  The model puts an iris in every crop, sunglasses included, but
       behind a dark lens it lands on or under the lower lid;
     * at least a quarter of the iris disc shows between the lids.
