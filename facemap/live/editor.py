@@ -330,8 +330,11 @@ class EditorWindow:
 
         self._glfw = glfw
         self.photo = photo
+        from facemap.mapping.iris import irises_for
+
         self.win = FaceWindow(photo, fit.wireframe, size=size, title="facemap edit", visible=visible,
-                              frame_source=lambda t: self.state.wireframe.nodes)
+                              frame_source=lambda t: self.state.wireframe.nodes,
+                              irises=irises_for(photo, fit.wireframe))
         self.win.overlay = True
         self.state = EditorState(fit, self.win.framebuffer_size, out_path=out_path, on_message=self._message)
         self._drawn = fit.wireframe

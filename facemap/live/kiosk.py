@@ -1126,8 +1126,11 @@ def run_window(session: KioskSession, *, stop: threading.Event, size: tuple[int,
     def toggle_pause() -> None:
         session.resume() if session.paused else session.pause()
 
+    from facemap.mapping.iris import irises_for
+
     win = FaceWindow(face.photo, face.fit.wireframe, size=size, title="facemap kiosk", rig=face.rig,
-                     clock=session.now, frame_source=frame_source, visible=visible, vsync=True)
+                     clock=session.now, frame_source=frame_source, visible=visible, vsync=True,
+                     irises=irises_for(face.photo, face.fit.wireframe))
     holder["win"] = win
     try:
         handlers = {glfw.KEY_SPACE: toggle_pause}

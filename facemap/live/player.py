@@ -297,13 +297,14 @@ def run_window(player: Player, photo: np.ndarray, wireframe, *, size: tuple[int,
     """
     import glfw
 
+    from facemap.mapping.iris import irises_for
     from render.window import FaceWindow
 
     if not (np.isfinite(fps) and 1 <= fps <= 240):
         raise ValueError(f"fps must be 1-240, got {fps}")
     win = FaceWindow(photo, wireframe, size=size, title=title or f"facemap: {player.utterance.label[:60]}",
                      rig=player.rig, clock=player.clock, frame_source=player.nodes_at, visible=visible,
-                     vsync=True)
+                     vsync=True, irises=irises_for(photo, wireframe))
     try:
         win.overlay = overlay
         on_key = install_keys(win, {glfw.KEY_R: player.replay, glfw.KEY_SPACE: player.toggle_pause})
