@@ -330,8 +330,11 @@ class EditorWindow:
 
         self._glfw = glfw
         self.photo = photo
+        from facemap.mapping.iris import irises_for
+
         self.win = FaceWindow(photo, fit.wireframe, size=size, title="facemap edit", visible=visible,
-                              frame_source=lambda t: self.state.wireframe.nodes)
+                              frame_source=lambda t: self.state.wireframe.nodes,
+                              irises=irises_for(photo, fit.wireframe))
         self.win.overlay = True
         self.state = EditorState(fit, self.win.framebuffer_size, out_path=out_path, on_message=self._message)
         self._drawn = fit.wireframe
@@ -401,7 +404,9 @@ class EditorWindow:
         # The edited nodes are the new rest pose (texture coordinates), so the
         # photo stays put and only the wireframe moves.
         self.win._gl.make_current()
-        new = Renderer(self.win._gl.ctx, self.photo, wf)
+        from facemap.mapping.iris import irises_for
+
+        new = Renderer(self.win._gl.ctx, self.photo, wf, irises=irises_for(self.photo, wf))
         old, self.win.renderer = self.win.renderer, new
         old.release()
         self._drawn = wf
