@@ -29,3 +29,16 @@ def model_dir() -> Path:
     if env:
         return Path(env)
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "facemap" / "models"
+
+
+def corpus_dir() -> Path:
+    """Cache directory of the fetched face corpus (``FACEMAP_CORPUS`` overrides).
+
+    ``scripts/fetch_faces.py`` fills it, flat: ``corpus_dir() / "audrey.jpg"``,
+    ``corpus_dir() / "franck.mp4"``; default ``$XDG_CACHE_HOME/facemap/corpus``
+    (``~/.cache/facemap/corpus``).
+    """
+    env = os.environ.get("FACEMAP_CORPUS")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "facemap" / "corpus"
