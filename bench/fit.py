@@ -1,6 +1,6 @@
 """Fit benchmark on the six development faces: NME and per-stage time per configuration.
 
-Faces: ``../shared/faces/`` (four photos and 68 dlib-predicted landmarks for
+Faces: ``tests/data/`` (four photos and 68 dlib-predicted landmarks for
 all six) plus ``skimage.data.astronaut()`` and matplotlib's Grace Hopper.
 NME = mean point distance / outer-eye-corner distance (points 36, 45), over
 all 68 points and over the inner 51 (17-67).
@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 from facemap.mapping.features import nme  # noqa: E402
 from facemap.mapping.fitting import FitConfig, Reference, fit, load_reference  # noqa: E402
 
-SHARED = ROOT.parent / "shared" / "faces"
+FACES = ROOT / "tests" / "data"
 
 CONFIGS = {
     "classic+affine": FitConfig(detector="classic", init="affine", register=False),
@@ -47,7 +47,7 @@ CONFIGS = {
 STAGES = ("load", "detect", "init", "crop", "register", "apply", "total")
 
 
-def load_faces(shared: Path = SHARED):
+def load_faces(shared: Path = FACES):
     """[(name, bgr, ibug68 (68, 2))] for the six development faces."""
     d = json.loads((shared / "dlib68.json").read_text())
     out = []

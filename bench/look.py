@@ -1,4 +1,4 @@
-"""How the speaking mouth looks, in numbers, on the six development faces (``../shared/faces``).
+"""How the speaking mouth looks, in numbers, on the six development faces (``tests/data``).
 
 For each face (fitted with the default fit, rendered at the photo's size):
 
@@ -108,7 +108,7 @@ def measure(photo: np.ndarray) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--faces", type=Path, default=ROOT.parent / "shared" / "faces")
+    ap.add_argument("--faces", type=Path, default=ROOT / "tests" / "data")
     args = ap.parse_args()
     rows = {name: measure(img) for name, img in load_faces(args.faces)}
     cols = ["open"] + [f"teeth@{j}" for j in JAW_TEETH] + [f"dark@{j}" for j in JAW_DARK] + ["cavity_px", "cont", "cont4", "area_min",

@@ -2,8 +2,7 @@
 
 The contact sheet is the bundled face's (``facemap sheet``); the expression
 sheet shows three faces: the bundled astronaut, Barack Obama's official
-portrait from ``../shared/faces/`` (public domain; read there, never copied
-into the repository) and Grace Hopper (matplotlib's sample image).
+portrait from ``tests/data/`` (public domain) and Grace Hopper (matplotlib's sample image).
 
 Run: ``python scripts/make_docs.py`` after a change to the look.
 """
@@ -22,7 +21,7 @@ import matplotlib.cbook  # noqa: E402
 from facemap.files import load_photo_and_fit, write_atomic  # noqa: E402
 from facemap.sheet import contact_sheet, expression_sheet  # noqa: E402
 
-SHARED = ROOT.parent / "shared" / "faces"
+FACES = ROOT / "tests" / "data"
 
 
 def _png(rgb) -> bytes:
@@ -37,7 +36,7 @@ def main() -> None:
     photo, fit = load_photo_and_fit(astronaut, quiet=True)
     write_atomic(ROOT / "docs" / "sheet-astronaut.png", _png(contact_sheet(photo, fit, size=(800, 820))))
     faces = [load_photo_and_fit(p, quiet=True) for p in (
-        astronaut, SHARED / "obama.jpg", Path(matplotlib.cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)))]
+        astronaut, FACES / "obama.jpg", Path(matplotlib.cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)))]
     write_atomic(ROOT / "docs" / "sheet-expressions.png", _png(expression_sheet(faces)))
     print("wrote docs/sheet-astronaut.png and docs/sheet-expressions.png")
 

@@ -1,4 +1,4 @@
-"""Test data: the six development faces (read in place from ../shared/faces)."""
+"""Test data: the six development faces (four photos and their dlib landmarks in tests/data)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
+
+from _corpus import skip_data_missing
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_FACES = ROOT.parent / "shared" / "faces"
+FACES = ROOT / "tests" / "data"
 
 
 def astronaut_bgr() -> np.ndarray:
@@ -26,10 +27,13 @@ def hopper_bgr() -> np.ndarray:
 
 
 def shared_faces():
-    """[(name, bgr, ibug68 (68, 2))]; skips with the reason if ../shared/faces is absent."""
-    f = SHARED_FACES / "dlib68.json"
+    """[(name, bgr, ibug68 (68, 2))] of the six faces (``tests/data/dlib68.json``).
+
+    Skips as missing test data (a failure under ``CI=true``) if tests/data is absent.
+    """
+    f = FACES / "dlib68.json"
     if not f.exists():
-        pytest.skip(f"development faces not found at {SHARED_FACES}")
+        skip_data_missing(f"development faces not found at {FACES}")
     out = []
     for k, v in json.loads(f.read_text()).items():
         if k == "skimage:astronaut":
@@ -37,7 +41,7 @@ def shared_faces():
         elif k == "matplotlib:grace_hopper":
             img = hopper_bgr()
         else:
-            img = cv2.imread(str(SHARED_FACES / k))
+            img = cv2.imread(str(FACES / k))
         out.append((k, img, np.asarray(v["ibug68"], dtype=np.float64)))
     return out
 

@@ -6,6 +6,11 @@ names another backend; ``gl`` (per test) hands it out current and checks that
 OpenGL the GL tests error with the backend's message (what to install);
 set ``FACEMAP_ALLOW_NO_GL=1`` to skip them instead.
 
+A skip whose reason starts with ``test data missing: `` (``_corpus.skip_data_missing``:
+the development faces, the fetched corpus) is reported as a **failure** when ``CI=true``
+(or ``1``) is in the environment: CI has run ``scripts/setup.sh``, so missing data there
+is a broken set-up that a skip would hide.
+
 ``xvfb_display`` (session) starts ``Xvfb`` on a free display number, points
 ``DISPLAY`` at it and stops it afterwards (skips if the ``xvfb`` package is
 not installed).
@@ -38,6 +43,38 @@ if "FACEMAP_CACHE" not in os.environ:
     _cache = tempfile.mkdtemp(prefix="facemap-test-cache-")
     os.environ["FACEMAP_CACHE"] = _cache
     atexit.register(shutil.rmtree, _cache, True)
+
+
+# ------------------------------------------------------------------ missing test data under CI
+
+def _on_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() in ("true", "1")
+
+
+def _fail_missing_data(report) -> None:
+    """Turn `report`, a skip for missing test data, into a failure when running on CI."""
+    from _corpus import DATA_MISSING
+
+    if not (report.skipped and _on_ci()) or hasattr(report, "wasxfail"):
+        return
+    longrepr = report.longrepr
+    reason = longrepr[2] if isinstance(longrepr, tuple) and len(longrepr) == 3 else str(longrepr)
+    reason = reason.removeprefix("Skipped: ")
+    if reason.startswith(DATA_MISSING):
+        report.outcome = "failed"
+        report.longrepr = f"{reason} (CI=true: missing test data fails instead of skipping)"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    _fail_missing_data(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield
+    _fail_missing_data(outcome.get_result())
 
 
 # ------------------------------------------------------------------ OpenGL

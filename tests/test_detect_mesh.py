@@ -3,7 +3,7 @@
 Tests that need the MediaPipe models FAIL (not skip) with the ModelsMissing
 message when they are absent: run ``python scripts/fetch_models.py`` first
 (CI does).  Only the accuracy test skips, and only when the development
-faces (``../shared/faces``) are not there.
+faces (``tests/data``) are not there.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from facemap.mapping.mesh_ibug import IBUG68_MIRROR, MESH_GROUPS, MESH_MIRROR, M
 from facemap.mapping.models import MODEL_FILES, ModelsMissing, model_path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_FACES = Path(__file__).resolve().parents[2] / "shared" / "faces"
+FACES = ROOT / "tests" / "data"
 
 # Measured on the six development faces with this table (see the module
 # docstring of facemap.mapping.mesh_ibug); the limits leave a margin for OpenCV/CPU
@@ -288,9 +288,9 @@ def test_nme_against_dlib_on_the_development_faces():
     """NME (mean distance / outer-eye-corner distance) of ibug68_from_mesh
     against dlib's predictions, over all 68 points and the inner 51 (17-67)."""
     require_models()
-    f = SHARED_FACES / "dlib68.json"
+    f = FACES / "dlib68.json"
     if not f.exists():
-        pytest.skip(f"development faces not found at {SHARED_FACES} (../shared/faces next to the repository)")
+        pytest.skip(f"test data missing: development faces not found at {FACES}")
     ref = json.loads(f.read_text())
     rows = []
     for key, v in ref.items():
@@ -299,7 +299,7 @@ def test_nme_against_dlib_on_the_development_faces():
         elif key == "matplotlib:grace_hopper":
             img = hopper_bgr()
         else:
-            img = cv2.imread(str(SHARED_FACES / key))
+            img = cv2.imread(str(FACES / key))
         assert img is not None, key
         g = np.asarray(v["ibug68"], dtype=np.float64)
         r = dm.detect_mesh(img)
