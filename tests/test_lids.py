@@ -180,7 +180,7 @@ NAMES = ["astronaut-placed", "obama", "biden2", "grace_hopper", "biden", "obama2
 
 def _face(faces, name):
     if name not in faces:
-        pytest.skip(f"{name}: development faces not available")
+        pytest.skip(f"test data missing: {name}: development faces not available (tests/data)")
     return faces[name]
 
 
