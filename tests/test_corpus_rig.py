@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from _corpus import corpus_stills
+from _corpus import VIDEO, corpus_names, skip_data_missing
+from facemap._paths import corpus_dir
 from facemap.controls import CONTROLS, CONTROL_NAMES, N_CONTROLS
 from facemap.errors import FacemapError
 from facemap.image import load_image
@@ -55,8 +56,11 @@ def _min_ratios(rig: Rig, corners: np.ndarray) -> np.ndarray:
     return np.concatenate(out)
 
 
-@pytest.mark.parametrize("path", corpus_stills(), ids=lambda p: p.stem)
-def test_corpus_face_fits_fold_free_and_animates_without_folding(path):
+@pytest.mark.parametrize("name", [n for n in corpus_names() if n != VIDEO], ids=lambda n: n.rsplit(".", 1)[0])
+def test_corpus_face_fits_fold_free_and_animates_without_folding(name):
+    path = corpus_dir() / name
+    if not path.is_file():
+        skip_data_missing(f"{path} (run scripts/fetch_faces.py)")
     img = load_image(path)
     try:
         f = fit(img)
