@@ -15,3 +15,7 @@ class FeatureError(FacemapError):
 
 class ImageError(FacemapError):
     """The file is missing, not an image, corrupt, or of an unusable size or type."""
+
+
+class FaceIndexError(NoFaceFound):
+    """The photo has faces, but fewer than the face index asked for (``--face N``)."""

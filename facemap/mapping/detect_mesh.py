@@ -30,6 +30,24 @@ Face Mesh
     affine map.  Faces cut by the photo's border are handled by repeating
     edge pixels in the crop.
 
+Turned and upside-down faces
+    BlazeFace is trained on upright faces.  Shown one lying on its side or
+    upside down it often still fires, with a low score (0.5-0.84 measured on
+    the corpus stills turned by 90, 180 and 270 degrees) and keypoints of an
+    upright face placed on the chin and nose, and the mesh net then fits an
+    upright face there, with a plausible-looking geometry and presence
+    score.  Upright portraits score 0.83-0.99.  So a detection scoring below
+    :data:`_SURE_UPRIGHT` (0.85), or whose mesh is turned more than 60
+    degrees or fails the face-geometry check in its own frame, is looked at
+    again in a window around it turned by 90, 180 and 270 degrees; of the
+    meshes the net confirms whose eyes, brows and mouth make a face in their
+    own frame, the one whose detection scored highest wins (the right way up
+    scored 0.88-0.95 where a wrong turn scored 0.83).  When the photo as it
+    is shows no face at all, the three turned copies are searched whole.
+    A turned detection is mapped back to the photo and meshed there: the
+    mesh crop is levelled by the eye line anyway, so every result is in the
+    photo's own pixels.
+
 Coordinates follow :mod:`facemap.types`: ``(x, y)`` image pixels, x right,
 y down, origin at the top-left corner of the top-left pixel.
 
@@ -58,6 +76,7 @@ __all__ = [
     "MeshResult",
     "detect_faces",
     "detect_mesh",
+    "find_faces",
     "KEYPOINT_NAMES",
     "N_MESH",
 ]
@@ -106,6 +125,14 @@ _MESH_MIN_SCORE = 0.5  # face-presence probability below which the crop holds no
 # Eye-corner vertices MediaPipe uses to level the re-crop (outer corners:
 # 33 on the image's left, 263 on the image's right).
 _EYE_L, _EYE_R = 33, 263
+
+# --- Turned faces (see the module's notes): detections scoring below this
+# are checked on turned copies; so are meshes rolled more than _SIDEWAYS
+# degrees.  The window searched around a detection is _TURN_WINDOW times its
+# box's long side.
+_SURE_UPRIGHT = 0.85
+_SIDEWAYS = 60.0
+_TURN_WINDOW = 2.5
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -162,8 +189,16 @@ class MeshResult:
     score : float
         Face Mesh face-presence probability in [0, 1] for the final crop.
     n_faces : int
-        Number of faces the detector found; the largest one that the mesh
-        net confirms as a face was meshed.
+        Number of faces the detector found (in the pass that found this one).
+    detector_score : float
+        BlazeFace's confidence in [0, 1] for the detection that was meshed.
+    turn : int
+        Quarter turns (counterclockwise on screen, 0-3) of the copy of the
+        photo on which that detection was made; 0 for a face found as the
+        photo is.  The points are in the photo's pixels whatever it is.
+    index : int
+        The face's index among the faces found: 0 is the largest, then by
+        size.
     """
 
     points: np.ndarray
@@ -172,6 +207,9 @@ class MeshResult:
     face_box: tuple[float, float, float, float]
     score: float
     n_faces: int
+    detector_score: float = 1.0
+    turn: int = 0
+    index: int = 0
 
 
 # ---------------------------------------------------------------------------
@@ -679,24 +717,200 @@ def _mesh_once(image: np.ndarray, roi: _Roi) -> tuple[np.ndarray, np.ndarray, fl
     return xy, z, score
 
 
-def _first_confirmed(image: np.ndarray, faces: list[FaceBox]):
-    """The largest of `faces` the mesh net confirms: (face, xy, z, score), or None."""
-    for face in faces:
-        xy, z, score = _mesh_once(image, _roi_from_detection(face))
-        if score >= _MESH_MIN_SCORE:
-            return face, xy, z, score
-    return None
+def _turned_points(p: np.ndarray, k: int, h: int, w: int) -> np.ndarray:
+    """Points (N, 2) of a copy turned by ``np.rot90(image, k)`` mapped back to the ``h x w`` image.
+
+    ``np.rot90`` turns counterclockwise on screen; in pixel-corner
+    coordinates a point ``(x, y)`` of the image lands at ``(y, w - x)`` after
+    one quarter turn, ``(w - x, h - y)`` after two and ``(h - y, x)`` after
+    three.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    x, y = p[..., 0], p[..., 1]
+    k %= 4
+    if k == 0:
+        return p.copy()
+    if k == 1:
+        return np.stack([w - y, x], axis=-1)
+    if k == 2:
+        return np.stack([w - x, h - y], axis=-1)
+    return np.stack([y, h - x], axis=-1)
+
+
+def _face_back(face: FaceBox, k: int, h: int, w: int, off=(0.0, 0.0)) -> FaceBox:
+    """`face`, found on a copy turned `k` quarter turns of an ``h x w`` image, in that image's pixels (+ `off`)."""
+    x, y, bw, bh = face.box
+    corners = _turned_points(np.array([[x, y], [x + bw, y + bh]]), k, h, w)
+    lo, hi = corners.min(0) + off, corners.max(0) + off
+    kps = _turned_points(face.keypoints, k, h, w) + off
+    return FaceBox(box=(float(lo[0]), float(lo[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1])),
+                   score=face.score, keypoints=_ro(kps.astype(np.float32)))
+
+
+@dataclass(frozen=True, eq=False)
+class _Hit:
+    """A detection the mesh net confirmed: its (photo-frame) box, mesh and the copy's turn."""
+
+    face: FaceBox
+    xy: np.ndarray
+    z: np.ndarray
+    score: float
+    turn: int
+
+
+def _roll_deg(xy: np.ndarray) -> float:
+    d = xy[_EYE_R] - xy[_EYE_L]
+    return float(np.degrees(np.arctan2(d[1], d[0])))
+
+
+def _sane(xy: np.ndarray) -> bool:
+    """Whether a mesh's eyes, brows and mouth make a face in the mesh's own frame (any roll)."""
+    from ..errors import FeatureError
+    from .features import check_face_geometry, features_from_ibug68
+
+    try:
+        check_face_geometry(features_from_ibug68(ibug68_from_mesh(xy.astype(np.float32))), max_roll=None)
+    except FeatureError:
+        return False
+    return True
+
+
+def _turned_near(image: np.ndarray, face: FaceBox, k: int) -> FaceBox | None:
+    """BlazeFace on a window around `face` turned `k` quarter turns: the detection nearest `face`, photo pixels."""
+    h, w = image.shape[:2]
+    x, y, bw, bh = face.box
+    cx, cy = x + bw / 2, y + bh / 2
+    half = 0.5 * _TURN_WINDOW * max(bw, bh)
+    x0, y0 = max(0, int(cx - half)), max(0, int(cy - half))
+    x1, y1 = min(w, int(np.ceil(cx + half))), min(h, int(np.ceil(cy + half)))
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    win = np.ascontiguousarray(np.rot90(image[y0:y1, x0:x1], k))
+    th, tw = win.shape[:2]
+    found = [_face_back(f, k, y1 - y0, x1 - x0, (x0, y0))
+             for f in _faces_from(*_detect_window(win, 0, 0, tw, th, _DET_MIN_SCORE))]
+    reach = 0.5 * max(bw, bh)
+    near = [f for f in found
+            if np.hypot(f.box[0] + f.box[2] / 2 - cx, f.box[1] + f.box[3] / 2 - cy) <= reach]
+    return max(near, key=lambda f: f.score) if near else None
+
+
+def _resolve(image: np.ndarray, face: FaceBox, turn: int = 0) -> _Hit | None:
+    """`face` meshed the right way up, or None when the mesh net sees no face there.
+
+    A sure upright detection (score >= :data:`_SURE_UPRIGHT`, mesh within
+    :data:`_SIDEWAYS` degrees of level and a face in its own frame) is taken
+    as it is.  Otherwise the window around it is detected again turned by
+    90, 180 and 270 degrees, and of the confirmed meshes that make a face in
+    their own frame the best-scoring detection wins (when none does, the
+    best-scoring confirmed mesh, so that the caller's geometry check names
+    the problem).
+    """
+    xy, z, s = _mesh_once(image, _roi_from_detection(face))
+    hits = [_Hit(face, xy, z, s, turn)] if s >= _MESH_MIN_SCORE else []
+    if hits and face.score >= _SURE_UPRIGHT and abs(_roll_deg(xy)) <= _SIDEWAYS and _sane(xy):
+        return hits[0]
+    for k in (1, 2, 3):
+        f = _turned_near(image, face, k)
+        if f is None:
+            continue
+        xy, z, s = _mesh_once(image, _roi_from_detection(f))
+        if s >= _MESH_MIN_SCORE:
+            hits.append(_Hit(f, xy, z, s, (turn + k) % 4))
+    if not hits:
+        return None
+    good = [hit for hit in hits if _sane(hit.xy)]
+    return max(good or hits, key=lambda hit: hit.face.score)
+
+
+def _hits(image: np.ndarray, min_eye_distance: float, upto: int | None):
+    """The confirmed faces, in index order: (hits, n_detected, unconfirmed detections).
+
+    The first candidate list (see :func:`_face_lists`) with a face the mesh
+    confirms gives them; with `upto`, resolving stops once face `upto` is
+    found.  When no list of the photo as it is has one, the photo turned by
+    90, 180 and 270 degrees is searched, and the turn whose first face scores
+    highest gives them.
+    """
+    tried: list[FaceBox] = []
+
+    def resolved(faces: list[FaceBox], turn: int) -> list[_Hit]:
+        out = []
+        for f in faces:
+            hit = _resolve(image, f, turn)
+            if hit is not None:
+                out.append(hit)
+                if upto is not None and len(out) > upto:
+                    break
+        return out
+
+    for faces in _face_lists(image, _DET_MIN_SCORE, min_eye_distance):
+        hits = resolved(faces, 0)
+        if hits:
+            return hits, len(faces), tried
+        tried += [f for f in faces if f not in tried]
+    h, w = image.shape[:2]
+    best = None
+    for k in (1, 2, 3):
+        turned = np.ascontiguousarray(np.rot90(image, k))
+        for faces in _face_lists(turned, _DET_MIN_SCORE, min_eye_distance):
+            back = [_face_back(f, k, h, w) for f in faces]
+            hits = resolved(back, k)
+            if hits:
+                if best is None or hits[0].face.score > best[0][0].face.score:
+                    best = (hits, len(faces))
+                break
+            tried += back
+    if best is not None:
+        return best[0], best[1], tried
+    return [], 0, tried
+
+
+def _no_face(image: np.ndarray, tried: list[FaceBox], min_eye_distance: float) -> NoFaceFound:
+    h, w = image.shape[:2]
+    if not tried:
+        return NoFaceFound(
+            f"no face found in the {w}x{h} image (searched down to faces with the outer eye "
+            f"corners {min_eye_distance:.0f} px apart); use a photo with a frontal face"
+        )
+    return NoFaceFound(
+        f"{len(tried)} face-like region(s) detected (best confidence {max(f.score for f in tried):.2f}) "
+        "but the face mesh does not see a face in any; use a clearer frontal photo"
+    )
+
+
+def _result(image: np.ndarray, hit: _Hit, index: int, n_faces: int, recrop: bool) -> MeshResult:
+    xy, z, score = hit.xy, hit.z, hit.score
+    if recrop:
+        xy2, z2, score2 = _mesh_once(image, _roi_from_mesh(xy))
+        # Keep the first pass should the re-crop's presence score drop.
+        if score2 >= _MESH_MIN_SCORE:
+            xy, z, score = xy2, z2, score2
+    pts = xy.astype(np.float32)
+    return MeshResult(
+        points=_ro(pts),
+        z=_ro(z.astype(np.float32)),
+        ibug68=_ro(ibug68_from_mesh(pts)),
+        face_box=hit.face.box,
+        score=score,
+        n_faces=n_faces,
+        detector_score=float(hit.face.score),
+        turn=hit.turn,
+        index=index,
+    )
 
 
 def detect_mesh(
-    image_bgr: np.ndarray, *, recrop: bool = True, min_eye_distance: float = MIN_EYE_DISTANCE
+    image_bgr: np.ndarray, *, recrop: bool = True, min_eye_distance: float = MIN_EYE_DISTANCE, face: int = 0
 ) -> MeshResult:
-    """Detect the largest face and fit MediaPipe's 468-point Face Mesh to it.
+    """Detect a face (the largest by default) and fit MediaPipe's 468-point Face Mesh to it.
 
-    Faces are tried largest first (see :func:`detect_faces`); the first whose
-    crop the mesh net scores as a face (presence >= 0.5) is returned.  When
-    the whole-image pass finds faces but the mesh confirms none, the
-    multi-scale window pass is tried as well.
+    Faces are tried largest first (see :func:`detect_faces`); those whose
+    crop the mesh net scores as a face (presence >= 0.5) are counted, and
+    face number `face` of them is returned.  When the whole-image pass finds
+    faces but the mesh confirms none, the multi-scale window pass is tried
+    as well.  Turned and upside-down faces are found the right way up (see
+    the module's notes), at any roll.
 
     Parameters
     ----------
@@ -709,6 +923,9 @@ def detect_mesh(
     min_eye_distance : float, optional
         Smallest face searched for: distance of the outer eye corners, photo
         pixels (default 40; see :func:`detect_faces`).
+    face : int, optional
+        Index of the face: 0 (default) the largest, then by size, as
+        :func:`find_faces` lists them.
 
     Returns
     -------
@@ -720,11 +937,13 @@ def detect_mesh(
     Raises
     ------
     ValueError
-        `image_bgr` is not a uint8 BGR/grey image or `min_eye_distance` is not
-        positive.
+        `image_bgr` is not a uint8 BGR/grey image, `min_eye_distance` is not
+        positive or `face` is not an integer >= 0.
     facemap.errors.NoFaceFound
         BlazeFace finds no face, or the mesh net sees no face in any of the
         detected boxes.
+    facemap.errors.FaceIndexError
+        There are faces, but not as many as `face` asks for.
     facemap.mapping.models.ModelsMissing
         The model files have not been fetched.
 
@@ -733,40 +952,54 @@ def detect_mesh(
     Kartynnik et al. 2019, "Real-time Facial Surface Geometry from Monocular
     Video on Mobile GPUs", arXiv:1907.06724.
     """
+    from ..errors import FaceIndexError
+
     image = _check_image(image_bgr)
     _check_args(_DET_MIN_SCORE, min_eye_distance)
-    # The largest face the mesh net confirms: the detector's box alone can be
-    # a face-like pattern, the mesh's presence score is a second opinion.
-    tried: list[FaceBox] = []
-    hit = None
-    for faces in _face_lists(image, _DET_MIN_SCORE, min_eye_distance):
-        hit = _first_confirmed(image, faces)
-        if hit is not None:
-            break
-        tried += [f for f in faces if f not in tried]
-    if hit is None:
-        h, w = image.shape[:2]
-        if not tried:
-            raise NoFaceFound(
-                f"no face found in the {w}x{h} image (searched down to faces with the outer eye "
-                f"corners {min_eye_distance:.0f} px apart); use a photo with a frontal face"
-            )
-        raise NoFaceFound(
-            f"{len(tried)} face-like region(s) detected (best confidence {max(f.score for f in tried):.2f}) "
-            "but the face mesh does not see a face in any; use a clearer frontal photo"
-        )
-    face, xy, z, score = hit
-    if recrop:
-        xy2, z2, score2 = _mesh_once(image, _roi_from_mesh(xy))
-        # Keep the first pass should the re-crop's presence score drop.
-        if score2 >= _MESH_MIN_SCORE:
-            xy, z, score = xy2, z2, score2
-    pts = xy.astype(np.float32)
-    return MeshResult(
-        points=_ro(pts),
-        z=_ro(z.astype(np.float32)),
-        ibug68=_ro(ibug68_from_mesh(pts)),
-        face_box=face.box,
-        score=score,
-        n_faces=len(faces),
-    )
+    face = check_face_index(face)
+    # The faces the mesh net confirms: the detector's box alone can be a
+    # face-like pattern, the mesh's presence score is a second opinion.
+    hits, n_faces, tried = _hits(image, min_eye_distance, face)
+    if not hits:
+        raise _no_face(image, tried, min_eye_distance)
+    if face >= len(hits):
+        raise FaceIndexError(f"face {face} asked for, but {_count(len(hits))} found "
+                             f"(faces are numbered 0 to {len(hits) - 1}, largest first)")
+    return _result(image, hits[face], face, n_faces, recrop)
+
+
+def _count(n: int) -> str:
+    return "1 face" if n == 1 else f"{n} faces"
+
+
+def check_face_index(face) -> int:
+    """`face` as an int >= 0; ``ValueError`` otherwise (a bool is not an index)."""
+    if isinstance(face, bool) or not isinstance(face, (int, np.integer)) or face < 0:
+        raise ValueError(f"face must be an integer >= 0 (0 is the largest face), got {face!r}")
+    return int(face)
+
+
+def find_faces(
+    image_bgr: np.ndarray, *, recrop: bool = True, min_eye_distance: float = MIN_EYE_DISTANCE
+) -> list[MeshResult]:
+    """Every face the mesh net confirms, meshed, in the order of :func:`detect_mesh`'s ``face`` index.
+
+    Parameters
+    ----------
+    image_bgr : ndarray of shape (H, W, 3), uint8
+        The photo, BGR ((H, W) grey is also accepted).
+    recrop : bool, optional
+        As for :func:`detect_mesh`.
+    min_eye_distance : float, optional
+        Smallest face searched for: outer-eye-corner distance, photo pixels.
+
+    Returns
+    -------
+    list of MeshResult
+        ``index`` 0 (the largest detection) first, then by size; empty when
+        there is no face.
+    """
+    image = _check_image(image_bgr)
+    _check_args(_DET_MIN_SCORE, min_eye_distance)
+    hits, n_faces, _ = _hits(image, min_eye_distance, None)
+    return [_result(image, hit, i, n_faces, recrop) for i, hit in enumerate(hits)]

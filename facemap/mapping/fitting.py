@@ -17,6 +17,15 @@
    the nodes between landmarks.
 5. Map crop coordinates back to the photo and re-tile the border ring onto
    the photo's frame.
+
+A face rolled more than :data:`LEVEL_ABOVE` degrees (the ``mesh`` detector
+finds faces at any roll, upside down too) is fitted on a copy of the photo
+turned about the face so that its eye line is level, as the crop and the
+registration expect; the nodes are then turned back, so that the fit is in
+the photo's own pixels (a rotation keeps every triangle's orientation, so the
+mesh is as fold-free as the level fit), and the border ring is re-tiled on
+the photo's frame.  A face turned (yawed) more than :data:`YAW_NOTE_ABOVE`
+degrees is still fitted, with a note: its far side is compressed.
 """
 
 from __future__ import annotations
@@ -34,14 +43,18 @@ from .._paths import REFERENCE
 from .affine import AxisAffine
 from .crop import CropBox, feature_box
 from .detect import DETECTORS, detect
-from .features import features_from_ibug68
+from .features import features_from_ibug68, yaw_from_ibug68
 from ..fitfile import Fit
 from ..image import load_image
-from ..types import Landmarks, Wireframe
+from ..types import Features, Landmarks, Wireframe
 from ..warp import ThinPlateSpline
 from ..wireframe import SURROUND_REACH, load_wireframe, retile_surround
 
 INITS = ("affine", "landmarks")
+#: Faces whose eye line is rolled more than this (degrees) are fitted levelled.
+LEVEL_ABOVE = 15.0
+#: Faces turned more than this (degrees, :func:`facemap.mapping.features.yaw_from_ibug68`) get a note.
+YAW_NOTE_ABOVE = 40.0
 
 
 @dataclass(frozen=True)
@@ -129,8 +142,9 @@ def _load_reference(d: str) -> Reference:
     return Reference(gray=img, wireframe=load_wireframe(Path(d) / "face.json"))
 
 
-def fit(image, *, config: FitConfig | None = None, reference: Reference | None = None, **kw) -> Fit:
-    """Fit the wireframe to the largest frontal face in ``image``.
+def fit(image, *, config: FitConfig | None = None, reference: Reference | None = None, face: int = 0,
+        **kw) -> Fit:
+    """Fit the wireframe to a face in ``image`` (the largest by default).
 
     Parameters
     ----------
@@ -140,6 +154,19 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
         Or pass its fields as keywords (``fit(img, detector="classic")``).
     reference : Reference, optional
         Composite reference face; default the bundled one.
+    face : int, optional
+        Which face: 0 (default) the largest, then by size, as
+        :func:`facemap.mapping.detect_mesh.find_faces` lists them
+        (``facemap faces PHOTO``).  A face at any roll, or upside down, is
+        fitted the right way up.
+
+    Raises
+    ------
+    facemap.errors.NoFaceFound
+        No face; :class:`facemap.errors.FaceIndexError` when there are fewer
+        faces than `face` asks for.
+    facemap.errors.FeatureError
+        The features found cannot be a face's.
 
     Returns
     -------
@@ -168,7 +195,12 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
     times["load"] = _ms(t)
 
     t = time.perf_counter()
-    lm = detect(bgr, detector=cfg.detector)
+    lm_photo = detect(bgr, detector=cfg.detector, face=face)
+    # a rolled face is fitted on a levelled copy of the photo (see the module's notes)
+    level = _Level.of(lm_photo, w, h)
+    if level is not None:
+        gray = level.warp(gray)
+    lm = lm_photo if level is None else level.landmarks(lm_photo)
     times["detect"] = _ms(t)
 
     t = time.perf_counter()
@@ -211,13 +243,98 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
     from .contours import curve_lips, unfold
 
     nodes = unfold(curve_lips(nodes, ref.wireframe), ref.wireframe)
+    if level is not None:
+        nodes = level.to_photo(nodes)
+    # in the photo's frame, after turning back: the ring must tile the photo's own border
     wf = retile_surround(ref.wireframe.with_nodes(nodes.astype(np.float32)), w, h, reach=SURROUND_REACH)
     times["total"] = _ms(t_all)
     return Fit(
-        wireframe=wf, width=w, height=h, features=lm.features.points, detector=lm.scheme, init=init,
+        wireframe=wf, width=w, height=h, features=lm_photo.features.points, detector=lm.scheme, init=init,
         registered=registered, timings_ms=times, residual_before=res_before, residual_after=res_after,
-        landmarks=lm, notes=lm.notes,
+        landmarks=lm_photo, notes=lm_photo.notes + _pose_notes(lm_photo),
     )
+
+
+def _pose_notes(lm: Landmarks) -> tuple[str, ...]:
+    """Notes on a face fitted but upside down, lying on its side or turned away."""
+    notes = []
+    roll = _roll_deg(lm.features.points)
+    if abs(roll) > 135:
+        notes.append("the face is upside down; it was fitted the right way up")
+    elif abs(roll) > 45:
+        notes.append(f"the face is rolled {roll:.0f} degrees; it was fitted levelled")
+    if lm.ibug68 is not None:
+        yaw = yaw_from_ibug68(lm.ibug68)
+        if abs(yaw) > YAW_NOTE_ABOVE:
+            side = "right" if yaw > 0 else "left"
+            notes.append(f"the face is turned about {abs(yaw):.0f} degrees to the image's {side}; "
+                         "its far side is compressed (a frontal photo fits best)")
+    return tuple(notes)
+
+
+def _roll_deg(features: np.ndarray) -> float:
+    """Angle of the eye line (image-left eye to image-right eye as upright), degrees, y down."""
+    v = np.asarray(features[1], np.float64) - np.asarray(features[0], np.float64)
+    return float(np.degrees(np.arctan2(v[1], v[0])))
+
+
+@dataclass(frozen=True, eq=False)
+class _Level:
+    """The photo turned about a face so that its eye line is level.
+
+    Attributes
+    ----------
+    matrix : ndarray of shape (2, 3)
+        Photo pixels -> levelled pixels (pixel-corner coordinates, x right, y down).
+    size : tuple of 2 int
+        ``(width, height)`` of the levelled canvas: the whole turned photo.
+    """
+
+    matrix: np.ndarray
+    size: tuple[int, int]
+
+    @classmethod
+    def of(cls, lm: Landmarks, w: int, h: int) -> "_Level | None":
+        """The levelling of `lm`'s face, or None when it is within :data:`LEVEL_ABOVE` degrees of level."""
+        roll = _roll_deg(lm.features.points)
+        if abs(roll) <= LEVEL_ABOVE:
+            return None
+        t = np.radians(-roll)
+        c, s = np.cos(t), np.sin(t)
+        r = np.array([[c, -s], [s, c]])
+        centre = lm.features.points.astype(np.float64).mean(axis=0)
+        corners = (np.array([[0, 0], [w, 0], [0, h], [w, h]], float) - centre) @ r.T
+        lo, hi = np.floor(corners.min(0)), np.ceil(corners.max(0))
+        # p -> r (p - centre) - lo: the whole turned photo on a canvas from (0, 0)
+        m = np.hstack([r, (-r @ centre - lo)[:, None]])
+        return cls(matrix=m, size=(int(hi[0] - lo[0]), int(hi[1] - lo[1])))
+
+    def warp(self, image: np.ndarray) -> np.ndarray:
+        """`image` (photo pixels) resampled onto the levelled canvas, edge pixels repeated."""
+        a, t = self.matrix[:, :2], self.matrix[:, 2]
+        cv_m = np.hstack([a, (t + a.sum(axis=1) * 0.5 - 0.5)[:, None]])  # pixel corners -> OpenCV's centres
+        return cv2.warpAffine(image, cv_m, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def to_level(self, p: np.ndarray) -> np.ndarray:
+        return np.asarray(p, np.float64) @ self.matrix[:, :2].T + self.matrix[:, 2]
+
+    def to_photo(self, p: np.ndarray) -> np.ndarray:
+        a, t = self.matrix[:, :2], self.matrix[:, 2]
+        return (np.asarray(p, np.float64) - t) @ a  # a is a rotation: its inverse is its transpose
+
+    def landmarks(self, lm: Landmarks) -> Landmarks:
+        """`lm` in the levelled canvas's pixels."""
+        x, y, bw, bh = lm.features.face_box
+        box = self.to_level(np.array([[x, y], [x + bw, y], [x, y + bh], [x + bw, y + bh]]))
+        lo, hi = box.min(0), box.max(0)
+        feats = Features(points=self.to_level(lm.features.points), confidence=lm.features.confidence,
+                         face_box=(lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]))
+        return Landmarks(
+            features=feats,
+            ibug68=None if lm.ibug68 is None else self.to_level(lm.ibug68),
+            points=None if lm.points is None else self.to_level(lm.points),
+            scheme=lm.scheme, n_faces=lm.n_faces, notes=lm.notes,
+        )
 
 
 def _ms(t0: float) -> float:
