@@ -113,7 +113,7 @@ def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = Fa
 
 
 def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLike | None = None, *,
-                       quiet: bool = False, refit: bool = False):
+                       quiet: bool = False, refit: bool = False, face: int = 0):
     """(photo (H, W, 3) uint8 BGR, Fit) from a photo and its fit.json, or a stored or new fit.
 
     A fit.json must belong to a photo of the same size (``FacemapError``
@@ -122,7 +122,9 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
     :func:`facemap.fitcache.cached_fit`: a fit stored for this photo's content
     (or a matching ``PHOTO_STEM.fit.json`` beside it) is loaded, otherwise the
     photo is fitted and the fit stored; ``refit`` forces a new fit.  Notes of
-    a new fit (several faces ...) go to stderr unless ``quiet``.
+    a new fit (several faces ...) go to stderr unless ``quiet``.  ``face``
+    picks the photo's face (0, the largest, then by size); a fit.json made
+    from another face of the photo is a ``FacemapError``.
     """
     from .fitfile import load_fit
     from .image import load_image
@@ -135,10 +137,13 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
         if (fit.width, fit.height) != (w, h):
             raise FacemapError(f"{fit_path} was fitted to a {fit.width}x{fit.height} photo, but {photo_path} "
                                f"is {w}x{h}")
+        made = fit.source.get("face", "0")
+        if face and made != str(face):
+            raise FacemapError(f"{fit_path} was fitted to face {made} of the photo, not face {face}")
     else:
         from .fitcache import cached_fit
 
-        c = cached_fit(photo_path, refit=refit, quiet=quiet)
+        c = cached_fit(photo_path, refit=refit, quiet=quiet, face=face)
         photo, fit = c.photo, c.fit
         h, w = photo.shape[:2]
     # the border ring near the face (older fit files have it on the photo's frame): the photo

@@ -1,8 +1,10 @@
 """Fits kept by the photo's content: a photo is fitted once, whichever command needs it.
 
 A fit depends on the photo's bytes, the bundled wireframe and composite
-reference face, the fit options and this version of facemap; all of them go
-into one key (:func:`fit_key`).  A fit made by a command is stored as
+reference face, the fit options, which face of the photo was fitted (0, the
+largest, unless ``--face N``) and this version of facemap; all of them go
+into one key (:func:`fit_key`; face 0 adds nothing to it, so the keys of
+fits made before faces were numbered still hold).  A fit made by a command is stored as
 ``fit.json`` under ``$FACEMAP_CACHE/fits/<key>.json`` (default
 ``~/.cache/facemap``), and a later command on the same photo loads it
 instead of fitting again (about 0.2-0.4 s saved, and with it the detector
@@ -10,7 +12,8 @@ models' import and load).
 
 A fit.json *beside* the photo (``PHOTO_STEM.fit.json``, as
 ``facemap fit photo.jpg -o photo.fit.json`` writes it) is used too, but only
-when it was made from this very photo: its ``source.photo_sha256`` must match.
+when it was made from this very photo: its ``source.photo_sha256`` must match
+(and its ``source.face``, absent for face 0, the face asked for).
 facemap never writes beside the photo itself (photo folders may be read-only
 or shared); new fits go to the cache.
 
@@ -86,10 +89,15 @@ def _config_text(config) -> str:
     return json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str)
 
 
-def fit_key(digest: str, config=None) -> str:
-    """Cache key (hex) of a photo digest under the fit options ``config`` (FitConfig or None)."""
+def fit_key(digest: str, config=None, face: int = 0) -> str:
+    """Cache key (hex) of a photo digest under the fit options ``config`` (FitConfig or None) for face ``face``.
+
+    Face 0 (the largest) adds nothing to the key, so that its keys are those
+    of fits made before faces were numbered.
+    """
     h = hashlib.sha256()
-    for part in (digest, _assets_digest(), _config_text(config)):
+    parts = (digest, _assets_digest(), _config_text(config)) + ((f"face {int(face)}",) if face else ())
+    for part in parts:
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
@@ -125,8 +133,8 @@ class CachedFit:
     digest: str
 
 
-def _load_matching(path: Path, digest: str, key: str | None, shape) -> object | None:
-    """The Fit in ``path`` if it belongs to this photo (and key), else None; never raises."""
+def _load_matching(path: Path, digest: str, key: str | None, shape, face: int = 0) -> object | None:
+    """The Fit in ``path`` if it belongs to this photo (and key, and face), else None; never raises."""
     from .fitfile import FitFileError, fit_from_json
 
     try:
@@ -138,6 +146,8 @@ def _load_matching(path: Path, digest: str, key: str | None, shape) -> object | 
         return None
     if key is not None and source.get("key") != key:
         return None
+    if source.get("face", "0") != str(face):
+        return None
     try:
         fit = fit_from_json(d, path)
     except FitFileError:
@@ -148,7 +158,7 @@ def _load_matching(path: Path, digest: str, key: str | None, shape) -> object | 
 
 
 def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=None,
-               directory: str | os.PathLike | None = None, quiet: bool = False) -> CachedFit:
+               directory: str | os.PathLike | None = None, quiet: bool = False, face: int = 0) -> CachedFit:
     """Load the photo and its fit from the cache (or a matching sidecar), or fit it and store it.
 
     Parameters
@@ -163,6 +173,8 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
         Cache directory instead of :func:`cache_dir`.
     quiet : bool
         Do not print a new fit's notes (several faces, ...) to stderr.
+    face : int
+        Which face: 0 (the largest, default), then by size (``facemap faces``).
 
     Returns
     -------
@@ -171,21 +183,27 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
     Raises
     ------
     NoFaceFound, FeatureError
-        With the photo's path in the message, as :func:`facemap.fit` raises them.
+        With the photo's path in the message, as :func:`facemap.fit` raises them
+        (:class:`facemap.errors.FaceIndexError` when there are fewer faces than `face` asks for).
+    ValueError
+        `face` is not an integer >= 0.
     """
+    from .mapping.detect_mesh import check_face_index
+
+    face = check_face_index(face)
     from .fitfile import load_fit, save_fit
     from .image import load_image
 
     photo = load_image(photo_path)  # first: its errors name a bad photo best
     digest = photo_digest(photo_path)
-    key = fit_key(digest, config)
+    key = fit_key(digest, config, face)
     store = Path(directory) / f"{key}.json" if directory is not None else cache_dir() / f"{key}.json"
     if not refit:
         side = sidecar_path(photo_path)
         # a sidecar was made by the user with options of their choice: the photo must match, not the key
         for path, need_key in ((store, key), (side, None)):
             if path.is_file():
-                fit = _load_matching(path, digest, need_key, photo.shape)
+                fit = _load_matching(path, digest, need_key, photo.shape, face)
                 if fit is not None:
                     _print_notes(fit, quiet)
                     return CachedFit(photo, fit, True, path, digest)
@@ -194,11 +212,11 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
     from .mapping.fitting import fit as fit_photo
 
     try:
-        fit = fit_photo(photo, config=config)
+        fit = fit_photo(photo, config=config, face=face)
     except (NoFaceFound, FeatureError) as e:
         raise type(e)(f"{photo_path}: {e}") from None
     _print_notes(fit, quiet)
-    fit = with_source(fit, digest, key)
+    fit = with_source(fit, digest, key, face)
     try:
         store.parent.mkdir(parents=True, exist_ok=True)
         save_fit(fit, store)
@@ -219,6 +237,10 @@ def _print_notes(fit, quiet: bool) -> None:
             print(f"facemap: note: {n}", file=sys.stderr)
 
 
-def with_source(fit, digest: str, key: str | None = None):
-    """``fit`` marked as made from the photo with SHA-256 ``digest`` (saved as ``source`` in fit.json)."""
-    return dataclasses.replace(fit, source={"photo_sha256": digest, **({"key": key} if key else {})})
+def with_source(fit, digest: str, key: str | None = None, face: int = 0):
+    """``fit`` marked as made from face ``face`` of the photo with SHA-256 ``digest`` (``source`` in fit.json).
+
+    Face 0 is not written (``source.face`` is absent), as in fits made before faces were numbered.
+    """
+    return dataclasses.replace(fit, source={"photo_sha256": digest, **({"key": key} if key else {}),
+                                            **({"face": str(int(face))} if face else {})})

@@ -45,10 +45,28 @@ def video_path(text: str) -> str:
     return text
 
 
+def face_index(text: str) -> int:
+    """``--face N``: an integer >= 0 (argparse type); whether the photo has that many faces is checked by the fit."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--face must be a face number (0 is the largest), got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"--face must be 0 or more (0 is the largest face), got {n}")
+    return n
+
+
+def add_face_option(p) -> None:
+    """``--face N``: which face of a group photo to fit."""
+    p.add_argument("--face", type=face_index, default=0, metavar="N",
+                   help="which face to fit: 0 (default) is the largest, then by size (see facemap faces PHOTO)")
+
+
 def add_fit_options(p) -> None:
-    """``--fit FILE`` and ``--refit`` on a command that needs the photo's fit."""
+    """``--fit FILE``, ``--refit`` and ``--face N`` on a command that needs the photo's fit."""
     p.add_argument("--fit", help="fit.json for the photo (default: the fit stored for this photo, "
                                  "or a new one)")
     p.add_argument("--refit", action="store_true",
                    help="fit the photo again even if a fit is stored for it (and store the new one)")
+    add_face_option(p)
 

@@ -115,11 +115,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 # ------------------------------------------------------------------ shared
 
 
-def load_face(photo_path: str, fit_path: str | None, refit: bool = False):
+def load_face(photo_path: str, fit_path: str | None, refit: bool = False, face: int = 0):
     """(photo BGR, Fit) from a photo and its fit.json, or a fit made now."""
     from ..files import load_photo_and_fit
 
-    return load_photo_and_fit(photo_path, fit_path, refit=refit)
+    return load_photo_and_fit(photo_path, fit_path, refit=refit, face=face)
 
 
 def _output(args, *, time_source=time.monotonic):
@@ -161,7 +161,7 @@ def _cmd_play(args) -> int:
                                       expression_ramp=args.expression_ramp, **kw)
     else:
         utt = utterance_from_audio(args.audio, read_text_arg(args.transcript), **kw)
-    photo, fit = load_face(args.photo, args.fit, args.refit)
+    photo, fit = load_face(args.photo, args.fit, args.refit, args.face)
     out = _output(args)
     try:
         player = Player(cached_rig(fit.wireframe), utt, out)
@@ -245,7 +245,7 @@ def _cmd_kiosk(args) -> int:
         live = LiveFace(camera)
         photo, fit = live.capture()
     else:
-        photo, fit = load_face(args.photo, args.fit, args.refit)
+        photo, fit = load_face(args.photo, args.fit, args.refit, args.face)
     face = Face(photo, fit, cached_rig(fit.wireframe))
 
     from ..video import output_size
@@ -351,7 +351,7 @@ def _headless(session, stop: threading.Event, *, size, fps: float) -> None:
 def _cmd_edit(args) -> int:
     from ..live.editor import EditorWindow
 
-    photo, fit = load_face(args.photo, args.fit, args.refit)
+    photo, fit = load_face(args.photo, args.fit, args.refit, args.face)
     with EditorWindow(photo, fit, args.output, size=args.size) as ed:
         saved = ed.run()
     if saved is not None:

@@ -86,11 +86,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(func=_cmd_view)
 
 
-def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False):
+def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False, face: int = 0):
     """The photo (H, W, 3) uint8 BGR and a wireframe fitted to it (from ``fit_path`` or fitted now)."""
     from facemap.files import load_photo_and_fit  # lazily: fitting loads the detectors
 
-    photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit)
+    photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit, face=face)
     return photo, fit.wireframe
 
 
@@ -156,7 +156,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from render.offscreen import OffscreenRenderer
 
     overrides = parse_controls(args.controls) if args.controls is not None else {}  # before any slow work
-    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit)
+    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit, args.face)
     vec = POSES[args.pose].copy()
     for name, x in overrides.items():
         vec[CONTROL_NAMES.index(name)] = x
@@ -180,7 +180,7 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
         raise FacemapError(f"{args.output}: a sheet is written as .png (or .jpg), not {ext or 'no extension'!r}")
     if args.expressions and args.size is not None:
         raise FacemapError("--size and --expressions do not go together (the expression sheet has fixed cells)")
-    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit, face=args.face)
     try:
         if args.expressions:
             rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend)
@@ -196,7 +196,7 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     from render.window import FaceWindow
 
-    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit)
+    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit, args.face)
     if args.frames is not None and args.frames < 0:
         raise FacemapError("--frames must be >= 0")
     with FaceWindow(photo, wf, size=args.size, msaa=args.msaa, title=f"facemap - {Path(args.photo).name}") as win:

@@ -110,7 +110,7 @@ def _face(args):
     """(photo BGR, Fit) for the command's PHOTO and --fit."""
     from ..files import load_photo_and_fit
 
-    return load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+    return load_photo_and_fit(args.photo, args.fit, refit=args.refit, face=args.face)
 
 
 def _check_motion_args(args) -> None:
