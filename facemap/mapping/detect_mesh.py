@@ -816,7 +816,7 @@ def _resolve(image: np.ndarray, face: FaceBox, turn: int = 0) -> _Hit | None:
             continue
         xy, z, s = _mesh_once(image, _roi_from_detection(f))
         if s >= _MESH_MIN_SCORE:
-            hits.append(_Hit(f, xy, z, s, (turn + k) % 4))
+            hits.append(_Hit(f, xy, z, s, k))  # the photo itself was turned
     if not hits:
         return None
     good = [hit for hit in hits if _sane(hit.xy)]
