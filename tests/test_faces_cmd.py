@@ -13,21 +13,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from _corpus import corpus_stills
 
 from facemap.cli.main import main
 from facemap.mapping.features import nme
 
-CORPUS = Path.home() / ".cache" / "facemap" / "corpus"
 # (still, height in the group photo); 0 is the largest
 PASTES = (("audrey_crop.jpg", 360), ("kim1_crop.jpg", 260), ("obama4_crop.jpg", 190))
 
 
 def corpus_still(name: str) -> np.ndarray:
-    """A corpus still, BGR; skips when the corpus is not cached (the lead switches this to tests/_corpus.py)."""
-    p = CORPUS / name
-    img = cv2.imread(str(p)) if p.is_file() else None
+    """The corpus still called `name`, BGR; skips when the corpus does not have it."""
+    p = next((p for p in corpus_stills() if p.name == name), None)
+    img = cv2.imread(str(p)) if p is not None else None
     if img is None:
-        pytest.skip(f"corpus still {p} not found")
+        pytest.skip(f"corpus still {name} not found")
     return img
 
 

@@ -9,26 +9,29 @@ way up, never as an upright face on its chin and nose.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
+from _corpus import corpus_stills
 
 from facemap.errors import FeatureError
-from facemap.mapping.features import check_face_geometry, features_from_ibug68, nme, yaw_from_ibug68
+from facemap.mapping.features import (
+    check_face_geometry,
+    features_from_ibug68,
+    nme,
+    yaw_from_ibug68,
+)
 from facemap.types import signed_areas
 
-CORPUS = Path.home() / ".cache" / "facemap" / "corpus"
 FIVE = ("audrey_crop.jpg", "kim1_crop.jpg", "obama4_crop.jpg", "franck_02045.jpg", "joconde_crop.jpg")
 
 
 def corpus_still(name: str) -> np.ndarray:
-    """A corpus still, BGR; skips when the corpus is not cached (the lead switches this to tests/_corpus.py)."""
-    p = CORPUS / name
-    img = cv2.imread(str(p)) if p.is_file() else None
+    """The corpus still called `name`, BGR; skips when the corpus does not have it."""
+    p = next((p for p in corpus_stills() if p.name == name), None)
+    img = cv2.imread(str(p)) if p is not None else None
     if img is None:
-        pytest.skip(f"corpus still {p} not found")
+        pytest.skip(f"corpus still {name} not found")
     return img
 
 

@@ -121,7 +121,7 @@ def draw_numbered_boxes(image: np.ndarray, boxes) -> np.ndarray:
     scale = max(0.5, max(image.shape[:2]) / 800)
     thick = max(1, round(2 * scale))
     for i, (x, y, w, h) in enumerate(boxes):
-        p0, p1 = (int(round(x)), int(round(y))), (int(round(x + w)), int(round(y + h)))
+        p0, p1 = (round(x), round(y)), (round(x + w), round(y + h))
         cv2.rectangle(out, p0, p1, (0, 0, 0), thick + 2, cv2.LINE_AA)
         cv2.rectangle(out, p0, p1, (0, 255, 255), thick, cv2.LINE_AA)
         org = (p0[0] + thick + 2, p0[1] + int(30 * scale))

@@ -44,6 +44,7 @@ from .affine import AxisAffine
 from .crop import CropBox, feature_box
 from .detect import DETECTORS, detect
 from .features import features_from_ibug68, yaw_from_ibug68
+from ..errors import FeatureError
 from ..fitfile import Fit
 from ..image import load_image
 from ..types import Features, Landmarks, Wireframe
@@ -240,9 +241,9 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
         registered = True
         times["apply"] = _ms(t)
 
-    from .contours import curve_lips, unfold
+    from .contours import curve_lips
 
-    nodes = unfold(curve_lips(nodes, ref.wireframe), ref.wireframe)
+    nodes, notes = _fold_free(curve_lips(nodes, ref.wireframe), ref.wireframe)
     if level is not None:
         nodes = level.to_photo(nodes)
     # in the photo's frame, after turning back: the ring must tile the photo's own border
@@ -251,7 +252,7 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
     return Fit(
         wireframe=wf, width=w, height=h, features=lm_photo.features.points, detector=lm.scheme, init=init,
         registered=registered, timings_ms=times, residual_before=res_before, residual_after=res_after,
-        landmarks=lm_photo, notes=lm_photo.notes + _pose_notes(lm_photo),
+        landmarks=lm_photo, notes=lm_photo.notes + notes + _pose_notes(lm_photo),
     )
 
 
@@ -294,7 +295,7 @@ class _Level:
     size: tuple[int, int]
 
     @classmethod
-    def of(cls, lm: Landmarks, w: int, h: int) -> "_Level | None":
+    def of(cls, lm: Landmarks, w: int, h: int) -> _Level | None:
         """The levelling of `lm`'s face, or None when it is within :data:`LEVEL_ABOVE` degrees of level."""
         roll = _roll_deg(lm.features.points)
         if abs(roll) <= LEVEL_ABOVE:
@@ -335,6 +336,26 @@ class _Level:
             points=None if lm.points is None else self.to_level(lm.points),
             scheme=lm.scheme, n_faces=lm.n_faces, notes=lm.notes,
         )
+
+
+# Past these the untangled mesh is no longer the face the detector found: the landmarks cross each
+# other (a mask, a drawing, a detection on something that is not a face), so the fit is refused.
+_MAX_BLEND = 0.5
+_MAX_LANDMARK_SHIFT = 0.3  # eye distances
+
+
+def _fold_free(nodes: np.ndarray, wf: Wireframe) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Nodes with no folded skin triangle (:func:`contours.untangle`), and a note if any had to be undone."""
+    from .contours import untangle
+
+    u = untangle(nodes, wf)
+    if u.blend > _MAX_BLEND or u.landmark_shift > _MAX_LANDMARK_SHIFT:
+        raise FeatureError(f"the landmarks found do not form a face that can be meshed ({u.folded} triangles "
+                           f"folded; undoing them moves a landmark {u.landmark_shift:.2f} eye distances)")
+    if not u.folded:
+        return u.nodes, ()
+    return u.nodes, (f"{u.folded} folded triangles of the fit undone (landmarks moved up to "
+                     f"{u.landmark_shift:.2f} eye distances)",)
 
 
 def _ms(t0: float) -> float:
