@@ -303,3 +303,31 @@ def test_turned_face_is_fitted_fold_free(upright_fits, degrees):
     far, near = (right, left) if degrees > 0 else (left, right)
     assert far < 0.8 * near, (far, near)
     assert np.sign(yaw_from_ibug68(p)) == np.sign(degrees)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_rig_of_a_turned_fit_opens_the_jaw_not_the_nose(k):
+    """What ``speak`` animates: on the fit of a photo lying on its side or upside down, jaw_open
+    moves the chin away from the eyes (in the face's frame) as on the upright photo, and the nose not at all."""
+    require_models()
+    from facemap.controls import CONTROL_NAMES, N_CONTROLS
+    from facemap.mapping.fitting import fit
+    from facemap.rig import Rig
+
+    img = corpus_still("kim1_crop.jpg")
+    moves = []
+    for turn in (0, k):
+        wf = fit(np.ascontiguousarray(np.rot90(img, turn))).wireframe
+        c = np.zeros(N_CONTROLS, np.float32)
+        c[CONTROL_NAMES.index("jaw_open")] = 1
+        posed = Rig(wf).pose(c)
+        ib = wf.ibug68
+        eyes, mouth = wf.nodes[ib[[36, 45]]].mean(0), wf.nodes[ib[48:68]].mean(0)
+        down = (mouth - eyes) / np.linalg.norm(mouth - eyes)
+        iod = np.linalg.norm(wf.nodes[ib[45]] - wf.nodes[ib[36]])
+        chin = (posed[ib[8]] - wf.nodes[ib[8]]) @ down / iod
+        nose = np.linalg.norm(posed[ib[30]] - wf.nodes[ib[30]]) / iod
+        moves.append((chin, nose))
+    (chin0, _), (chin, nose) = moves
+    assert chin > 0.1 and chin == pytest.approx(chin0, rel=0.1), moves
+    assert nose < 0.02, moves
