@@ -829,8 +829,8 @@ def _hits(image: np.ndarray, min_eye_distance: float, upto: int | None):
     The first candidate list (see :func:`_face_lists`) with a face the mesh
     confirms gives them; with `upto`, resolving stops once face `upto` is
     found.  When no list of the photo as it is has one, the photo turned by
-    90, 180 and 270 degrees is searched, and the turn whose first face scores
-    highest gives them.
+    180, 90 and 270 degrees is searched, and the turn whose first face scores
+    highest gives them (the search stops at a sure one, >= :data:`_SURE_UPRIGHT`).
     """
     tried: list[FaceBox] = []
 
@@ -851,7 +851,7 @@ def _hits(image: np.ndarray, min_eye_distance: float, upto: int | None):
         tried += [f for f in faces if f not in tried]
     h, w = image.shape[:2]
     best = None
-    for k in (1, 2, 3):
+    for k in (2, 1, 3):  # upside down first: a face on its side is often seen as the photo is
         turned = np.ascontiguousarray(np.rot90(image, k))
         for faces in _face_lists(turned, _DET_MIN_SCORE, min_eye_distance):
             back = [_face_back(f, k, h, w) for f in faces]
@@ -861,6 +861,8 @@ def _hits(image: np.ndarray, min_eye_distance: float, upto: int | None):
                     best = (hits, len(faces))
                 break
             tried += back
+        if best is not None and best[0][0].face.score >= _SURE_UPRIGHT:
+            break  # a sure detection: wrong turns scored at most 0.84
     if best is not None:
         return best[0], best[1], tried
     return [], 0, tried
