@@ -10,7 +10,8 @@ pixels, x right, y down, origin top-left); ``triangles``: M x 3 node indices;
 ``features``: name -> [x, y] of the detected eye/brow/mouth centres;
 ``detector``, ``init``, ``registered``: how the fit was made; ``timings_ms``:
 stage -> milliseconds; ``residual_before``, ``residual_after``: registration's
-mean squared intensity difference (0-1 scale) before and after; ``notes``: text.
+mean squared intensity difference (0-1 scale) before and after; ``notes``: text;
+``source`` (optional): ``photo_sha256``, ``key`` and ``face`` (see ``Fit.source``).
 """
 
 from __future__ import annotations
@@ -56,10 +57,13 @@ class Fit:
     residual_before, residual_after : float
         Registration data term before and after (NaN when not registered).
     notes : tuple of str
-        Remarks of the fit (several faces found, ...).
+        Remarks of the fit (several faces found, the face upside down or
+        turned away, ...).
     source : mapping of str to str
         What the fit was made from: ``photo_sha256`` (the photo file's
-        SHA-256) and, for cached fits, ``key`` (see :mod:`facemap.fitcache`).
+        SHA-256), for cached fits ``key`` (see :mod:`facemap.fitcache`), and
+        ``face``, the face's number in the photo (``--face N``; absent for
+        face 0, the largest).
     """
 
     wireframe: Wireframe
