@@ -108,11 +108,13 @@ def build_composite(images: Sequence, *, names: Sequence[str] | None = None, mir
     # keep the template's margin ring so the surround stays well shaped
     for g in ("margin", "border"):
         mean[tpl.group(g)] = tpl.nodes[tpl.group(g)]
-    ref = retile_surround(tpl.with_nodes(mean.astype(np.float32)), FRAME, FRAME)
+    # the composite's own frame and the source photos' warps tile to the frame as they always did
+    # (min_band=0): the reference is an image to register against, never animated
+    ref = retile_surround(tpl.with_nodes(mean.astype(np.float32)), FRAME, FRAME, min_band=0.0)
     tris = warp_triangles(ref)
     acc = np.zeros((FRAME, FRAME, 3), np.float64)
     for im, nodes in zip(faces, placed):
-        src = retile_surround(tpl.with_nodes(nodes.astype(np.float32)), im.shape[1], im.shape[0])
+        src = retile_surround(tpl.with_nodes(nodes.astype(np.float32)), im.shape[1], im.shape[0], min_band=0.0)
         acc += warp_mesh(im, src.nodes, ref.nodes, tris, (FRAME, FRAME)).astype(np.float64)
     comp = np.clip(acc / len(faces) + 0.5, 0, 255).astype(np.uint8)
     return Composite(image=comp, wireframe=ref, sources=tuple(srcs))
