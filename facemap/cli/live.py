@@ -325,6 +325,7 @@ def _headless(session, stop: threading.Event, *, size, fps: float) -> None:
     from render.offscreen import OffscreenRenderer
 
     from ..live.kiosk import run_headless
+    from ..mapping.iris import irises_for
 
     renderers: dict[int, OffscreenRenderer] = {}
 
@@ -335,7 +336,8 @@ def _headless(session, stop: threading.Event, *, size, fps: float) -> None:
                 old.close()
             renderers.clear()
             f = session.faces[fs.face]
-            r = renderers[fs.face] = OffscreenRenderer(f.photo, f.fit.wireframe, size=size)
+            r = renderers[fs.face] = OffscreenRenderer(f.photo, f.fit.wireframe, size=size,
+                                                       irises=irises_for(f.photo, f.fit.wireframe))
         r.draw(fs.nodes)
 
     try:

@@ -161,7 +161,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     for name, x in overrides.items():
         vec[CONTROL_NAMES.index(name)] = x
     nodes = cached_rig(wf).pose(vec) if args.pose != "rest" or overrides else None
-    with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend) as r:
+    # the iris model runs only when the eyes turn (a still at rest shows the photo's own eyes)
+    gaze = vec[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
+    irises = None
+    if nodes is not None and np.any(gaze != 0):
+        from facemap.mapping.iris import irises_for
+
+        irises = irises_for(photo, wf)
+    with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend, irises=irises) as r:
         rgba = r.render(nodes, overlay=args.wireframe)
         out = write_image(args.output, rgba)
         w, h = r.size
@@ -194,11 +201,13 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    from facemap.mapping.iris import irises_for
     from render.window import FaceWindow
 
     photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit, args.face)
     if args.frames is not None and args.frames < 0:
         raise FacemapError("--frames must be >= 0")
-    with FaceWindow(photo, wf, size=args.size, msaa=args.msaa, title=f"facemap - {Path(args.photo).name}") as win:
+    with FaceWindow(photo, wf, size=args.size, msaa=args.msaa, title=f"facemap - {Path(args.photo).name}",
+                    irises=irises_for(photo, wf)) as win:
         win.run(max_frames=args.frames)
     return 0
