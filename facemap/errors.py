@@ -1,4 +1,12 @@
-"""facemap's errors: each names the problem in words a user can act on."""
+"""facemap's errors: each names the problem in words a user can act on.
+
+``FacemapError`` and its subclasses mean "this input cannot be used": the
+command line prints their message on one line and exits 1.  Anything else
+that escapes a command is a bug in facemap (an *internal error*), reported
+as such with its traceback in a file.  ``Interrupted`` is raised by the
+command line's SIGTERM and SIGHUP handlers so that those signals unwind the
+work as Ctrl-C does (temporary files removed, workers stopped).
+"""
 
 
 class FacemapError(Exception):
@@ -15,3 +23,21 @@ class FeatureError(FacemapError):
 
 class ImageError(FacemapError):
     """The file is missing, not an image, corrupt, or of an unusable size or type."""
+
+
+class UsageError(FacemapError):
+    """Options that do not go together or a value out of range, found after parsing (exit 2)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A signal (SIGTERM, SIGHUP) asked the command to stop; it unwinds as Ctrl-C does.
+
+    Parameters
+    ----------
+    signum : int
+        The signal's number; the command line exits with ``128 + signum``.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = int(signum)

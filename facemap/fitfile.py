@@ -23,13 +23,14 @@ from typing import Mapping
 
 import numpy as np
 
+from .errors import FacemapError
 from .types import FEATURE_NAMES, Landmarks, Wireframe
 
 FORMAT = "facemap-fit"
 VERSION = 1
 
 
-class FitFileError(ValueError):
+class FitFileError(FacemapError, ValueError):
     """A fit.json that cannot be read; the message names the file and the problem."""
 
 

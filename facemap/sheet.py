@@ -18,7 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import FacemapError
 from .fitfile import Fit
+
+
+class SheetError(FacemapError, ValueError):
+    """A sheet that cannot be made of this input: a size too small for its cells, a degenerate fit."""
 
 __all__ = ["SheetLayout", "sheet_poses", "expression_poses", "face_box", "layout", "contact_sheet",
            "expression_sheet", "CELL_ASPECT", "BACKGROUND", "MIN_CELL"]
@@ -93,7 +98,7 @@ def face_box(fit: Fit, *, aspect: float = CELL_ASPECT, margin: float = 0.25) -> 
     p = wf.nodes[wf.ibug68].astype(np.float64)
     iod = float(np.linalg.norm(p[45] - p[36]))
     if not np.all(np.isfinite(p)) or iod <= 0:
-        raise ValueError("the fit's landmark nodes are degenerate (eye corners coincide)")
+        raise SheetError("the fit's landmark nodes are degenerate (eye corners coincide)")
     x0 = min(p[0:17, 0].min(), p[17:27, 0].min())
     x1 = max(p[0:17, 0].max(), p[17:27, 0].max())
     y0 = p[17:27, 1].min()
@@ -133,14 +138,14 @@ class SheetLayout:
 
     def __post_init__(self) -> None:
         if min(self.cell) < MIN_CELL:
-            raise ValueError(f"sheet size {self.size[0]}x{self.size[1]} is too small: cells would be "
+            raise SheetError(f"sheet size {self.size[0]}x{self.size[1]} is too small: cells would be "
                              f"{self.cell[0]}x{self.cell[1]}, need at least {MIN_CELL}x{MIN_CELL}")
         if self.label_height < 1 or self.gap < 0 or self.columns < 1 or self.rows < 1:
             raise ValueError("label_height, columns and rows must be positive and gap >= 0")
         w = self.columns * self.cell[0] + (self.columns + 1) * self.gap
         h = self.rows * (self.cell[1] + self.label_height) + (self.rows + 1) * self.gap
         if w > self.size[0] or h > self.size[1]:
-            raise ValueError(f"cells of {self.cell[0]}x{self.cell[1]} do not fit a {self.size[0]}x{self.size[1]} "
+            raise SheetError(f"cells of {self.cell[0]}x{self.cell[1]} do not fit a {self.size[0]}x{self.size[1]} "
                              "sheet")
 
     def origin(self, k: int) -> tuple[int, int]:

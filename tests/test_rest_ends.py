@@ -194,7 +194,7 @@ def test_cli_speak_lead_in_tail(tmp_path, astronaut_face, gl_context):
         expect = rest_ends(speech.timeline, fps=20, audio_ms=speech.duration, rest=RestEnds(300, 400))
         assert probe(out)["video"]["frames"] == expect.n_frames
         bad = tmp_path / "b.mp4"
-        assert main([*args, "-o", str(bad), "--lead-in", "40"]) == 1
+        assert main([*args, "-o", str(bad), "--lead-in", "40"]) == 2  # a usage error: --lead-in too short for --fps
         assert not bad.exists()
     finally:
         gl_context.make_current()

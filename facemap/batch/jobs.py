@@ -50,7 +50,7 @@ _MAX_LIST_BYTES = 200_000_000
 _VIDEO_EXTS = (".mp4", ".m4v", ".mov", ".mkv")
 
 
-class JobError(ValueError):
+class JobError(FacemapError, ValueError):
     """A job with one or more problems; ``problems`` lists them, one sentence each."""
 
     def __init__(self, problems: list[str]) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..errors import FacemapError
@@ -10,15 +11,59 @@ from ..errors import FacemapError
 MAX_TEXT_FILE = 1_000_000  # bytes
 
 
+#: The one ``--size`` rule: each side at least 16, at most 3840 wide and 2160 high.
+SIZE_MIN = 16
+SIZE_MAX = (3840, 2160)
+SIZE_HELP = (f"WxH, {SIZE_MIN}x{SIZE_MIN} to {SIZE_MAX[0]}x{SIZE_MAX[1]}")
+VIDEO_SIZE_HELP = SIZE_HELP + " (an odd side is rounded down to even, as H.264 needs)"
+
+
 def parse_size(text: str) -> tuple[int, int]:
-    """``"1280x720"`` -> (1280, 720); argparse-friendly errors."""
+    """``"1280x720"`` -> (1280, 720), inside the one size rule (``SIZE_HELP``); argparse type."""
     try:
         w, h = (int(v) for v in text.lower().replace("*", "x").split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"size must look like 1280x720, got {text!r}") from None
-    if not (0 < w <= 8192 and 0 < h <= 8192):
-        raise argparse.ArgumentTypeError(f"size {w}x{h} out of range (1..8192 per side)")
+    if not (SIZE_MIN <= w <= SIZE_MAX[0] and SIZE_MIN <= h <= SIZE_MAX[1]):
+        raise argparse.ArgumentTypeError(f"size {w}x{h} is out of range: give {SIZE_HELP}")
     return w, h
+
+
+def parse_video_size(text: str) -> tuple[int, int]:
+    """``parse_size`` for a video: an odd side is rounded down to even, with a note on stderr."""
+    w, h = parse_size(text)
+    even = (w // 2 * 2, h // 2 * 2)
+    if even != (w, h):
+        print(f"facemap: note: --size {w}x{h} rounded to {even[0]}x{even[1]} (H.264 needs even sides)",
+              file=sys.stderr)
+    return even
+
+
+def number(lo: float, hi: float, *, integer: bool = False, unit: str = ""):
+    """An argparse type: a finite number (``integer``: a whole one) from ``lo`` to ``hi``.
+
+    argparse puts the option's name before the message
+    (``argument --fps: must be 1-120 frames per second, got '0'``).
+    """
+    def parse(text: str):
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            v = None
+        if v is None or v != v or not lo <= v <= hi:
+            kind = "a whole number" if integer else "a number"
+            raise argparse.ArgumentTypeError(f"must be {kind} {lo:g}-{hi:g}{' ' + unit if unit else ''}, "
+                                             if not integer else
+                                             f"must be {kind} {int(lo)}-{int(hi)}{' ' + unit if unit else ''}, "
+                                             f"got {text!r}")
+        return v
+
+    parse.__name__ = "integer" if integer else "number"
+    return parse
+
+
+#: ``--seed``: what NumPy's generators take, kept to 32 bits.
+seed = number(0, 2**32 - 1, integer=True)
 
 
 def read_text_arg(arg: str | None) -> str | None:

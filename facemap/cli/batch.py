@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..errors import UsageError
+
 
 def _workers(text: str) -> int:
     try:
@@ -39,7 +41,7 @@ def _cmd_batch(args) -> int:
     from ..files import check_output
 
     if args.workers is not None and args.scheduler:
-        raise ValueError("--workers is for the local pool; with --scheduler the cluster's workers run the jobs")
+        raise UsageError("--workers is for the local pool; with --scheduler the cluster's workers run the jobs")
     config = BatchConfig(workers=args.workers, scheduler=args.scheduler, resume=args.resume)
     try:
         jobs = load_jobs(args.jobs)  # every problem of every job, before anything is made or written

@@ -20,7 +20,8 @@ import threading
 import time
 from pathlib import Path
 
-from .args import add_fit_options, parse_size, read_text_arg, video_path
+from .args import (SIZE_HELP, VIDEO_SIZE_HELP, add_fit_options, number, parse_size, parse_video_size, read_text_arg,
+                   seed, video_path)
 from ..errors import FacemapError
 
 __all__ = ["add_commands", "load_face"]
@@ -30,7 +31,8 @@ __all__ = ["add_commands", "load_face"]
 def _sound_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-sound", action="store_true", help="do not open a sound device (silent, wall clock)")
     p.add_argument("--device", help="sound output device (number or part of its name; default: the system's)")
-    p.add_argument("--latency", type=float, default=0.03, help="sound output latency asked for, seconds (default 0.03)")
+    p.add_argument("--latency", type=number(0, 2, unit="seconds"), default=0.03,
+                   help="sound output latency asked for, 0-2 seconds (default 0.03)")
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -42,20 +44,22 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--audio", help="a recording to lip-sync (or the sound of --timeline)")
     p.add_argument("--text", dest="transcript", help="what --audio says (aligns instead of recognising)")
     p.add_argument("--timeline", help="timeline file: Rhubarb TSV/XML/JSON, Moho .dat, Papagayo .pgo, TextGrid")
-    p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of frame-based timeline files")
+    p.add_argument("--timeline-fps", type=number(1, 1000, unit="frames per second"), default=24.0,
+                   help="frame rate of frame-based timeline files")
     add_fit_options(p)
-    p.add_argument("--size", type=parse_size, help="window size WxH (default: the photo's, up to 1280x720)")
+    p.add_argument("--size", type=parse_size, help=f"window size {SIZE_HELP} (default: the photo's, up to 1280x720)")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us)")
     p.add_argument("--rate", type=int, default=175, help="speaking rate, words per minute (default 175)")
-    p.add_argument("--fps", type=float, default=60.0, help="most frames per second drawn (default 60)")
+    p.add_argument("--fps", type=number(1, 240, unit="frames per second"), default=60.0,
+                   help="most frames per second drawn, 1-240 (default 60)")
     p.add_argument("--wireframe", action="store_true", help="start with the wireframe overlay on")
     p.add_argument("--no-blinks", action="store_true")
     p.add_argument("--no-idle", action="store_true")
     p.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
                    help="idle gaze and speech-driven head and brow motion (default subtle)")
-    p.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+    p.add_argument("--expression-ramp", type=number(0, 10_000, integer=True, unit="ms"), default=250, metavar="MS",
                    help="time an inline [tag]'s expression takes to come, ms (default 250)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0, help="seed of blinks and idle motion (0 to 2**32-1)")
     p.add_argument("--exit-at-end", action="store_true", help="close the window when the utterance ends")
     _sound_args(p)
     p.set_defaults(func=_cmd_play)
@@ -73,9 +77,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     k.add_argument("--camera-mirror", action="store_true", help="the camera mirrors its frames (selfie view)")
     k.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
                    help="idle gaze and speech-driven head and brow motion (default subtle)")
-    k.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+    k.add_argument("--expression-ramp", type=number(0, 10_000, integer=True, unit="ms"), default=250, metavar="MS",
                    help="time an inline [tag]'s expression takes to come and go, ms (default 250)")
-    k.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765; 0 picks a free one)")
+    k.add_argument("--port", type=number(0, 65535, integer=True), default=8765, help="HTTP port (default 8765; 0 picks a free one)")
     k.add_argument("--host", default="127.0.0.1", help="HTTP address (default 127.0.0.1)")
     k.add_argument("--allow-remote", action="store_true",
                    help="allow a --host other machines can reach (needs --token or FACEMAP_TOKEN)")
@@ -87,15 +91,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     k.add_argument("--headless", action="store_true", help="no window: render offscreen (sound still plays)")
     k.add_argument("--record", type=video_path,
                    help="write what was shown (idle included, in wall-clock time) and said to this MP4 at the end")
-    k.add_argument("--record-fps", type=float, default=25.0, help="frame rate of --record (default 25)")
-    k.add_argument("--size", type=parse_size, help="window / recording size WxH (default: the photo's, up to 1280x720)")
-    k.add_argument("--fps", type=float, default=30.0, help="frames per second drawn (default 30)")
+    k.add_argument("--record-fps", type=number(1, 120, unit="frames per second"), default=25.0,
+                   help="frame rate of --record, 1-120 (default 25)")
+    k.add_argument("--size", type=parse_video_size,
+                   help=f"window / recording size {VIDEO_SIZE_HELP} (default: the photo's, up to 1280x720)")
+    k.add_argument("--fps", type=number(1, 240, unit="frames per second"), default=30.0,
+                   help="frames per second drawn, 1-240 (default 30)")
     k.add_argument("--voice", default="en-us", help="default espeak-ng voice (default en-us)")
     k.add_argument("--rate", type=int, default=175, help="default speaking rate, words per minute")
-    k.add_argument("--max-queue", type=int, default=16, help="utterances that may wait (default 16)")
-    k.add_argument("--max-chars", type=int, default=1000, help="longest text accepted (default 1000)")
+    k.add_argument("--max-queue", type=number(1, 10_000, integer=True), default=16,
+                   help="utterances that may wait, 1-10000 (default 16)")
+    k.add_argument("--max-chars", type=number(1, 5000, integer=True), default=1000,
+                   help="longest text accepted, 1-5000 characters (default 1000)")
     k.add_argument("--no-idle", action="store_true", help="no blinks or idle motion")
-    k.add_argument("--seed", type=int, default=0)
+    k.add_argument("--seed", type=seed, default=0, help="seed of blinks and idle motion (0 to 2**32-1)")
     k.add_argument("--exit-on-eof", action="store_true",
                    help="when standard input ends, finish what is queued and exit")
     k.add_argument("--verbose", action="store_true", help="log every request and utterance to stderr")
@@ -108,7 +117,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("photo", help="the photo the fit belongs to")
     add_fit_options(e)
     e.add_argument("-o", "--output", required=True, help="corrected fit.json to write on S")
-    e.add_argument("--size", type=parse_size, help="window size WxH")
+    e.add_argument("--size", type=parse_size, help=f"window size {SIZE_HELP}")
     e.set_defaults(func=_cmd_edit)
 
 

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
+import tempfile
+import threading
+import traceback
 
-from ..errors import FacemapError
+from ..errors import FacemapError, Interrupted, UsageError
 
 # Modules that define add_commands(subparsers); each owns its commands.
 _COMMAND_MODULES = ("facemap.cli.mapping", "facemap.cli.render", "facemap.cli.speech", "facemap.cli.live",
@@ -60,17 +66,79 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one ``facemap`` command; its exit status.
+
+    0: done.  1: the input cannot be used (one line naming it).  2: a usage
+    error.  3: an internal error (a bug): one line saying so, the traceback in
+    a file whose path it names.  128 + N: stopped by signal N (SIGINT,
+    SIGTERM, SIGHUP), with the temporary files removed.
+    """
     ap = build_parser()
     args = ap.parse_args(argv)
+    with _signals_interrupt():
+        try:
+            _check_outputs(args)
+            return int(args.func(args) or 0)
+        except UsageError as e:
+            print(f"facemap {args.command}: error: {_one_line(e)} (see facemap {args.command} --help)",
+                  file=sys.stderr)
+            return 2
+        except (FacemapError, OSError) as e:
+            print(f"facemap: error: {_one_line(e)}", file=sys.stderr)
+            return 1
+        except Interrupted as e:
+            print(f"facemap: interrupted by {signal.Signals(e.signum).name}", file=sys.stderr)
+            return 128 + e.signum
+        except KeyboardInterrupt:
+            print("facemap: interrupted", file=sys.stderr)
+            return 128 + signal.SIGINT
+        except Exception as e:  # noqa: BLE001 - a bug: say so, keep the traceback
+            print(f"facemap: internal error ({type(e).__name__}: {_one_line(e)}); this is a bug in facemap, "
+                  f"not a problem with the input; traceback in {_write_traceback(e, argv)}", file=sys.stderr)
+            return 3
+
+
+@contextlib.contextmanager
+def _signals_interrupt():
+    """SIGTERM and SIGHUP raise ``Interrupted`` in the main thread, as SIGINT raises KeyboardInterrupt.
+
+    A second such signal while the first unwinds is ignored, so that the
+    clean-up (temporary files, worker processes, ffmpeg) is not cut short.
+    The previous handlers come back at the end (the CLI runs in-process in
+    tests).  Off the main thread nothing changes (Python allows handlers
+    only there).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        for s in _SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in _SIGNALS}
     try:
-        _check_outputs(args)
-        return int(args.func(args) or 0)
-    except (FacemapError, ValueError, OSError) as e:
-        print(f"facemap: error: {_one_line(e)}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("facemap: interrupted", file=sys.stderr)
-        return 130
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _write_traceback(e: BaseException, argv: list[str] | None) -> str:
+    """Write ``e``'s traceback (and the command line) to a new file in the temporary folder; its path."""
+    text = (f"facemap {' '.join(sys.argv[1:] if argv is None else argv)}\n"
+            + "".join(traceback.format_exception(type(e), e, e.__traceback__)))
+    try:
+        fd, path = tempfile.mkstemp(prefix="facemap-crash-", suffix=".txt")
+        with os.fdopen(fd, "w", encoding="utf-8", errors="replace") as f:
+            f.write(text)
+    except OSError:
+        return "no file (the temporary folder is not writable)"
+    return path
 
 
 def _one_line(e: BaseException) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from facemap.cli.args import add_fit_options, parse_size
+from facemap.cli.args import SIZE_HELP, add_fit_options, parse_size
 from facemap.controls import CONTROL_NAMES, CONTROLS
 from facemap.errors import FacemapError
 
@@ -52,7 +52,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     add_fit_options(r)
     r.add_argument("-o", "--output", required=True, help="image to write (.png, .jpg, ...)")
-    r.add_argument("--size", type=parse_size, help="output size WxH (default: the photo's); letterboxed")
+    r.add_argument("--size", type=parse_size, help=f"output size {SIZE_HELP} (default: the photo's); letterboxed")
     r.add_argument("--pose", choices=_POSE_NAMES, default="rest", help="pose to render (default: rest)")
     r.add_argument("--controls", metavar="NAME=VALUE,...",
                    help="set controls by name over the --pose, e.g. jaw_open=0.3,lip_close=1 (names and ranges: "
@@ -68,7 +68,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     add_fit_options(c)
     c.add_argument("-o", "--output", required=True, help="image to write (.png; .jpg also works)")
-    c.add_argument("--size", type=parse_size, help="sheet size WxH (default: 240-pixel-wide cells)")
+    c.add_argument("--size", type=parse_size, help=f"sheet size {SIZE_HELP} (default: 240-pixel-wide cells)")
     c.add_argument("--expressions", action="store_true",
                    help="the expression sheet instead: rest, the six expressions, the brows, the four gaze "
                         "directions and a half blink (facemap.sheet.expression_sheet)")
@@ -80,7 +80,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                    "(rest, jaw-open, smile, blink), Esc/Q quit.")
     v.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     add_fit_options(v)
-    v.add_argument("--size", type=parse_size, help="initial window size WxH")
+    v.add_argument("--size", type=parse_size, help=f"initial window size {SIZE_HELP}")
     _gl_args(v, backend=False)
     v.add_argument("--frames", type=int, default=None, help=argparse.SUPPRESS)  # for tests: stop after N frames
     v.set_defaults(func=_cmd_view)
@@ -181,13 +181,10 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
     if args.expressions and args.size is not None:
         raise FacemapError("--size and --expressions do not go together (the expression sheet has fixed cells)")
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
-    try:
-        if args.expressions:
-            rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend)
-        else:
-            rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
-    except ValueError as e:
-        raise FacemapError(str(e)) from None
+    if args.expressions:
+        rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend)
+    else:
+        rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
     out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]), png_compression=9)
     print(f"wrote contact sheet {rgb.shape[1]}x{rgb.shape[0]} -> {out}")
     return 0

@@ -11,8 +11,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from .args import add_fit_options, parse_size, read_text_arg, video_path
-from ..errors import FacemapError
+from .args import (VIDEO_SIZE_HELP, add_fit_options, number, parse_video_size, read_text_arg, seed,
+                   video_path)
+from ..errors import FacemapError, UsageError
 
 
 def _video_args(p: argparse.ArgumentParser, *, output: bool = True) -> None:
@@ -21,23 +22,25 @@ def _video_args(p: argparse.ArgumentParser, *, output: bool = True) -> None:
         p.add_argument("-o", "--output", required=True, type=video_path,
                        help="video to write: .mp4 (or .mov, .mkv, .m4v), H.264 + AAC")
     add_fit_options(p)
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
-    p.add_argument("--size", type=parse_size, help="video size WxH (default: the photo's, up to 1920x1080)")
+    p.add_argument("--fps", type=number(1, 120, unit="frames per second"), default=30.0,
+                   help="frames per second, 1-120 (default 30)")
+    p.add_argument("--size", type=parse_video_size,
+                   help=f"video size {VIDEO_SIZE_HELP} (default: the photo's, up to 1920x1080)")
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0, help="multisample anti-aliasing")
     p.add_argument("--no-blinks", action="store_true", help="do not blink")
     p.add_argument("--no-idle", action="store_true", help="no idle head motion or idle gaze")
     p.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
                    help="head, brow and eye motion besides the mouth: none (no idle or speech motion), "
                         "subtle (default) or lively")
-    p.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+    p.add_argument("--expression-ramp", type=number(0, 10_000, integer=True, unit="ms"), default=250, metavar="MS",
                    help="time an expression ([smile] ...) takes to come and go, ms (default 250)")
-    p.add_argument("--seed", type=int, default=0, help="seed of blinks, idle and speech motion")
+    p.add_argument("--seed", type=seed, default=0, help="seed of blinks, idle and speech motion (0 to 2**32-1)")
     p.add_argument("--cues", type=cues_path,
                    help="also write the mouth cues (.tsv, .json or .dat), timed as in the video "
                         "(expressions: in the .json, or in NAME.expr.tsv beside the others)")
-    p.add_argument("--lead-in", type=int, metavar="MS", help="rest before the speech, ms (default 100, "
+    p.add_argument("--lead-in", type=number(0, 10_000, integer=True, unit="ms"), metavar="MS", help="rest before the speech, ms (default 100, "
                    "at least two frames)")
-    p.add_argument("--tail", type=int, metavar="MS", help="rest after the mouth has settled, ms (default 200, "
+    p.add_argument("--tail", type=number(0, 10_000, integer=True, unit="ms"), metavar="MS", help="rest after the mouth has settled, ms (default 200, "
                    "at least two frames)")
 
 
@@ -71,7 +74,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("photo")
     p.add_argument("--timeline", required=True, help="timeline file")
     p.add_argument("--audio", help="sound to put in the video")
-    p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
+    p.add_argument("--timeline-fps", type=number(1, 1000, unit="frames per second"), default=24.0,
+                   help="frame rate of a Moho .dat (default 24)")
     p.add_argument("--expressions", help="expression track (.expr.tsv); default: the .json timeline's "
                                          "\"expressions\", or NAME.expr.tsv beside the timeline if there is one")
     _video_args(p)
@@ -89,7 +93,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, type=cues_path,
                    help="cues file (.tsv .json .xml .dat .pgo .TextGrid); the [tags] of TEXT go into a .json's "
                         "\"expressions\", else into NAME.expr.tsv beside it (a NAME.expr.tsv output: only them)")
-    p.add_argument("--fps", type=float, default=24.0, help="frame rate of .dat/.pgo output")
+    p.add_argument("--fps", type=number(1, 1000, unit="frames per second"), default=24.0,
+                   help="frame rate of .dat/.pgo output (default 24; whole for .pgo)")
     p.set_defaults(func=_cmd_phonemes)
 
 
@@ -114,11 +119,26 @@ def _face(args):
 
 
 def _check_motion_args(args) -> None:
-    """Bad --expression-ramp fails before any work."""
+    """Bad --expression-ramp, --lead-in or --tail (for the --fps) fails before any work."""
     from ..speech.expression import _MAX_RAMP
+    from ..speech.rest import RestEnds
 
     if not 0 <= args.expression_ramp <= _MAX_RAMP:
-        raise FacemapError(f"--expression-ramp must be 0-{_MAX_RAMP} ms, got {args.expression_ramp}")
+        raise UsageError(f"--expression-ramp must be 0-{_MAX_RAMP} ms, got {args.expression_ramp}")
+    for option, value in (("--lead-in", args.lead_in), ("--tail", args.tail)):
+        if value is None:
+            continue
+        try:
+            RestEnds(**{option[2:].replace("-", "_"): value}).resolve(args.fps)
+        except ValueError as e:  # the checks of these two numbers alone
+            raise UsageError(str(e).replace(f"{option[2:]} of", option, 1)) from None
+    _check_pgo_fps(getattr(args, "cues", None), args.fps)
+
+
+def _check_pgo_fps(path: str | None, fps: float) -> None:
+    """A Papagayo file stores whole frame rates: refuse ``--fps 29.97`` for a .pgo before any work."""
+    if path is not None and Path(path).suffix.lower() == ".pgo" and fps != int(fps):
+        raise UsageError(f"{path}: a Papagayo .pgo file stores whole frame rates; --fps {fps:g} is not one")
 
 
 def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None) -> None:
@@ -244,6 +264,7 @@ def _cmd_phonemes(args) -> int:
     from ..speech import recognize_file
     from ..speech.expression import ExpressionTrack, speak
 
+    _check_pgo_fps(args.output, args.fps)
     if args.transcript is not None and args.audio is None:
         raise FacemapError("--text is the transcript of --audio; to speak a text give it as TEXT")
     if args.text is None and args.audio is None:
