@@ -101,7 +101,7 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
     muxer = check_video_path(path)
     path = check_output(path)
     tmp = temp_beside(path)
-    wav_tmp = None
+    wav_tmp = proc = None
     try:
         cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y"]
         first = None
@@ -159,6 +159,9 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         tmp = None
         return path
     finally:
+        if proc is not None and proc.returncode is None:  # interrupted (Ctrl-C, SIGTERM) or failed: stop
+            proc.kill()  # ffmpeg before removing its output, or it could write the file after the unlink
+            proc.wait()
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
         if wav_tmp is not None:

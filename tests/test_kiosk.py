@@ -547,8 +547,8 @@ def test_cli_http_sigterm_clean_shutdown(photo_and_fit, tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert rc == 0, err
-    assert out.exists() and "wrote" in err
+    assert rc == 128 + signal.SIGTERM, err  # as every command a signal stops
+    assert out.exists() and "wrote" in err and "stopped by SIGTERM" in err
 
 
 @pytest.mark.window

@@ -42,7 +42,15 @@ __all__ = ["run_local"]
 
 def _worker_main(conn, tmpdir: str, cache_dir: str | None) -> None:
     """A worker process: run the jobs sent on ``conn`` until it sends None or closes."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the coordinator decides
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
+    def stop(signum, frame):  # the coordinator's terminate(): unwind, so ffmpeg and the temp files go
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    signal.signal(signal.SIGTERM, stop)
+    from ..errors import Interrupted
     from .worker import JobFailure, state
 
     w = state(cache_dir)
@@ -66,6 +74,8 @@ def _worker_main(conn, tmpdir: str, cache_dir: str | None) -> None:
             except JobFailure as e:
                 out.unlink(missing_ok=True)
                 conn.send(("failed", i, e.message, e.transient))
+    except Interrupted:  # terminated: the job's temporary files are gone; nothing more to say
+        pass
     finally:
         w.close()
 
@@ -225,6 +235,10 @@ def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None
                 for i in list(queue):
                     book.failed(i, "every worker process died; see the errors above")
                 queue.clear()
+    except BaseException:  # interrupted (Ctrl-C, SIGTERM, SIGHUP): stop the jobs now, not when they end
+        for p in procs:
+            p.proc.terminate()
+        raise
     finally:
         for p in procs:
             try:

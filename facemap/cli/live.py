@@ -271,6 +271,7 @@ def _cmd_kiosk(args) -> int:
     if looker is not None:
         looker.start()
     stop = threading.Event()
+    stopped_by: list[int] = []
     server = None
     old_handlers = {}
     try:
@@ -279,8 +280,12 @@ def _cmd_kiosk(args) -> int:
                                  verbose=args.verbose, token=token, cors=args.cors).start()
         if isinstance(out, AudioOutput) and args.headless:
             out.wait_running(timeout=3.0)  # a just-opened device may sit still a while
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            old_handlers[sig] = signal.signal(sig, lambda *_: stop.set())
+        def on_signal(signum, frame) -> None:  # end as the window or EOF would, then exit 128 + signum
+            stopped_by.append(signum)
+            stop.set()
+
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            old_handlers[sig] = signal.signal(sig, on_signal)
         where = f"listening on {server.url}; the face at {server.url}/, the operator page at /operator" \
             if server else "reading standard input"
         print(f"facemap kiosk: {where}; sound: {out.describe()}", file=sys.stderr, flush=True)
@@ -326,6 +331,9 @@ def _cmd_kiosk(args) -> int:
     if recorder is not None:
         path = recorder.write(args.record, session.faces, size=size)
         print(f"facemap kiosk: wrote {path} ({recorder.n_frames / recorder.fps:.2f} s)", file=sys.stderr)
+    if stopped_by:
+        print(f"facemap kiosk: stopped by {signal.Signals(stopped_by[0]).name}", file=sys.stderr)
+        return 128 + stopped_by[0]
     return 0
 
 

@@ -45,7 +45,7 @@ from typing import Callable
 import numpy as np
 
 from .audio_out import TimeSource
-from ..controls import clip, neutral
+from ..controls import CONTROL_NAMES, clip, neutral
 from ..errors import FacemapError
 
 __all__ = [
@@ -71,6 +71,9 @@ _PENDING = ("queued", "synthesizing", "ready")
 _VOICE_RE = re.compile(r"^[A-Za-z0-9_+./-]{1,64}$")
 # Seconds to hand the eyes from the idle gaze to the visitor and back.
 _LOOK_BLEND_S = 0.3
+
+
+_BLINKS = (CONTROL_NAMES.index("blink_l"), CONTROL_NAMES.index("blink_r"))  # the lids, as an index: list(_BLINKS)
 
 
 class KioskError(FacemapError):
@@ -890,14 +893,21 @@ class Recorder:
         self._lock = threading.Lock()
 
     @staticmethod
-    def _rest_of(entry) -> tuple:
-        """The same frame as the idle face, mouth at rest (posed at write time)."""
+    def _rest_of(entry, *, eyes_open: bool = False) -> tuple:
+        """The same frame as the idle face, mouth at rest (posed at write time); ``eyes_open``: lids up too."""
         from ..speech.visemes import MOUTH_INDEX
 
         face, _, _, _, base = entry
         c = base.copy()
         c[MOUTH_INDEX] = neutral()[MOUTH_INDEX]
+        if eyes_open:
+            c[list(_BLINKS)] = neutral()[list(_BLINKS)]
         return (face, None, c, True, c)
+
+    @staticmethod
+    def _settled(entry) -> bool:
+        """At rest with the eyes open: how a recording may end."""
+        return entry[3] and bool(np.all(np.abs(entry[2][list(_BLINKS)] - neutral()[list(_BLINKS)]) < 1e-3))
 
     def add_frame(self, fs: FrameState) -> None:
         """Record the frame drawn at session time ``fs.t`` (the idle face counts as at rest)."""
@@ -934,12 +944,13 @@ class Recorder:
                 return
             head = next((i for i, f in enumerate(self.frames) if not f[3]), len(self.frames))
             if head < n:
-                first_moving = self.frames[head]
+                first_moving = self.frames[min(head, len(self.frames) - 1)]  # all at rest: a short recording
                 self.frames[:0] = [self._rest_of(first_moving)] * (n - head)
                 self.lead += n - head
-            end = next((i for i, f in enumerate(reversed(self.frames)) if not f[3]), len(self.frames))
+            # It ends at rest with the eyes open (stopped mid-sentence or mid-blink: rest frames added).
+            end = next((i for i, f in enumerate(reversed(self.frames)) if not self._settled(f)), len(self.frames))
             if end < n:
-                self.frames.extend([self._rest_of(self.frames[-1])] * (n - end))
+                self.frames.extend([self._rest_of(self.frames[-1], eyes_open=True)] * (n - end))
                 self.tail += n - end
 
     @property
