@@ -54,6 +54,13 @@ def check_output(path: str | os.PathLike, *, mkdir: bool = False, directory: boo
         raise OutputError(f"{path}: the directory {parent} does not exist (create it, or give --mkdir)")
     if not directory and path.is_dir():
         raise OutputError(f"{path}: is a directory")
+    if parent.is_dir():  # can a file be made there? (access() says yes to root on a read-only file system)
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".facemap-probe-", dir=parent)
+        except OSError as e:
+            raise OutputError(f"{path}: cannot write in the directory {parent} ({e.strerror or e})") from None
+        os.close(fd)
+        os.unlink(probe)
     if directory and path.exists() and not path.is_dir():
         raise OutputError(f"{path}: exists and is not a directory")
     return path
@@ -83,8 +90,11 @@ def temp_beside(path: str | os.PathLike, suffix: str | None = None) -> Path:
     readable as any file the user makes (a web server, another user).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix if suffix is None else suffix,
-                               dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix if suffix is None else suffix,
+                                   dir=path.parent)
+    except OSError as e:  # named after the path given, not the temporary one
+        raise OutputError(f"{path}: cannot write there ({e.strerror or e})") from None
     try:
         os.fchmod(fd, file_mode())
     finally:

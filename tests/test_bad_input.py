@@ -235,9 +235,9 @@ bad("timeline-missing", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "
 BAD_AUDIO = {
     "missing.wav": "no such audio file",
     "empty.wav": "the file is empty",
-    "text.wav": "not a readable WAV file",
+    "text.wav": "holds no audio: it is text",
     "corrupt_header.wav": "not a readable WAV file",
-    "garbage.mp3": "not a readable audio file",
+    "garbage.mp3": "not an audio file we can read",
     "silence.wav": "silent",
     "header_claims_1h.wav": "over the limit of 10 minutes",
     "sparse_1h.wav": "over the limit of 10 minutes",
@@ -330,6 +330,63 @@ good("out-speak-.mkv", [*SPEAK[:-1], "{out}/x.mkv", "--size", "64x64", "--fps", 
      check="container:matroska")
 good("out-speak-.mov", [*SPEAK[:-1], "{out}/x.mov", "--size", "64x64", "--fps", "8"], ["x.mov"],
      check="container:mov")
+
+
+# ---- issue 21 (and 18, part 6): errors in our words, one --size rule, arguments before devices
+
+RENDER = ("render", "{photo}", "--fit", "{fit}", "-o", "{out}/x.png")
+bad("i21-seed-negative", [*SPEAK, "--seed", "-1"], "argument --seed: must be a whole number 0-4294967295", rc=2)
+bad("i21-seed-not-a-number", [*SPEAK, "--seed", "x"], "argument --seed", rc=2)
+bad("i21-lipsync-photo-as-speech", ["lipsync", "{photo}", "{in}/face.jpg", "--fit", "{fit}", "-o", "{out}/x.mp4"],
+    ("{in}/face.jpg", "holds no audio: it is a JPEG image"))
+bad("i21-audio-text-file", ["phonemes", "--audio", "{in}/text_ok.txt", "-o", "{out}/c.tsv"],
+    ("{in}/text_ok.txt", "holds no audio: it is text"))
+bad("i21-audio-silent-video", ["phonemes", "--audio", "{in}/silent_video.mp4", "-o", "{out}/c.tsv"],
+    ("{in}/silent_video.mp4", "holds no audio: the file has no sound track"))
+bad("i21-audio-directory", ["phonemes", "--audio", "{in}/tl", "-o", "{out}/c.tsv"], "is a directory")
+for name in ("mp3_named.wav", "flac_named.dat", "ogg_named.txt", "m4a_named.bin"):  # by content, not by name
+    good(f"i21-audio-by-content-{name}", ["phonemes", "--audio", "{in}/" + name, "-o", "{out}/c.tsv"], ["c.tsv"],
+         check="speech_cues")
+bad("i21-render-read-only-dir", [*RENDER[:-1], "/sys/out.png"], "/sys/out.png: cannot write in the directory /sys")
+bad("i21-speak-output-in-proc", [*SPEAK[:-1], "/proc/x.mp4"], "/proc/x.mp4: cannot write in the directory /proc")
+bad("i21-unknown-voice-says-run-voices", ["phonemes", "Hi.", "--voice", "zz-zz", "-o", "{out}/c.tsv"],
+    "run 'facemap voices' for the list")
+bad("i21-voices-no-match", ["voices", "no-such-language"], "no espeak-ng voice matches 'no-such-language'")
+bad("i21-size-too-big", [*SPEAK, "--size", "8000x8000"], "argument --size: size 8000x8000 is out of range", rc=2)
+bad("i21-size-too-small", [*RENDER, "--size", "8x8"], "16x16 to 3840x2160", rc=2)
+bad("i21-size-zero", [*SPEAK, "--size", "0x100"], "out of range", rc=2)
+bad("i21-size-negative", [*SPEAK, "--size", "-100x100"], "size", rc=2)
+bad("i21-size-three-numbers", [*SPEAK, "--size", "10x10x10"], "size must look like", rc=2)
+good("i21-size-odd-video-rounded", [*SPEAK, "--size", "65x49", "--fps", "8"], ["x.mp4"], check="video_size:64x48")
+good("i21-size-odd-image-rendered", [*RENDER, "--size", "65x49"], ["x.png"], check="image_size:65x49")
+bad("i21-fps-zero", [*SPEAK, "--fps", "0"], "argument --fps: must be a number 1-120", rc=2)
+bad("i21-fps-nan", [*SPEAK, "--fps", "nan"], "argument --fps", rc=2)
+bad("i21-fps-huge", [*SPEAK, "--fps", "1e9"], "argument --fps", rc=2)
+bad("i21-lead-in-negative", [*SPEAK, "--lead-in", "-5"], "argument --lead-in", rc=2)
+bad("i21-lead-in-one-frame", [*SPEAK, "--lead-in", "10"], "--lead-in 10 ms is 1 frame(s) at 30 fps", rc=2)
+bad("i21-tail-too-long", [*SPEAK, "--tail", "99999999"], "argument --tail", rc=2)
+bad("i21-expression-ramp-negative", [*SPEAK, "--expression-ramp", "-1"], "argument --expression-ramp", rc=2)
+bad("i21-timeline-fps-zero", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "{in}/tl/no_extension",
+                              "--timeline-fps", "0", "-o", "{out}/x.mp4"], "argument --timeline-fps", rc=2)
+bad("i21-phonemes-fps-zero", ["phonemes", "Hi.", "-o", "{out}/c.dat", "--fps", "0"], "argument --fps", rc=2)
+bad("i21-pgo-fractional-fps", ["phonemes", "Hi.", "-o", "{out}/c.pgo", "--fps", "23.5"], "whole frame rates",
+    rc=2)
+bad("i21-cues-pgo-fractional-fps", [*SPEAK, "--cues", "{out}/c.pgo", "--fps", "29.97"], "whole frame rates", rc=2)
+bad("i21-kiosk-port-out-of-range", ["kiosk", "{photo}", "--fit", "{fit}", "--port", "70000", "--headless"],
+    "argument --port: must be a whole number 0-65535", rc=2)
+bad("i21-kiosk-port-negative", ["kiosk", "{photo}", "--fit", "{fit}", "--port", "-1", "--headless"],
+    "argument --port", rc=2)
+bad("i21-kiosk-all-interfaces-hint", ["kiosk", "{photo}", "--fit", "{fit}", "--host", "0.0.0.0", "--headless",
+                                      "--no-sound"], "pass --allow-remote and a token")
+bad("i21-kiosk-record-fps-zero", ["kiosk", "{photo}", "--record", "{out}/k.mp4", "--record-fps", "0"],
+    "argument --record-fps", rc=2)
+bad("i21-kiosk-max-queue-zero", ["kiosk", "{photo}", "--max-queue", "0"], "argument --max-queue", rc=2)
+bad("i21-kiosk-latency-negative", ["kiosk", "{photo}", "--latency", "-1"], "argument --latency", rc=2)
+bad("i21-batch-workers-with-scheduler", ["batch", "{in}/text_ok.txt", "-o", "{out}", "--workers", "2",
+                                         "--scheduler", "tcp://127.0.0.1:8786"], "--workers is for the local pool",
+    rc=2)
+bad("i21-sheet-size-too-small-for-cells", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.png", "--size",
+                                           "40x40"], "is too small")
 
 
 # ------------------------------------------------------------------ the inputs
@@ -466,6 +523,12 @@ def inputs(tmp_path_factory, astronaut_face, astronaut):
 
     subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(d / "speech_22k.wav"),
                     str(d / "speech.flac")], check=True)
+    ff = imageio_ffmpeg.get_ffmpeg_exe()
+    for name, fmt in (("mp3_named.wav", "mp3"), ("flac_named.dat", "flac"), ("ogg_named.txt", "ogg"),
+                      ("m4a_named.bin", "ipod")):  # encoded audio under another format's name
+        subprocess.run([ff, "-v", "error", "-i", str(d / "speech_22k.wav"), "-f", fmt, str(d / name)], check=True)
+    subprocess.run([ff, "-v", "error", "-f", "lavfi", "-i", "color=c=red:s=64x64:d=1", "-c:v", "libx264",
+                    "-pix_fmt", "yuv420p", str(d / "silent_video.mp4")], check=True)
     (d / "empty.wav").write_bytes(b"")
     (d / "text.wav").write_text("not audio at all\n")
     (d / "corrupt_header.wav").write_bytes(b"RIFF\x10\x00\x00\x00WAVEfmt \xff\xff\xff\xff" + bytes(64))
@@ -599,6 +662,16 @@ def _extra_check(row: Row, out: Path, err: str) -> None:
                            capture_output=True, text=True)
         assert f"Input #0, {arg}" in r.stderr, r.stderr[-500:]
         assert "h264" in r.stderr and "aac" in r.stderr
+    elif kind == "video_size":
+        from facemap.export import probe
+
+        v = probe(out / row.writes[0])["video"]
+        assert f"{v['width']}x{v['height']}" == arg
+    elif kind == "image_size":
+        import cv2
+
+        h, w = cv2.imread(str(out / row.writes[0])).shape[:2]
+        assert f"{w}x{h}" == arg
     else:
         raise ValueError(f"unknown check {row.check!r}")
 

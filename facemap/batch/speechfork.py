@@ -1,9 +1,9 @@
 """Each job's speech made as in a fresh process, without starting one: a fork server.
 
 espeak-ng keeps state from one synthesis to the next inside a process (the
-phase of its pitch flutter runs on), so the second ``synthesize`` of a text
-in a process gives phonemes a few samples off the first's, and a different
-video; pocketsphinx likewise adapts across utterances.  ``facemap speak``
+phase of its pitch flutter runs on; ``facemap.speech.tts`` now loads the
+library afresh for each utterance, which drops it), and pocketsphinx adapts
+across utterances.  ``facemap speak``
 synthesises once per process.  For a batch job to give the very video
 ``speak`` gives, its speech must come from the state a fresh process has.
 
@@ -104,10 +104,7 @@ def _serve() -> None:
     inp = sys.stdin.buffer
     from . import make  # noqa: F401  - import everything the children need once, here
     from ..speech import recognition  # noqa: F401
-    from ..speech import tts
-
-    with tts._lock:  # espeak-ng initialised once; no synthesis ever in this process
-        tts._get_engine()
+    from ..speech import tts  # noqa: F401  (espeak-ng is loaded fresh for each utterance: nothing to warm)
     while True:
         try:
             job = _recv(inp)

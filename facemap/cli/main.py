@@ -83,6 +83,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"facemap {args.command}: error: {_one_line(e)} (see facemap {args.command} --help)",
                   file=sys.stderr)
             return 2
+        except BrokenPipeError:  # the reader went away (``facemap voices | head``): stop quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # so that the exit's flush does not complain again
+            return 128 + signal.SIGPIPE
         except (FacemapError, OSError) as e:
             print(f"facemap: error: {_one_line(e)}", file=sys.stderr)
             return 1

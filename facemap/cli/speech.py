@@ -97,6 +97,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="frame rate of .dat/.pgo output (default 24; whole for .pgo)")
     p.set_defaults(func=_cmd_phonemes)
 
+    p = sub.add_parser("voices", help="list the espeak-ng voices --voice takes",
+                       description="List the installed espeak-ng voices: the code --voice takes (add +f3, +m2 "
+                                   "... for a variant, e.g. en-us+f3), the voice's name and its file.")
+    p.add_argument("filter", nargs="?", help="only voices whose code or name contains this (e.g. en, german)")
+    p.set_defaults(func=_cmd_voices)
+
 
 
 def cues_path(text: str) -> str:
@@ -283,6 +289,21 @@ def _cmd_phonemes(args) -> int:
     also = f"; expressions in {side}" if side else ""
     print(f"wrote {args.output} ({len(speech.timeline)} phonemes, {len(expressions)} expression events, "
           f"{speech.duration / 1000:.2f} s{also})")
+    return 0
+
+
+def _cmd_voices(args) -> int:
+    from ..speech.tts import voice_table
+
+    voices = voice_table()
+    if args.filter:
+        key = args.filter.lower()
+        voices = [v for v in voices if key in v.language.lower() or key in v.name.lower()]
+        if not voices:
+            raise FacemapError(f"no espeak-ng voice matches {args.filter!r}; run 'facemap voices' for them all")
+    width = max(len(v.language) for v in voices)
+    for v in voices:
+        print(f"{v.language:<{width}}  {v.name}  ({v.identifier})")
     return 0
 
 

@@ -97,8 +97,9 @@ def is_loopback(host: str) -> bool:
 def check_bind(host: str, allow_remote: bool) -> None:
     """``BindError`` unless ``host`` is loopback or ``allow_remote`` is set."""
     if not allow_remote and not is_loopback(host):
-        raise BindError(f"refusing to serve the kiosk API on {host!r}, which is reachable from other machines "
-                        "(the API has no authentication); pass --allow-remote to do it anyway")
+        raise BindError(f"refusing to serve the kiosk API on {host!r}, which is reachable from other machines; "
+                        "to do it, pass --allow-remote and a token (--token TOKEN or FACEMAP_TOKEN) that /say, "
+                        "/stop, /status and the operator page will then need")
 
 
 def check_token(host: str, token: str | None) -> None:

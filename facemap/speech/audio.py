@@ -161,12 +161,21 @@ def read_audio(path: str | os.PathLike) -> tuple[np.ndarray, int]:
     """
     p = Path(path)
     if not p.is_file():
-        raise AudioError(f"{p}: no such audio file")
-    if p.suffix.lower() in (".wav", ".wave"):
+        raise AudioError(f"{p}: no such audio file" if not p.is_dir() else f"{p}: is a directory, not an audio file")
+    try:
+        with open(p, "rb") as f:
+            head = f.read(64)
+    except OSError as e:
+        raise AudioError(f"{p}: cannot read the audio file ({e.strerror or e})") from None
+    if not head:
+        raise AudioError(f"{p}: the file is empty")
+    # By content, not by name: a RIFF WAVE is read here, anything else (MP3, FLAC, OGG, M4A ... with
+    # whatever extension) goes through ffmpeg.
+    if head[:4] in (b"RIFF", b"RIFX", b"RF64") and head[8:12] == b"WAVE":
         _check_wav_header(p)
         samples, rate = _read_wav(p)
     else:
-        samples, rate = _read_ffmpeg(p)
+        samples, rate = _read_ffmpeg(p, head)
     if samples.size == 0:
         raise AudioError(f"{p}: the file holds no audio samples")
     _check_length(p, samples.size, rate)
@@ -231,18 +240,51 @@ def _wave_bytes(data: bytes) -> tuple[np.ndarray, int]:
     return to_mono_int16(a if ch > 1 else a[:, 0]), int(rate)
 
 
-def _read_ffmpeg(p: Path) -> tuple[np.ndarray, int]:
+#: What a file that is not audio starts with (to say what it is instead).
+_NOT_AUDIO = ((b"\xff\xd8\xff", "a JPEG image"), (b"\x89PNG", "a PNG image"), (b"GIF8", "a GIF image"),
+              (b"BM", "a BMP image"), (b"II*\x00", "a TIFF image"), (b"MM\x00*", "a TIFF image"),
+              (b"%PDF", "a PDF document"), (b"PK\x03\x04", "a ZIP archive"))
+
+
+def _what_it_is(head: bytes) -> str | None:
+    """What a non-audio file is, from its first bytes: "a JPEG image", "text" ... or None (unknown)."""
+    for magic, what in _NOT_AUDIO:
+        if head.startswith(magic):
+            return what
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        return "a WebP image"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    return "text" if all(ch.isprintable() or ch in "\t\r\n" for ch in text) else None
+
+
+def _read_ffmpeg(p: Path, head: bytes = b"") -> tuple[np.ndarray, int]:
     import imageio_ffmpeg
 
     exe = imageio_ffmpeg.get_ffmpeg_exe()
-    cmd = [exe, "-nostdin", "-v", "error", "-i", str(p), "-vn", "-f", "wav", "-acodec", "pcm_s16le", "-"]
+    cmd = [exe, "-nostdin", "-v", "error", "-i", str(p), "-map", "0:a:0?", "-vn", "-f", "wav", "-acodec",
+           "pcm_s16le", "-"]
     try:
         proc = subprocess.run(cmd, capture_output=True, timeout=600, check=False)
     except (OSError, subprocess.TimeoutExpired) as e:
         raise AudioError(f"{p}: ffmpeg could not be run ({e})") from None
-    if proc.returncode != 0 or not proc.stdout:
-        msg = proc.stderr.decode("utf-8", "replace").strip().splitlines()
-        raise AudioError(f"{p}: not a readable audio file ({msg[-1] if msg else 'ffmpeg failed'})")
+    kind = "a WAV" if p.suffix.lower() in (".wav", ".wave") else "an audio"
+    what = _what_it_is(head)
+    if what is not None and (proc.returncode != 0 or not proc.stdout):
+        raise AudioError(f"{p}: holds no audio: it is {what}, not {kind} file")
+    if proc.returncode != 0:
+        err = proc.stderr.decode("utf-8", "replace")
+        if "Invalid data found" in err or "Error opening input" in err:
+            raise AudioError(f"{p}: not {kind} file we can read: neither a WAV nor any audio format ffmpeg "
+                             "decodes (MP3, FLAC, OGG, M4A ...)")
+        if "Error opening output" in err or "does not contain any stream" in err:
+            raise AudioError(f"{p}: holds no audio: the file has no sound track")
+        msg = err.strip().splitlines()
+        raise AudioError(f"{p}: not {kind} file we can read (ffmpeg: {msg[-1] if msg else 'failed'})")
+    if not proc.stdout:  # a video or a container without a sound track
+        raise AudioError(f"{p}: holds no audio: the file has no sound track")
     try:
         # ffmpeg cannot seek back on a pipe to fix the header's sizes, so the
         # frame count is bogus; readframes just returns what is there.

@@ -10,7 +10,10 @@ truncated to milliseconds), so the timeline is sample-exact before the one
 rounding to milliseconds.
 
 espeak-ng keeps its voice, rate and callback in global state, so every call
-holds one process-wide lock from setting the voice to the last sample.
+holds one process-wide lock from setting the voice to the last sample; and
+it keeps state between syntheses that no call resets, so each utterance gets
+the library freshly loaded (``_Espeak``): one text, voice and rate give the
+same samples every time, in any process, in any order.
 
 References
 ----------
@@ -21,6 +24,7 @@ References
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import threading
 from dataclasses import dataclass
@@ -122,7 +126,17 @@ class _Job:
 
 
 class _Espeak:
-    """The process's one espeak-ng instance (created on first use, under the lock)."""
+    """A freshly loaded espeak-ng library, for one utterance (made and closed under the lock).
+
+    espeak-ng keeps state from one synthesis to the next that no call resets
+    (the phase of its pitch flutter, a ``static`` inside ``wavegen.c``'s
+    ``AdvanceParameters``; ``espeak_Terminate`` and ``espeak_Initialize``
+    leave it), so a second synthesis of a text in a process used to come out
+    a few samples off the first.  Each utterance therefore gets the library
+    as a new process has it: loaded (``dlopen``), initialised, used, then
+    terminated and unloaded (``dlclose``), which drops its static data.  That
+    costs about 8 ms.
+    """
 
     def __init__(self) -> None:
         import espeakng_loader
@@ -158,6 +172,16 @@ class _Espeak:
         self._callback = _SynthCallback(self._on_synth)
         lib.espeak_SetSynthCallback(self._callback)
 
+    def close(self) -> None:
+        """Terminate espeak-ng and unload the library, so the next ``_Espeak`` starts from its initial state."""
+        import _ctypes
+
+        lib, self.lib = self.lib, None
+        if lib is None:
+            return
+        lib.espeak_Terminate()
+        _ctypes.dlclose(lib._handle)
+
     def _on_synth(self, wav, n, events) -> int:
         job = self.job
         if job is None:
@@ -185,21 +209,24 @@ class _Espeak:
         return 0
 
 
-_lock = threading.Lock()
-_engine: _Espeak | None = None
+_lock = threading.Lock()  # one espeak-ng in the process at a time (its API is global state)
 
 
-def _get_engine() -> _Espeak:
-    global _engine
-    if _engine is None:
-        _engine = _Espeak()
-    return _engine
+@contextlib.contextmanager
+def _engine():
+    """A fresh espeak-ng (``_Espeak``) under the process-wide lock, closed after."""
+    with _lock:
+        eng = _Espeak()
+        try:
+            yield eng
+        finally:
+            eng.close()
 
 
 def espeak_version() -> str:
     """The espeak-ng library version, e.g. ``"1.52.0"``."""
-    with _lock:
-        return _get_engine().lib.espeak_Info(None).decode()
+    with _engine() as eng:
+        return eng.lib.espeak_Info(None).decode()
 
 
 def list_voices() -> list[str]:
@@ -209,9 +236,8 @@ def list_voices() -> list[str]:
     code (``"en-us"``, ``"de"``, ``"fr"``), optionally with a variant
     (``"en-us+f3"``).
     """
-    with _lock:
-        lib = _get_engine().lib
-        arr = lib.espeak_ListVoices(None)
+    with _engine() as eng:
+        arr = eng.lib.espeak_ListVoices(None)
         out = []
         i = 0
         while arr[i]:
@@ -219,6 +245,46 @@ def list_voices() -> list[str]:
             out.append((v.identifier or v.name or b"").decode("utf-8", "replace"))
             i += 1
     return sorted(out)
+
+
+@dataclass(frozen=True)
+class VoiceInfo:
+    """One installed espeak-ng voice.
+
+    Attributes
+    ----------
+    language : str
+        What ``voice=`` takes to choose it, e.g. ``"en-us"`` (add ``+f3`` ... for a variant): the
+        voice file's name, lower case.
+    name : str
+        Its name, e.g. ``"English (America)"``.
+    identifier : str
+        espeak-ng's file name of it, e.g. ``"gmw/en-US"``.
+    """
+
+    language: str
+    name: str
+    identifier: str
+
+
+def voice_table() -> list[VoiceInfo]:
+    """Every installed voice, sorted by language code (what ``facemap voices`` prints)."""
+    with _engine() as eng:
+        arr = eng.lib.espeak_ListVoices(None)
+        out = []
+        i = 0
+        while arr[i]:
+            v = arr[i].contents
+            ident = (v.identifier or b"").decode("utf-8", "replace")
+            # espeak_SetVoiceByName finds a voice by its file's name, in any case: "gmw/en-US" -> "en-us"
+            out.append(VoiceInfo(ident.rsplit("/", 1)[-1].lower(), (v.name or b"").decode("utf-8", "replace"),
+                                 ident))
+            i += 1
+    return sorted(out, key=lambda v: (v.language, v.identifier))
+
+
+#: Where a voice error sends the user.
+VOICES_HINT = "run 'facemap voices' for the list"
 
 
 def _check_text(text: str) -> bytes:
@@ -243,11 +309,10 @@ def _synth(text: str, voice: str, rate: int, pitch: int | None, ipa: bool,
         raise VoiceError(f"rate must be {RATE_RANGE[0]}-{RATE_RANGE[1]} words per minute, got {rate!r}")
     if pitch is not None and not 0 <= pitch <= 100:
         raise VoiceError(f"pitch must be 0-100, got {pitch!r}")
-    with _lock:
-        eng = _get_engine()
+    with _engine() as eng:
         lib = eng.lib
         if lib.espeak_SetVoiceByName(voice.encode("utf-8")) != _EE_OK:
-            raise VoiceError(f"unknown espeak-ng voice {voice!r}; see facemap.speech.list_voices()")
+            raise VoiceError(f"unknown espeak-ng voice {voice!r}; {VOICES_HINT}")
         lib.espeak_SetParameter(_PARAM_RATE, int(rate), 0)
         if pitch is not None:
             lib.espeak_SetParameter(_PARAM_PITCH, int(pitch), 0)
