@@ -142,6 +142,11 @@ BAD_TEXTS = {
     "cjk-stops": ("\u3002\u3001", "nothing to say"),
     "controls": ("\x01\x02\x03\x07", "nothing to say"),
     "nul-only": ("\x00\x00", "nothing to say"),
+    "emoji": ("\U0001f600", "nothing to say"),  # issue 21: no letter or digit
+    "emoji-row": ("\U0001f600\U0001f44d\u2764\ufe0f \U0001f389", "nothing to say"),
+    "symbols": ("# % & * + = ~", "nothing to say"),
+    "tag-and-emoji": ("[smile] \U0001f600", "nothing to say"),
+    "arrows-and-math": ("\u2192 \u2211 \u221e", "nothing to say"),
     "100kB": ("word " * 20_000, "over the limit of"),
     "file-100kB": ("@{in}/text_100k.txt", "over the limit of"),
     "file-2MB": ("@{in}/text_2M.txt", "larger than"),
@@ -153,8 +158,8 @@ GOOD_TEXTS = {
     "plain": "Hello there.",
     "mixed-scripts": "Hello \u041f\u0440\u0438\u0432\u0435\u0442 \u4f60\u597d \u0645\u0631\u062d\u0628\u0627",
     "controls-in-words": "Hello\x00 wor\x07ld\x1b.",
-    "emoji": "\U0001f600",
     "digits": "12345",
+    "emoji-in-words": "Well done \U0001f44d",
     "file": "@{in}/text_ok.txt",
 }
 for name, (text, msg) in BAD_TEXTS.items():
@@ -702,6 +707,11 @@ REQS = [
     Req("say-blank-text", "POST", "/say", {"text": " \t\n"}, 400, "empty"),
     Req("say-punctuation", "POST", "/say", {"text": "..."}, 400, "nothing to say"),
     Req("say-controls", "POST", "/say", {"text": "\u0001\u0002"}, 400, "nothing to say"),
+    Req("say-emoji", "POST", "/say", {"text": "\U0001f600"}, 400, "nothing to say"),
+    Req("say-emoji-with-tag", "POST", "/say", {"text": "[smile] \U0001f600\U0001f389"}, 400, "nothing to say"),
+    Req("say-symbols", "POST", "/say", {"text": "# * ~"}, 400, "nothing to say"),
+    Req("say-ok-emoji-in-words", "POST", "/say", {"text": "Hi \U0001f600"}, 202),
+    Req("say-ok-digits", "POST", "/say", {"text": "42"}, 202),
     Req("say-text-number", "POST", "/say", {"text": 5}, 400, "must be a string"),
     Req("say-text-null", "POST", "/say", {"text": None}, 400, "must be a string"),
     Req("say-text-list", "POST", "/say", {"text": ["a"]}, 400, "must be a string"),

@@ -531,15 +531,12 @@ class KioskSession:
         return voice
 
     def _check_sayable(self, text: str, voice: str, rate: int) -> None:
-        """``BadRequest`` for a text with nothing to say (punctuation only: espeak-ng says nothing).
-
-        Only texts without a letter or digit get here (they are short to
-        synthesise); espeak-ng names some symbols ("#" is "hash"), so ask it.
-        """
+        """``BadRequest`` for a text with nothing to say: no letter or digit (punctuation, symbols, emoji)."""
         from ..speech.errors import TextError
+        from ..speech.tts import check_speakable
 
         try:
-            self._synthesize(text, voice=voice, rate=rate)
+            check_speakable(text)
         except TextError as e:
             raise BadRequest(" ".join(str(e).split())) from None
 

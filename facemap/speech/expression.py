@@ -256,7 +256,7 @@ def speak(text: str, *, voice: str = "en-us", rate: int = 175, pitch: int | None
         Nothing to say once the tags are out.
     """
     from .errors import TextError
-    from .tts import synthesize_detail
+    from .tts import check_speakable, synthesize_detail
 
     tagged = parse_tags(text)
     if not tagged.tags:
@@ -264,6 +264,7 @@ def speak(text: str, *, voice: str = "en-us", rate: int = 175, pitch: int | None
         return Said(syn.speech, ExpressionTrack(), tagged, syn)
     if not tagged.spoken.strip():
         raise TextError(f"text {text[:40]!r} has only tags: there is nothing to say")
+    check_speakable(tagged.spoken)
     ssml, ends = tagged.ssml_marks()
     syn = synthesize_detail(ssml, voice=voice, rate=rate, pitch=pitch, ssml=True)
     return Said(syn.speech, tag_events(tagged, mark_times(syn, ends)), tagged, syn)

@@ -287,7 +287,18 @@ def voice_table() -> list[VoiceInfo]:
 VOICES_HINT = "run 'facemap voices' for the list"
 
 
-def _check_text(text: str) -> bytes:
+def check_speakable(text: str) -> None:
+    """``TextError`` unless ``text`` has a letter or a digit (emoji, punctuation, symbols alone: nothing to say).
+
+    The texts given to ``synthesize`` and, with their tags taken out, to
+    ``facemap.speech.expression.speak`` and the kiosk's ``/say`` pass this.
+    """
+    if not any(ch.isalnum() for ch in text):
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        raise TextError(f"text {shown!r} has nothing to say: no letter or digit to speak")
+
+
+def _check_text(text: str, ssml: bool = False) -> bytes:
     if not isinstance(text, str):
         raise TextError(f"text must be a str, got {type(text).__name__}")
     if not text.strip():
@@ -296,13 +307,15 @@ def _check_text(text: str) -> bytes:
         raise TextError(
             f"text is {len(text)} characters, over the limit of {MAX_TEXT_CHARS}; split it into several calls"
         )
+    if not ssml:  # (SSML's markup has letters: its caller checks the words)
+        check_speakable(text)
     # A NUL would end the C string early and silently drop the rest.
     return text.replace("\x00", " ").encode("utf-8")
 
 
 def _synth(text: str, voice: str, rate: int, pitch: int | None, ipa: bool,
            ssml: bool = False) -> tuple[np.ndarray, int, "_Job"]:
-    data = _check_text(text)
+    data = _check_text(text, ssml)
     if not isinstance(voice, str) or not voice.strip():
         raise VoiceError(f"voice must be a non-empty name such as {DEFAULT_VOICE!r}, got {voice!r}")
     if isinstance(rate, bool) or int(rate) != rate or not RATE_RANGE[0] <= rate <= RATE_RANGE[1]:
@@ -406,7 +419,8 @@ def synthesize(
     ------
     TextError
         If ``text`` is empty, whitespace, longer than ``MAX_TEXT_CHARS``, or
-        has nothing to say (punctuation only: all silence).
+        has nothing to say (no letter or digit: punctuation, symbols or emoji
+        only; or all silence).
     VoiceError
         If the voice is unknown (the message names it) or rate/pitch are out
         of range.
