@@ -229,7 +229,7 @@ def _photo_cell(photo_rgb: np.ndarray, fit: Fit, box, cell: tuple[int, int]) -> 
 
 
 def contact_sheet(photo_bgr: np.ndarray, fit: Fit, *, size: tuple[int, int] | None = None, cell_width: int = 240,
-                  msaa: int = 4, backend: str | None = None, context=None) -> np.ndarray:
+                  msaa: int = 4, backend: str | None = None, context=None, progress=None) -> np.ndarray:
     """Render the contact sheet of a fitted face.
 
     Parameters
@@ -246,6 +246,8 @@ def contact_sheet(photo_bgr: np.ndarray, fit: Fit, *, size: tuple[int, int] | No
         Multisampling of the renders (0, 2, 4 or 8).
     backend, context
         OpenGL context to create, or one to draw with (``render.offscreen``).
+    progress : callable(done, total), optional
+        Called after each pose is rendered.
 
     Returns
     -------
@@ -274,7 +276,15 @@ def contact_sheet(photo_bgr: np.ndarray, fit: Fit, *, size: tuple[int, int] | No
         aspect = CELL_ASPECT
         lay = layout(n, cell_width=cell_width, aspect=aspect)
     box = face_box(fit, aspect=aspect)
-    cells = _render_cells(photo_bgr, fit, poses, lay, aspect, msaa=msaa, backend=backend, context=context)
+    done = [0]
+
+    def one_more() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], len(poses))
+
+    cells = _render_cells(photo_bgr, fit, poses, lay, aspect, msaa=msaa, backend=backend, context=context,
+                          progress=one_more)
     photo_rgb = cv2.cvtColor(photo_bgr, cv2.COLOR_BGR2RGB)
     cells.append(("photo", _photo_cell(photo_rgb, fit, box, lay.cell)))
     return _paste(cells, lay)
@@ -291,7 +301,7 @@ def _check_photo(photo_bgr: np.ndarray, fit: Fit) -> np.ndarray:
 
 
 def _render_cells(photo_bgr: np.ndarray, fit: Fit, poses, lay: SheetLayout, aspect: float, *, msaa: int,
-                  backend, context, margin: float = 0.25) -> list[tuple[str, np.ndarray]]:
+                  backend, context, margin: float = 0.25, progress=None) -> list[tuple[str, np.ndarray]]:
     """[(label, cell image (h, w, 3) RGB)] of one face in each pose, the same crop (``face_box``) each."""
     from render.mesh import letterbox
     from render.offscreen import OffscreenRenderer
@@ -314,6 +324,8 @@ def _render_cells(photo_bgr: np.ndarray, fit: Fit, poses, lay: SheetLayout, aspe
         for label, vec in poses:
             frame = r.render(rig.pose(vec))[..., :3].copy()
             cells.append((label, _crop(frame, rbox, lay.cell)))
+            if progress is not None:
+                progress()
     return cells
 
 
@@ -321,16 +333,19 @@ def _paste(cells: list[tuple[str, np.ndarray]], lay: SheetLayout) -> np.ndarray:
     sheet = np.empty((lay.size[1], lay.size[0], 3), np.uint8)
     sheet[:] = BACKGROUND
     cw, ch = lay.cell
-    for k, (label, img) in enumerate(cells):
+    for k, cell in enumerate(cells):
+        if cell is None:  # an empty place in the grid
+            continue
+        label, img = cell
         x, y = lay.origin(k)
         sheet[y:y + ch, x:x + cw] = img
         _put_label(sheet, label, x, y + ch, cw, lay.label_height)
     return sheet
 
 
-def expression_sheet(faces, *, cell_width: int = 160, msaa: int = 4, backend: str | None = None,
-                     context=None) -> np.ndarray:
-    """The expressions and gaze directions of one or more fitted faces, one face per row.
+def expression_sheet(faces, *, cell_width: int = 160, columns: int = 5, msaa: int = 4, backend: str | None = None,
+                     context=None, progress=None) -> np.ndarray:
+    """The expressions and gaze directions of one or more fitted faces, each face a grid of cells.
 
     Parameters
     ----------
@@ -338,13 +353,19 @@ def expression_sheet(faces, *, cell_width: int = 160, msaa: int = 4, backend: st
         Each photo (H, W, 3) uint8 BGR and its fit.
     cell_width : int
         Width of each cell's face image, pixels.
+    columns : int
+        Cells to a row (default 5: the 13 cells of a face in three rows, a
+        sheet about as wide as it is high rather than a strip).
     msaa, backend, context
         As for :func:`contact_sheet`.
+    progress : callable(done, total), optional
+        Called after each cell is rendered.
 
     Returns
     -------
     ndarray of shape (H, W, 3), uint8
-        RGB; each row the cells of :func:`expression_poses`, in order.
+        RGB; each face's cells of :func:`expression_poses`, in order, row by
+        row; the next face starts on a new row.
 
     Examples
     --------
@@ -355,16 +376,29 @@ def expression_sheet(faces, *, cell_width: int = 160, msaa: int = 4, backend: st
         raise ValueError("expression_sheet needs at least one face")
     if not MIN_CELL <= int(cell_width) <= 2048:
         raise ValueError(f"cell_width must be {MIN_CELL}-2048, got {cell_width}")
+    if isinstance(columns, bool) or not isinstance(columns, int) or columns < 1:
+        raise ValueError(f"columns must be a positive whole number, got {columns!r}")
     poses = expression_poses()
     cw = int(cell_width)
     ch = round(cw / CELL_ASPECT)
     gap, lh = max(2, cw // 40), _label_height(cw)
-    cols, rows = len(poses), len(faces)
+    cols = min(columns, len(poses))
+    face_rows = -(-len(poses) // cols)
+    rows = face_rows * len(faces)
     lay = SheetLayout((cols * cw + (cols + 1) * gap, rows * (ch + lh) + (rows + 1) * gap), (cw, ch), lh, gap,
                       cols, rows)
-    cells = []
+    total = len(poses) * len(faces)
+    done = [0]
+
+    def one_more() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    cells: list = []
     for photo_bgr, fit in faces:
         # a tight crop: the expressions are in the brows, the lids and the mouth
         cells += _render_cells(_check_photo(photo_bgr, fit), fit, poses, lay, CELL_ASPECT, msaa=msaa,
-                               backend=backend, context=context, margin=0.05)
+                               backend=backend, context=context, margin=0.05, progress=one_more)
+        cells += [None] * (face_rows * cols - len(poses))  # the rest of the face's last row stays empty
     return _paste(cells, lay)

@@ -47,6 +47,13 @@ def build_parser() -> argparse.ArgumentParser:
         if any(a.dest in _OUTPUTS for a in p._actions) and not any(a.dest == "mkdir" for a in p._actions):
             p.add_argument("--mkdir", action="store_true",
                            help="create the output's missing directories (without it a missing one is an error)")
+    from .progress import PROGRESS_COMMANDS
+
+    for name in PROGRESS_COMMANDS:
+        if name in sub.choices and not any(a.dest == "quiet" for a in sub.choices[name]._actions):
+            sub.choices[name].add_argument("--quiet", "-q", action="store_true",
+                                           help="no progress bar (there is none anyway when stderr is not a "
+                                                "terminal, or for work under a second)")
     return ap
 
 
@@ -74,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     SIGTERM, SIGHUP), with the temporary files removed.
     """
     ap = build_parser()
-    args = ap.parse_args(argv)
+    args = _parse(ap, argv)
     with _signals_interrupt():
         try:
             _check_outputs(args)
@@ -100,6 +107,29 @@ def main(argv: list[str] | None = None) -> int:
             print(f"facemap: internal error ({type(e).__name__}: {_one_line(e)}); this is a bug in facemap, "
                   f"not a problem with the input; traceback in {_write_traceback(e, argv)}", file=sys.stderr)
             return 3
+
+
+def _parse(ap: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """``ap.parse_args``, with an optional positional also found after the options.
+
+    argparse fills ``TEXT`` of ``export-web PHOTO [TEXT]`` only from the words
+    before the first option, so ``export-web face.jpg --fit f.json "Hello"``
+    would be "unrecognized arguments: Hello".  Here such a word goes to the
+    command's first unfilled optional positional.
+    """
+    args, extra = ap.parse_known_args(argv)
+    if extra:
+        sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction)).choices[args.command]
+        for action in sub._actions:
+            if (action.option_strings or action.nargs != "?" or getattr(args, action.dest, None) is not None
+                    or not extra or extra[0].startswith("-")):
+                continue
+            setattr(args, action.dest, action.type(extra[0]) if callable(action.type) else extra.pop(0))
+            if callable(action.type):
+                extra.pop(0)
+        if extra:
+            sub.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
 
 
 @contextlib.contextmanager

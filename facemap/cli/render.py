@@ -181,10 +181,14 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
     if args.expressions and args.size is not None:
         raise FacemapError("--size and --expressions do not go together (the expression sheet has fixed cells)")
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
-    if args.expressions:
-        rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend)
-    else:
-        rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
+    from facemap.cli.progress import progress_bar
+
+    with progress_bar(args, unit="cell", desc="sheet") as bar:
+        if args.expressions:
+            rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend, progress=bar.update_to)
+        else:
+            rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend,
+                                progress=bar.update_to)
     out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]), png_compression=9)
     print(f"wrote contact sheet {rgb.shape[1]}x{rgb.shape[0]} -> {out}")
     return 0

@@ -8,7 +8,6 @@ renderer and encoder make the MP4.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from .args import (VIDEO_SIZE_HELP, add_fit_options, number, parse_video_size, read_text_arg, seed,
@@ -149,9 +148,8 @@ def _check_pgo_fps(path: str | None, fps: float) -> None:
 
 def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None) -> None:
     """Make the clip and write it: the video, or whatever ``args.deliver`` does with it (``export-web``)."""
-    from tqdm import tqdm
-
     from ..video import VideoSettings, render_video
+    from .progress import progress_bar
 
     settings = VideoSettings(fps=args.fps, size=args.size, msaa=args.msaa)
     rested, timeline, expressions, audio = rested_clip(args, timeline, audio, sample_rate, duration_ms,
@@ -163,17 +161,9 @@ def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expression
         if args.cues:
             _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
         return
-    bar = tqdm(total=None, unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
-
-    def progress(done, total):
-        bar.total = total
-        bar.update(done - bar.n)
-
-    try:
+    with progress_bar(args, unit="frame", desc="rendering") as bar:
         render_video(args.output, *face, track, duration_ms=duration_ms, audio=audio,
-                     sample_rate=sample_rate, settings=settings, progress=progress)
-    finally:
-        bar.close()
+                     sample_rate=sample_rate, settings=settings, progress=bar.update_to)
     if args.cues:
         _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
     print(f"wrote {args.output} ({duration_ms / 1000:.2f} s at {args.fps:g} fps)")
