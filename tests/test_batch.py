@@ -296,6 +296,19 @@ def test_command_line_exit_status_summary_and_report(inputs, local_run, tmp_path
     assert (out / "given-fit.mp4").read_bytes() == hello == (out / "sub" / "one.mp4").read_bytes()
     r = _facemap("batch", jobs, "-o", out, "--resume", "--workers", "1")
     assert r.stdout.strip().splitlines()[-1].startswith("batch: 3 jobs: 0 done, 2 skipped (already made), 1 failed")
+    # the report of the resumed run covers the whole job list: the made ones as skipped
+    report = [json.loads(x) for x in (out / "report.jsonl").read_text().splitlines()]
+    assert [(x["output"], x["status"]) for x in report] == [
+        ("sub/one.mp4", "skipped"), ("grey.mp4", "failed"), ("given-fit.mp4", "skipped")]
+
+
+def test_summary_plurals():
+    from facemap.batch.report import Summary
+
+    one = Summary(jobs=1, done=1, skipped=0, failed=0, seconds=2.0, fits_made=1, fit_hits=0).line("out")
+    assert one.startswith("batch: 1 job: 1 done, 0 failed in 2.0 s (30.0 jobs/min); fit: 1 made, 0 from the cache")
+    two = Summary(jobs=2, done=0, skipped=2, failed=0, seconds=1.0, fits_made=0, fit_hits=0).line("out")
+    assert two.startswith("batch: 2 jobs: 0 done, 2 skipped (already made), 0 failed in 1.0 s; fits: 0 made")
 
 
 def _umask() -> int:

@@ -112,9 +112,14 @@ class Summary:
             parts.append(f"{self.skipped} skipped (already made)")
         parts.append(f"{self.failed} failed")
         rate = f" ({self.jobs_per_minute:.1f} jobs/min)" if self.done else ""
-        return (f"batch: {self.jobs} jobs: {', '.join(parts)} in {self.seconds:.1f} s{rate}; "
-                f"fits: {self.fits_made} made, {self.fit_hits} from the cache; "
-                f"report: {Path(outdir) / REPORT_NAME}")
+        return (f"batch: {_count(self.jobs, 'job')}: {', '.join(parts)} in {self.seconds:.1f} s{rate}; "
+                f"{'fit' if self.fits_made + self.fit_hits == 1 else 'fits'}: {self.fits_made} made, "
+                f"{self.fit_hits} from the cache; report: {Path(outdir) / REPORT_NAME}")
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 job``, ``2 jobs``, ``0 jobs``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def summarize(records: list[JobRecord], seconds: float) -> Summary:
