@@ -44,6 +44,10 @@ CONTAINERS = {".mp4": "mp4", ".m4v": "mp4", ".mov": "mov", ".mkv": "matroska"}
 
 def check_video_path(path: str | os.PathLike) -> str:
     """The ffmpeg muxer for ``path``'s extension, or ``ExportError`` naming the ones there are."""
+    if str(path) == "":
+        raise ExportError("the output path is empty; name a video file such as out.mp4")
+    if str(path).endswith(("/", os.sep)) or Path(path).is_dir():
+        raise ExportError(f"{path}: is a directory; name a video file in it, such as {Path(path) / 'out.mp4'}")
     ext = Path(path).suffix.lower()
     fmt = CONTAINERS.get(ext)
     if fmt is None:

@@ -167,15 +167,15 @@ for name, (text, msg) in BAD_TEXTS.items():
     bad(f"text-speak-{name}", ["speak", "{photo}", text, "--fit", "{fit}", "-o", "{out}/x.mp4"], msg)
 for name, text in GOOD_TEXTS.items():
     good(f"text-phonemes-{name}", ["phonemes", text, "-o", "{out}/c.tsv"], ["c.tsv"])
-for name, opts, msg in [
-    ("unknown-voice", ["--voice", "zz-zz"], "unknown espeak-ng voice 'zz-zz'"),
-    ("empty-voice", ["--voice", ""], "voice must be"),
-    ("slow-rate", ["--rate", "10"], "rate must be"),
-    ("fast-rate", ["--rate", "5000"], "rate must be"),
+for name, opts, msg, rc in [
+    ("unknown-voice", ["--voice", "zz-zz"], "unknown espeak-ng voice 'zz-zz'", 1),
+    ("empty-voice", ["--voice", ""], "voice must be", 1),
+    ("slow-rate", ["--rate", "10"], "argument --rate: must be a whole number 80-450 words per minute", 2),
+    ("fast-rate", ["--rate", "5000"], "argument --rate: must be a whole number 80-450", 2),
 ]:
-    bad(f"text-phonemes-{name}", ["phonemes", "Hi.", *opts, "-o", "{out}/c.tsv"], msg)
-    bad(f"text-speak-{name}", [*SPEAK, *opts], msg)
-bad("text-speak-rate-not-a-number", [*SPEAK, "--rate", "fast"], "invalid int value", rc=2)
+    bad(f"text-phonemes-{name}", ["phonemes", "Hi.", *opts, "-o", "{out}/c.tsv"], msg, rc=rc)
+    bad(f"text-speak-{name}", [*SPEAK, *opts], msg, rc=rc)
+bad("text-speak-rate-not-a-number", [*SPEAK, "--rate", "fast"], "argument --rate: must be a whole number", rc=2)
 bad("text-kiosk-unknown-voice", ["kiosk", "{photo}", "--fit", "{fit}", "--voice", "qq-qq", "--headless",
                                  "--no-http", "--no-sound"], "unknown espeak-ng voice 'qq-qq'")
 
@@ -392,6 +392,59 @@ bad("i21-batch-workers-with-scheduler", ["batch", "{in}/text_ok.txt", "-o", "{ou
     rc=2)
 bad("i21-sheet-size-too-small-for-cells", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.png", "--size",
                                            "40x40"], "is too small")
+
+
+# ---- invented: what a new user tried (issue 21's "at least 30 of your own")
+
+bad("new-size-comma", [*SPEAK, "--size", "640,480"], "size must look like 1280x720", rc=2)
+good("new-size-capital-x", [*SPEAK, "--size", "64X48", "--fps", "8"], ["x.mp4"], check="video_size:64x48")
+bad("new-fps-inf", [*SPEAK, "--fps", "inf"], "got 'inf'", rc=2)
+good("new-output-upper-case-extension", [*SPEAK[:-1], "{out}/x.MP4", "--size", "64x48", "--fps", "8"], ["x.MP4"])
+bad("new-output-is-a-folder", [*SPEAK[:-1], "{out}/"], "is a directory; name a video file in it", rc=2)
+bad("new-output-empty", [*SPEAK[:-1], ""], "the output path is empty", rc=2)
+bad("new-output-dev-null", [*SPEAK[:-1], "/dev/null"], "without an extension", rc=2)
+bad("new-text-from-dev-null", ["phonemes", "@/dev/null", "-o", "{out}/c.tsv"], "text is empty")
+bad("new-text-from-a-folder", ["phonemes", "@{in}/tl", "-o", "{out}/c.tsv"], "is a directory, not a text file")
+bad("new-text-file-not-utf8", ["phonemes", "@{in}/binary.txt", "-o", "{out}/c.tsv"], "not UTF-8 text")
+bad("new-voice-with-a-space", ["phonemes", "Hi.", "--voice", "en us", "-o", "{out}/c.tsv"], "run 'facemap voices'")
+bad("new-rate-zero", [*SPEAK, "--rate", "0"], "argument --rate", rc=2)
+bad("new-tag-intensity-5", ["phonemes", "[smile 5] Hi.", "-o", "{out}/c.tsv"], "intensity must be 0-1, got 5")
+bad("new-unknown-tag", ["phonemes", "[dance] Hi.", "-o", "{out}/c.tsv"], "unknown tag [dance]")
+bad("new-cues-named-like-the-video", [*SPEAK, "--cues", "{out}/x.mp4"], "cannot tell the timeline format", rc=2)
+bad("new-photo-as-fit", [*SPEAK[:3], "--fit", "{in}/face.jpg", "-o", "{out}/x.mp4"], "not a JSON fit file")
+bad("new-seed-too-big", [*SPEAK, "--seed", "99999999999999"], "0-4294967295", rc=2)
+bad("new-msaa-2-for-a-video", [*SPEAK, "--msaa", "2"], "invalid choice", rc=2)
+bad("new-controls-out-of-range", [*RENDER, "--controls", "jaw_open=2"], "jaw_open takes 0 to 1")
+bad("new-unknown-pose", [*RENDER, "--pose", "dance"], "invalid choice: 'dance'", rc=2)
+bad("new-sheet-gif", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.gif"], "a sheet is written as .png")
+bad("new-sheet-expressions-with-size", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.png", "--expressions",
+                                        "--size", "800x600"], "do not go together")
+bad("new-photo-as-timeline", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "{in}/face.jpg", "-o",
+                              "{out}/x.mp4"], "face.jpg")
+bad("new-photo-as-animate-audio", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "{in}/tl/no_extension",
+                                   "--audio", "{in}/face.jpg", "-o", "{out}/x.mp4"], "holds no audio")
+bad("new-tags-in-transcript", ["lipsync", "{photo}", "{in}/speech_22k.wav", "--fit", "{fit}", "--text",
+                               "[smile] Hello there.", "-o", "{out}/x.mp4"], "the transcript has the tag [smile]")
+bad("new-photo-as-expressions", ["lipsync", "{photo}", "{in}/speech_22k.wav", "--fit", "{fit}", "--expressions",
+                                 "{in}/face.jpg", "-o", "{out}/x.mp4"], "face.jpg")
+good("new-upper-case-cues-extension", ["phonemes", "Hi.", "-o", "{out}/c.TSV"], ["c.TSV"])
+bad("new-empty-transcript", ["phonemes", "--audio", "{in}/speech_22k.wav", "--text", "", "-o", "{out}/c.tsv"],
+    "no words to align")
+bad("new-wrong-transcript", ["phonemes", "--audio", "{in}/speech_22k.wav", "--text",
+                             "Elephants never forget their old friends in the savanna at night.", "-o",
+                             "{out}/c.tsv"], "does it say what the recording says?")
+bad("new-kiosk-fps-zero", ["kiosk", "{photo}", "--fps", "0"], "argument --fps", rc=2)
+bad("new-kiosk-cors-star", ["kiosk", "{photo}", "--fit", "{fit}", "--cors", "*", "--headless", "--no-sound"],
+    "--cors takes one origin")
+bad("new-kiosk-short-token", ["kiosk", "{photo}", "--fit", "{fit}", "--token", "short", "--allow-remote", "--host",
+                              "0.0.0.0", "--headless", "--no-sound"], "at least 12 printable characters")
+bad("new-kiosk-fit-without-photo", ["kiosk", "--fit", "{fit}"], "give a PHOTO")
+bad("new-batch-photo-as-job-list", ["batch", "{in}/face.jpg", "-o", "{out}"], "not UTF-8 text")
+good("new-text-after-the-options", ["phonemes", "-o", "{out}/c.tsv", "Hello there."], ["c.tsv"])
+bad("new-two-texts", ["phonemes", "-o", "{out}/c.tsv", "Hello", "there"], "unrecognized arguments: there", rc=2)
+bad("new-export-web-no-text", ["export-web", "{photo}", "--fit", "{fit}", "-o", "{out}/web"], "give a TEXT to say")
+bad("new-no-command", [], "required", rc=2)
+bad("new-speak-nothing-given", ["speak"], "required", rc=2)
 
 
 # ------------------------------------------------------------------ the inputs
@@ -624,7 +677,7 @@ def test_cli_row(row, inputs, tmp_path, capfd, monkeypatch):
     out = tmp_path / "out"
     out.mkdir()
     argv = [_fill(a, inputs, out) for a in row.argv]
-    if row.argv[0] == "kiosk":
+    if row.argv[:1] == ("kiosk",):
         argv.append("--exit-on-eof")
     rc, err = run_cli(argv, capfd)
     lines = [ln for ln in err.splitlines() if ln.strip()]

@@ -70,3 +70,26 @@ def test_usage_errors_found_after_parsing_exit_2(capfd):
     err = capfd.readouterr().err
     assert rc == 2 and err.count("\n") == 1
     assert err.startswith("facemap batch: error: --workers is for the local pool") and "--help" in err
+
+
+def test_the_rate_option_takes_what_espeak_takes():
+    from facemap.cli.args import words_per_minute
+    from facemap.speech.tts import RATE_RANGE
+
+    lo, hi = RATE_RANGE
+    assert words_per_minute(str(lo)) == lo and words_per_minute(str(hi)) == hi
+    for text in (str(lo - 1), str(hi + 1), "1.5", "fast"):
+        with pytest.raises(Exception, match="80-450 words per minute"):
+            words_per_minute(text)
+
+
+def test_a_broken_pipe_ends_quietly(tmp_path):
+    """``facemap voices | head -1``: no "Broken pipe" error, 128 + SIGPIPE."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "facemap", "voices"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         env=env, cwd=tmp_path)
+    p.stdout.readline()
+    p.stdout.close()  # the reader goes away after one line
+    rc = p.wait(timeout=60)
+    err = p.stderr.read().decode()
+    assert err == "" and rc in (0, 141), (rc, err)  # 0 if all of it fitted in the pipe before the close

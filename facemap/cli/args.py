@@ -52,10 +52,8 @@ def number(lo: float, hi: float, *, integer: bool = False, unit: str = ""):
             v = None
         if v is None or v != v or not lo <= v <= hi:
             kind = "a whole number" if integer else "a number"
-            raise argparse.ArgumentTypeError(f"must be {kind} {lo:g}-{hi:g}{' ' + unit if unit else ''}, "
-                                             if not integer else
-                                             f"must be {kind} {int(lo)}-{int(hi)}{' ' + unit if unit else ''}, "
-                                             f"got {text!r}")
+            bounds = f"{int(lo)}-{int(hi)}" if integer else f"{lo:g}-{hi:g}"
+            raise argparse.ArgumentTypeError(f"must be {kind} {bounds}{' ' + unit if unit else ''}, got {text!r}")
         return v
 
     parse.__name__ = "integer" if integer else "number"
@@ -64,6 +62,8 @@ def number(lo: float, hi: float, *, integer: bool = False, unit: str = ""):
 
 #: ``--seed``: what NumPy's generators take, kept to 32 bits.
 seed = number(0, 2**32 - 1, integer=True)
+#: ``--rate``: words per minute espeak-ng takes (``facemap.speech.tts.RATE_RANGE``).
+words_per_minute = number(80, 450, integer=True, unit="words per minute")
 
 
 def read_text_arg(arg: str | None) -> str | None:
@@ -71,12 +71,18 @@ def read_text_arg(arg: str | None) -> str | None:
     if arg is None or not arg.startswith("@"):
         return arg
     p = Path(arg[1:])
+    if p.is_dir():
+        raise FacemapError(f"{p}: is a directory, not a text file (@FILE reads the text from FILE)")
     try:
         if p.stat().st_size > MAX_TEXT_FILE:
             raise FacemapError(f"{p}: text file is larger than {MAX_TEXT_FILE} bytes")
         return p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise FacemapError(f"{p}: cannot read text ({e})") from None
+    except FileNotFoundError:
+        raise FacemapError(f"{p}: cannot read text: no such file (@FILE reads the text from FILE)") from None
+    except UnicodeDecodeError:
+        raise FacemapError(f"{p}: cannot read text: the file is not UTF-8 text") from None
+    except OSError as e:
+        raise FacemapError(f"{p}: cannot read text ({e.strerror or e})") from None
 
 
 def video_path(text: str) -> str:

@@ -46,10 +46,12 @@ def _cmd_batch(args) -> int:
     try:
         jobs = load_jobs(args.jobs)  # every problem of every job, before anything is made or written
     except JobListError as e:
-        for problem in e.problems:  # one line each, as the other commands' errors
+        if len(e.problems) == 1:  # one line, as the other commands' errors
+            print(f"facemap: error: {' '.join(e.problems[0].split())}; nothing was run", file=sys.stderr)
+            return 1
+        for problem in e.problems:  # one line each
             print(f"facemap: error: {' '.join(problem.split())}", file=sys.stderr)
-        n = len(e.problems)
-        print(f"facemap: {n} problem{'s' if n != 1 else ''} in {args.jobs}; nothing was run", file=sys.stderr)
+        print(f"facemap: {len(e.problems)} problems in {args.jobs}; nothing was run", file=sys.stderr)
         return 1
     outdir = check_output(args.outdir, directory=True, mkdir=args.mkdir)
     if not outdir.exists():

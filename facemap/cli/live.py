@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from .args import (SIZE_HELP, VIDEO_SIZE_HELP, add_fit_options, number, parse_size, parse_video_size, read_text_arg,
-                   seed, video_path)
+                   seed, video_path, words_per_minute)
 from ..errors import FacemapError
 
 __all__ = ["add_commands", "load_face"]
@@ -49,7 +49,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_fit_options(p)
     p.add_argument("--size", type=parse_size, help=f"window size {SIZE_HELP} (default: the photo's, up to 1280x720)")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us)")
-    p.add_argument("--rate", type=int, default=175, help="speaking rate, words per minute (default 175)")
+    p.add_argument("--rate", type=words_per_minute, default=175, help="speaking rate, words per minute (default 175)")
     p.add_argument("--fps", type=number(1, 240, unit="frames per second"), default=60.0,
                    help="most frames per second drawn, 1-240 (default 60)")
     p.add_argument("--wireframe", action="store_true", help="start with the wireframe overlay on")
@@ -98,7 +98,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     k.add_argument("--fps", type=number(1, 240, unit="frames per second"), default=30.0,
                    help="frames per second drawn, 1-240 (default 30)")
     k.add_argument("--voice", default="en-us", help="default espeak-ng voice (default en-us)")
-    k.add_argument("--rate", type=int, default=175, help="default speaking rate, words per minute")
+    k.add_argument("--rate", type=words_per_minute, default=175, help="default speaking rate, words per minute")
     k.add_argument("--max-queue", type=number(1, 10_000, integer=True), default=16,
                    help="utterances that may wait, 1-10000 (default 16)")
     k.add_argument("--max-chars", type=number(1, 5000, integer=True), default=1000,

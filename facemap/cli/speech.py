@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .args import (VIDEO_SIZE_HELP, add_fit_options, number, parse_video_size, read_text_arg, seed,
-                   video_path)
+from .args import (VIDEO_SIZE_HELP, add_fit_options, number, parse_video_size, read_text_arg,
+                   seed, video_path, words_per_minute)
 from ..errors import FacemapError, UsageError
 
 
@@ -53,7 +53,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("photo")
     p.add_argument("text", help="what to say, with optional [tags] (or @FILE to read it from a file)")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us), e.g. en, de, fr, en-us+f3")
-    p.add_argument("--rate", type=int, default=175, help="words per minute (default 175)")
+    p.add_argument("--rate", type=words_per_minute, default=175, help="words per minute (default 175)")
     _video_args(p)
     p.set_defaults(func=_cmd_speak)
 
@@ -88,7 +88,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--audio", help="recording to analyse instead of a text")
     p.add_argument("--text", dest="transcript", help="what --audio says (aligns instead of recognising; or @FILE)")
     p.add_argument("--voice", default="en-us")
-    p.add_argument("--rate", type=int, default=175)
+    p.add_argument("--rate", type=words_per_minute, default=175)
     p.add_argument("-o", "--output", required=True, type=cues_path,
                    help="cues file (.tsv .json .xml .dat .pgo .TextGrid); the [tags] of TEXT go into a .json's "
                         "\"expressions\", else into NAME.expr.tsv beside it (a NAME.expr.tsv output: only them)")

@@ -15,6 +15,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import FacemapError
+from .args import words_per_minute
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -34,7 +35,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
     p.add_argument("--expressions", help="expression track (.expr.tsv) for --audio or --timeline")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us)")
-    p.add_argument("--rate", type=int, default=175, help="words per minute (default 175)")
+    p.add_argument("--rate", type=words_per_minute, default=175, help="words per minute (default 175)")
     p.add_argument("-o", "--output", required=True, help="folder to write (index.html and its scripts)")
     _video_args(p, output=False)  # --fps (the track's rate), --size (the page's canvas), motion, rest ends ...
     p.set_defaults(func=_cmd_export_web)

@@ -186,10 +186,13 @@ def align(
         dec.process_raw(pcm, full_utt=True)
         dec.end_utt()
         alignment = dec.get_alignment()
-    except RuntimeError as e:
-        raise AlignmentError(f"could not align {' '.join(words)!r} to the audio: {e}") from None
+    except RuntimeError:  # pocketsphinx's own words ("Failed to set up sub-word alignment") say less
+        alignment = None
     if alignment is None:
-        raise AlignmentError(f"could not align {' '.join(words)!r} to the audio")
+        shown = " ".join(words)
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise AlignmentError(f"could not align the transcript {shown!r} to the audio: does it say what the "
+                             "recording says? (without --text the speech is recognised instead)")
     rows = [
         (p.start * _FRAME_MS - _PAD_MS, (p.start + p.duration) * _FRAME_MS - _PAD_MS, _phone(p.name))
         for p in alignment.phones()
