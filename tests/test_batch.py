@@ -157,8 +157,12 @@ def test_batch_video_is_the_speak_video(local_run, inputs, tmp_path):
     assert ref.read_bytes() == (out / "cues.mp4").read_bytes()
 
 
-def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs):
-    result, out, _ = local_run
+def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs, tmp_path):
+    import shutil
+
+    result, made, _ = local_run
+    out = tmp_path / "resumed"  # a copy: the other tests read the shared run's folder, in any order
+    shutil.copytree(made, out)
     jobs = load_jobs(inputs / "jobs.jsonl")
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in out.glob("*.mp4")}
     again = run_batch(jobs, out, BatchConfig(workers=2, resume=True))
@@ -185,7 +189,7 @@ def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs):
 def test_dask_local_cluster_same_videos_bad_jobs_isolated_killed_worker(local_run, inputs, tmp_path):
     distributed = pytest.importorskip("distributed", reason="pip install 'facemap[cluster]'")
     _, local_out, _ = local_run
-    # hello.mp4 was compared with speak above (and is compared again below); morning.mp4 was redone by resume
+    # hello.mp4 was compared with speak above (and is compared again below)
     local_videos = {n: (local_out / n).read_bytes() for n in ("hopper.mp4", "cues.mp4")}
     jobs = load_jobs(inputs / "jobs.jsonl")
     out = tmp_path / "dask"

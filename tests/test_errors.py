@@ -86,10 +86,11 @@ def test_the_rate_option_takes_what_espeak_takes():
 def test_a_broken_pipe_ends_quietly(tmp_path):
     """``facemap voices | head -1``: no "Broken pipe" error, 128 + SIGPIPE."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-m", "facemap", "voices"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         env=env, cwd=tmp_path)
-    p.stdout.readline()
-    p.stdout.close()  # the reader goes away after one line
-    rc = p.wait(timeout=60)
-    err = p.stderr.read().decode()
-    assert err == "" and rc in (0, 141), (rc, err)  # 0 if all of it fitted in the pipe before the close
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first line
+    try:
+        p = subprocess.run([sys.executable, "-m", "facemap", "voices"], stdout=w, stderr=subprocess.PIPE, env=env,
+                           cwd=tmp_path, timeout=60)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr.decode() == "", (p.returncode, p.stderr)

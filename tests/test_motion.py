@@ -189,7 +189,7 @@ def test_cli_bad_motion_options_fail_before_any_work(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "x.mp4"
-    for extra, msg in ((["--expression-ramp", "-5"], "--expression-ramp must be 0-10000 ms"),
+    for extra, msg in ((["--expression-ramp", "-5"], "argument --expression-ramp: must be a whole number 0-10000 ms"),
                        (["--motion", "wild"], "invalid choice: 'wild'")):
         r = subprocess.run([sys.executable, "-m", "facemap", "speak", "assets/faces/astronaut.jpg", "Hi.", "-o",
                             str(out), *extra], cwd=root, capture_output=True, text=True, timeout=300)
