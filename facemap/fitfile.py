@@ -131,8 +131,12 @@ def load_fit(path: str | os.PathLike) -> Fit:
         raise FitFileError(f"{path}: no such fit file") from None
     except OSError as e:
         raise FitFileError(f"{path}: cannot read the fit file ({e.strerror or e})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise FitFileError(f"{path}: not a JSON fit file ({e})") from None
+    except UnicodeDecodeError:
+        raise FitFileError(f"{path}: not a JSON fit file (not UTF-8 text: a photo or another binary file?)") from None
+    except RecursionError:
+        raise FitFileError(f"{path}: not a JSON fit file (nested too deeply)") from None
+    except json.JSONDecodeError as e:
+        raise FitFileError(f"{path}: not a JSON fit file (line {e.lineno}, column {e.colno}: {e.msg})") from None
     return fit_from_json(d, path)
 
 

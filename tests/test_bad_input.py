@@ -445,6 +445,16 @@ bad("new-two-texts", ["phonemes", "-o", "{out}/c.tsv", "Hello", "there"], "unrec
 bad("new-export-web-no-text", ["export-web", "{photo}", "--fit", "{fit}", "-o", "{out}/web"], "give a TEXT to say")
 bad("new-no-command", [], "required", rc=2)
 bad("new-speak-nothing-given", ["speak"], "required", rc=2)
+bad("new-overlay-as-text-file", ["fit", "{photo}", "-o", "{out}/f.json", "--overlay", "{out}/o.txt",
+                                 "--no-register"], "cannot write an overlay image of type '.txt'")
+bad("new-lead-in-float", [*SPEAK, "--lead-in", "1e3"], "argument --lead-in", rc=2)
+bad("new-voice-a-path", ["phonemes", "Hi.", "--voice", "../../../etc/passwd", "-o", "{out}/c.tsv"],
+    "unknown espeak-ng voice")
+bad("new-controls-empty", [*RENDER, "--controls", ""], "--controls is empty")
+bad("new-photo-and-text-swapped", ["speak", "Hi.", "{photo}", "-o", "{out}/x.mp4"], "Hi.: no such file")
+bad("new-transcript-from-dev-null", ["phonemes", "--audio", "{in}/speech_22k.wav", "--text", "@/dev/null", "-o",
+                                     "{out}/c.tsv"], "no words to align")
+good("new-smallest-video", [*SPEAK, "--size", "16x16", "--fps", "1"], ["x.mp4"], check="video_size:16x16")
 
 
 # ------------------------------------------------------------------ the inputs

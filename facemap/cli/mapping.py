@@ -46,6 +46,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     from ..fitcache import photo_digest, with_source
 
+    if args.overlay and not cv2.haveImageWriter(args.overlay):  # before the fit: refused at once
+        raise FacemapError(f"{args.overlay}: cannot write an overlay image of type "
+                           f"{Path(args.overlay).suffix or 'none'!r}; name it .png or .jpg")
     img = load_image(args.photo)
     digest = photo_digest(args.photo)
     ref = load_reference(args.reference) if args.reference else None
