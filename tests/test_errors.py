@@ -28,7 +28,7 @@ sys.exit(main(sys.argv[1:]))
 def _run(code: str, args: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT), TMPDIR=str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir(exist_ok=True)
-    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env,
+    return subprocess.run([sys.executable, "-c", code, *args], check=False, capture_output=True, text=True, env=env,
                           cwd=tmp_path, timeout=120)
 
 
@@ -89,7 +89,7 @@ def test_a_broken_pipe_ends_quietly(tmp_path):
     r, w = os.pipe()
     os.close(r)  # the reader is gone before the first line
     try:
-        p = subprocess.run([sys.executable, "-m", "facemap", "voices"], stdout=w, stderr=subprocess.PIPE, env=env,
+        p = subprocess.run([sys.executable, "-m", "facemap", "voices"], check=False, stdout=w, stderr=subprocess.PIPE, env=env,
                            cwd=tmp_path, timeout=60)
     finally:
         os.close(w)

@@ -118,7 +118,8 @@ def test_a_signal_stops_a_batch_and_its_workers(inputs, tmp_path):
         time.sleep(0.5)  # a worker or an ffmpeg left running would write on meanwhile
         left = [n for n in _listing(out) if n.endswith(".mp4")]
         # no process of the run is left (the workers and their ffmpegs were in its session)
-        ps = subprocess.run(["ps", "-e", "-o", "sid=,stat=,pid=,args="], capture_output=True, text=True).stdout
+        ps = subprocess.run(["ps", "-e", "-o", "sid=,stat=,pid=,args="], check=False, capture_output=True,
+                            text=True).stdout
         survivors = [ln for ln in ps.splitlines()  # dead ones (zombies) waiting for init to reap them aside
                      if ln.split()[0] == str(p.pid) and not ln.split()[1].startswith("Z")]
     finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -50,7 +51,7 @@ def number(lo: float, hi: float, *, integer: bool = False, unit: str = ""):
             v = int(text) if integer else float(text)
         except ValueError:
             v = None
-        if v is None or v != v or not lo <= v <= hi:
+        if v is None or math.isnan(v) or not lo <= v <= hi:
             kind = "a whole number" if integer else "a number"
             bounds = f"{int(lo)}-{int(hi)}" if integer else f"{lo:g}-{hi:g}"
             raise argparse.ArgumentTypeError(f"must be {kind} {bounds}{' ' + unit if unit else ''}, got {text!r}")
