@@ -231,6 +231,9 @@ def test_sheet_cli_draws_the_expressions(tmp_path, astronaut_face, gl_context):
     img = cv2.imread(str(out))
     n = len(expression_poses())
     cw, gap = 160, 4
-    assert img.shape[1] == n * cw + (n + 1) * gap  # one row, a cell per pose
-    cells = [img[gap:gap + 200, gap + k * (cw + gap):gap + k * (cw + gap) + cw].astype(int) for k in range(n)]
+    cols, rows = 5, -(-n // 5)  # a grid of five columns (issue 21), not a strip
+    assert img.shape[1] == cols * cw + (cols + 1) * gap
+    row_h = (img.shape[0] - gap) // rows
+    cells = [img[gap + (k // cols) * row_h:gap + (k // cols) * row_h + 150,
+                 gap + (k % cols) * (cw + gap):gap + (k % cols) * (cw + gap) + cw].astype(int) for k in range(n)]
     assert all(np.abs(c - cells[0]).max() > 20 for c in cells[1:])  # every pose differs from rest
