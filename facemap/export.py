@@ -44,6 +44,10 @@ CONTAINERS = {".mp4": "mp4", ".m4v": "mp4", ".mov": "mov", ".mkv": "matroska"}
 
 def check_video_path(path: str | os.PathLike) -> str:
     """The ffmpeg muxer for ``path``'s extension, or ``ExportError`` naming the ones there are."""
+    if str(path) == "":
+        raise ExportError("the output path is empty; name a video file such as out.mp4")
+    if str(path).endswith(("/", os.sep)) or Path(path).is_dir():
+        raise ExportError(f"{path}: is a directory; name a video file in it, such as {Path(path) / 'out.mp4'}")
     ext = Path(path).suffix.lower()
     fmt = CONTAINERS.get(ext)
     if fmt is None:
@@ -101,7 +105,7 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
     muxer = check_video_path(path)
     path = check_output(path)
     tmp = temp_beside(path)
-    wav_tmp = None
+    wav_tmp = proc = None
     try:
         cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y"]
         first = None
@@ -159,6 +163,9 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         tmp = None
         return path
     finally:
+        if proc is not None and proc.returncode is None:  # interrupted (Ctrl-C, SIGTERM) or failed: stop
+            proc.kill()  # ffmpeg before removing its output, or it could write the file after the unlink
+            proc.wait()
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
         if wav_tmp is not None:
