@@ -104,9 +104,10 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
 
     muxer = check_video_path(path)
     path = check_output(path)
-    tmp = temp_beside(path)
-    wav_tmp = proc = None
+    temps: list[Path] = []  # removed in the finally below, whatever stops the export
+    proc = None
     try:
+        tmp = temp_beside(path, owner=temps)
         cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y"]
         first = None
         it = iter(frames)
@@ -125,7 +126,7 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
             need = round(n_frames / fps * sample_rate)
             a = np.asarray(audio, dtype=np.int16).reshape(-1)
             a = np.pad(a, (0, max(0, need - len(a))))[:need]
-            wav_tmp = temp_beside(path, suffix=".wav")
+            wav_tmp = temp_beside(path, suffix=".wav", owner=temps)
             with wave.open(str(wav_tmp), "wb") as wf:
                 wf.setnchannels(1)
                 wf.setsampwidth(2)
@@ -160,16 +161,13 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         if written != n_frames:
             raise ExportError(f"expected {n_frames} frames, got {written}")
         os.replace(tmp, path)
-        tmp = None
         return path
     finally:
         if proc is not None and proc.returncode is None:  # interrupted (Ctrl-C, SIGTERM) or failed: stop
             proc.kill()  # ffmpeg before removing its output, or it could write the file after the unlink
             proc.wait()
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-        if wav_tmp is not None:
-            Path(wav_tmp).unlink(missing_ok=True)
+        for t in temps:  # the video's is gone already when it was renamed into place
+            t.unlink(missing_ok=True)
 
 
 def _feed(pipe, frames, n_frames: int, queue: int, progress) -> tuple[int, float]:

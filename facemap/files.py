@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 
@@ -83,23 +84,41 @@ def file_mode() -> int:
     return 0o666 & ~umask
 
 
-def temp_beside(path: str | os.PathLike, suffix: str | None = None) -> Path:
+def temp_beside(path: str | os.PathLike, suffix: str | None = None, *, owner: list[Path] | None = None) -> Path:
     """A new empty temporary file in ``path``'s folder, with a normal file's mode (not mkstemp's 0600).
 
     For writers that rename their result into place: once renamed it is
     readable as any file the user makes (a web server, another user).
+
+    ``owner``, a list the caller removes its files from in a ``finally``, gets
+    the new path appended before this returns, with SIGINT, SIGTERM and SIGHUP
+    held back from the file's creation to the append: a signal (which unwinds
+    the command, :mod:`facemap.cli.main`) can never leave a temporary file
+    that nobody knows of.
     """
     path = Path(path)
+    held = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    on_main = threading.current_thread() is threading.main_thread()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held) if on_main else None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix if suffix is None else suffix,
-                                   dir=path.parent)
-    except OSError as e:  # named after the path given, not the temporary one
-        raise OutputError(f"{path}: cannot write there ({e.strerror or e})") from None
-    try:
-        os.fchmod(fd, file_mode())
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix if suffix is None else suffix,
+                                       dir=path.parent)
+        except OSError as e:  # named after the path given, not the temporary one
+            raise OutputError(f"{path}: cannot write there ({e.strerror or e})") from None
+        try:
+            os.fchmod(fd, file_mode())
+        except BaseException:
+            os.unlink(tmp)
+            raise
+        finally:
+            os.close(fd)
+        if owner is not None:
+            owner.append(Path(tmp))
+        return Path(tmp)
     finally:
-        os.close(fd)
-    return Path(tmp)
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = False) -> Path:
@@ -111,14 +130,16 @@ def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = Fa
     (see ``check_output``).
     """
     path = check_output(path, mkdir=mkdir)
-    tmp = temp_beside(path)
+    temps: list[Path] = []
     try:
+        tmp = temp_beside(path, owner=temps)
         with open(tmp, "wb") as f:
             f.write(data.encode("utf-8") if isinstance(data, str) else data)
         os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        temps.clear()
+    finally:
+        for t in temps:
+            t.unlink(missing_ok=True)
     return path
 
 
