@@ -87,7 +87,8 @@ def face_box(fit: Fit, *, aspect: float = CELL_ASPECT, margin: float = 0.25) -> 
     """The crop around the face, ``(x0, y0, x1, y1)`` photo pixels (may reach past the photo).
 
     Brows to chin and jaw side to jaw side, plus room below the chin for the
-    open jaw, plus ``margin`` eye distances on every side, widened or
+    open jaw, plus ``margin`` eye distances on every side (in the face's own
+    frame, then the photo's axis-aligned box around that), widened or
     heightened to ``aspect`` (width / height) about its centre.
     """
     if not (np.isfinite(aspect) and aspect > 0):
@@ -99,11 +100,18 @@ def face_box(fit: Fit, *, aspect: float = CELL_ASPECT, margin: float = 0.25) -> 
     iod = float(np.linalg.norm(p[45] - p[36]))
     if not np.all(np.isfinite(p)) or iod <= 0:
         raise SheetError("the fit's landmark nodes are degenerate (eye corners coincide)")
-    x0 = min(p[0:17, 0].min(), p[17:27, 0].min())
-    x1 = max(p[0:17, 0].max(), p[17:27, 0].max())
-    y0 = p[17:27, 1].min()
-    y1 = p[8, 1] + 0.35 * iod  # the chin at full jaw_open
-    x0, x1, y0, y1 = x0 - margin * iod, x1 + margin * iod, y0 - margin * iod, y1 + margin * iod
+    # measured in the face's own frame (u along the eye line, v down the face), so a rolled or
+    # upside-down face gets the same crop as an upright one, turned with it
+    u = (p[45] - p[36]) / iod
+    v = np.array([-u[1], u[0]])
+    a, b = p @ u, p @ v
+    a0 = min(a[0:17].min(), a[17:27].min()) - margin * iod
+    a1 = max(a[0:17].max(), a[17:27].max()) + margin * iod
+    b0 = b[17:27].min() - margin * iod
+    b1 = b[8] + 0.35 * iod + margin * iod  # the chin at full jaw_open
+    corners = np.array([[a0, b0], [a1, b0], [a0, b1], [a1, b1]]) @ np.array([u, v])
+    x0, y0 = corners.min(axis=0)
+    x1, y1 = corners.max(axis=0)
     cx, cy, w, h = (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0
     if w / h < aspect:
         w = h * aspect

@@ -237,3 +237,17 @@ def test_a_missing_model_falls_back_with_a_warning(monkeypatch, tmp_path, faces)
 
     with pytest.warns(RuntimeWarning, match="darkest disc"):
         assert irises_for(img, _Wf()) is None
+
+
+def test_an_upside_down_face_keeps_its_irises_and_its_gaze(faces):
+    # ground truth: the photo and its landmarks turned by 180 degrees (whole pixels, exact): the
+    # irises are found at the turned centres and the eyes still count as open (the lids are
+    # measured down the face, from the eyes towards the mouth, not down the photo)
+    for name, img, ib in faces[:3]:
+        h, w = img.shape[:2]
+        base = find_irises(img, ib)
+        turned = find_irises(cv2.rotate(img, cv2.ROTATE_180), np.array([w, h]) - ib)
+        assert base.gaze and turned.gaze, (name, turned.notes)
+        for e0, e1 in zip(base.eyes, turned.eyes):
+            assert np.hypot(*((np.array([w, h]) - e1.centre) - e0.centre)) < 1.0, name
+            assert e1.depth == pytest.approx(e0.depth, abs=0.1)

@@ -243,12 +243,15 @@ def _openness(lids_crop: np.ndarray) -> float:
     return float(max(0.0, np.max(lo - up)) / width)
 
 
-def _depth(lids: np.ndarray, centre: np.ndarray) -> float:
-    """Where ``centre`` sits between the lids (0 upper, 1 lower), across the levelled eye."""
+def _depth(lids: np.ndarray, centre: np.ndarray, down: np.ndarray) -> float:
+    """Where ``centre`` sits between the lids (0 upper, 1 lower), across the levelled eye.
+
+    ``down`` is the unit vector down the face (from the eyes towards the mouth), so a rolled or
+    upside-down face is measured as an upright one.
+    """
     a, b = lids[0], lids[8]
     u = (b - a) / max(float(np.hypot(*(b - a))), 1e-9)
-    v = np.array([-u[1], u[0]])
-    v = v if v[1] > 0 else -v  # down the face
+    v = np.asarray(down, np.float64)
     lower = lids[0:9]
     upper = np.r_[lids[0:1], lids[9:16][::-1], lids[8:9]]
     cu, cv = (centre - a) @ u, (centre - a) @ v
@@ -345,6 +348,11 @@ def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray, *, refine: int = 2) -
     image = np.ascontiguousarray(image_bgr)
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float64) / 255.0
     eyes, notes = [], []
+    # down the face: across the eye line, towards the mouth (the photo's down only on an upright face)
+    line = pts[45] - pts[36]
+    down = np.array([-line[1], line[0]]) / max(float(np.hypot(*line)), 1e-9)
+    if (pts[48:68].mean(axis=0) - pts[36:48].mean(axis=0)) @ down < 0:
+        down = -down
     for k, (i, j) in enumerate(_CORNERS):
         a, b = pts[i], pts[j]
         if np.hypot(*(b - a)) < 1.0:
@@ -369,7 +377,7 @@ def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray, *, refine: int = 2) -
         radius = float(np.mean(np.hypot(*(ip[1:] - centre).T)))
         contrast, visible = _measure(gray, lids, centre, radius)
         e = EyeIris(centre=centre, radius=max(radius, 1e-3), lids=lids, openness=_openness(eye[:16]),
-                    contrast=contrast, visible=visible, depth=_depth(lids, centre))
+                    contrast=contrast, visible=visible, depth=_depth(lids, centre, down))
         eyes.append(e)
         why = e.why_not_open
         if why is not None:
