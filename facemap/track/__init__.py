@@ -1,0 +1,13 @@
+"""Performance-driven animation: track a person in a video, retarget onto a fitted face.
+
+``tracker`` follows the face (68 landmarks, head pose, eyelids, gaze) with
+BlazeFace + Face Mesh; ``retarget`` turns the landmarks into the rig's
+controls by a bounded least-squares fit; ``filters`` smooths them (One Euro);
+``trackfile`` reads and writes control tracks as JSON.
+"""
+
+from __future__ import annotations
+
+from .tracker import DriverError, DriverTrack, TrackedFrame, Tracker, TrackerConfig, track_frames, track_video
+
+__all__ = ["DriverError", "DriverTrack", "TrackedFrame", "Tracker", "TrackerConfig", "track_frames", "track_video"]
