@@ -8,6 +8,9 @@ controls by a bounded least-squares fit; ``filters`` smooths them (One Euro);
 
 from __future__ import annotations
 
+from .filters import OneEuroConfig, OneEuroFilter, one_euro
+from .retarget import Calibration, RetargetConfig, Retargeter, calibrate, retarget
 from .tracker import DriverError, DriverTrack, TrackedFrame, Tracker, TrackerConfig, track_frames, track_video
 
-__all__ = ["DriverError", "DriverTrack", "TrackedFrame", "Tracker", "TrackerConfig", "track_frames", "track_video"]
+__all__ = ["Calibration", "OneEuroConfig", "OneEuroFilter", "RetargetConfig", "Retargeter", "calibrate",
+           "one_euro", "retarget", "DriverError", "DriverTrack", "TrackedFrame", "Tracker", "TrackerConfig", "track_frames", "track_video"]

@@ -1,0 +1,515 @@
+"""Retargeting: a driver's landmarks -> the rig's controls on another (or the same) face.
+
+For each frame:
+
+1. **Head.**  A least-squares similarity (Umeyama 1991) of the driver's
+   stable points (eye corners, nose bridge and base) maps the neutral frame's
+   landmarks onto this frame's.  Its rotation is the head roll; the motion of
+   the neutral's eye midpoint, in the neutral's face units (eye line and its
+   perpendicular, over the eye distance), is the head shift.  Both go through
+   the inverse of the rig's own head response (measured on the target by
+   posing ``head_dx``, ``head_dy``, ``head_roll``), a bounded 3 x 3 solve.
+2. **Expression.**  The frame's landmarks, brought back by the inverse
+   similarity, minus the neutral's, are the driver's displacements in face
+   units.  The rig's 68 iBUG nodes are posed at small steps of every
+   expression control (jaw, lips, smile, expressions, brows, blinks) on the
+   target, giving the Jacobian ``J`` (136 x K) in the target's face units; the
+   controls solve ``min |W (J c - d)|^2 + |L c|^2`` within their bounds
+   (:func:`scipy.optimize.lsq_linear`), with region weights ``W`` and a small
+   ridge ``L`` (larger on the blended expressions, which overlap the base
+   controls).  The rig is near-linear; one re-linearisation at the first
+   solution takes up what is not (lip limits, the bilinear lid and lip gaps).
+   The blinks come from the eyes' aspect ratios instead (Face Mesh hardly
+   closes its lids), scaled by the ratio the tracker reports for the
+   target's own closed eyes.  :func:`calibrate` measures, on renders of the
+   target, how the tracker sees it, and the fit then models that.
+3. **Gaze.**  The dark-blob offsets of the tracker, relative to the
+   neutral's, over the rig's iris travel (``gaze_x``, ``gaze_y`` posed on the
+   target); held while the eyes are closed.
+4. **Filter.**  A One Euro filter per control (:mod:`facemap.track.filters`).
+
+Distances are in eye distances (outer eye corners), so a driver of any size
+and distance drives a face of any size.
+
+References
+----------
+S. Umeyama, "Least-squares estimation of transformation parameters between
+two point patterns", IEEE PAMI 13(4), 1991.
+P. B. Stark and R. L. Parker, "Bounded-Variable Least-Squares: an Algorithm
+and Applications", Computational Statistics 10, 1995 (``lsq_linear``'s BVLS).
+G. Casiez, N. Roussel and D. Vogel, "1 Euro Filter", CHI 2012.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from ..controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from ..rig import face_frame
+from .filters import OneEuroConfig, one_euro
+from .tracker import DriverError, DriverTrack
+
+__all__ = ["Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate", "retarget", "FIT_CONTROLS", "HEAD_CONTROLS"]
+
+#: Controls solved from the landmarks' non-rigid motion.
+#: The blends surprise, anger and disgust are left out: on landmarks they are sums of these
+#: (brow_raise + jaw_open, brow_frown + lip_close, upper_lip_raise), so fitting them too only
+#: makes the solution ambiguous.
+FIT_CONTROLS: tuple[str, ...] = ("jaw_open", "lip_width", "lip_round", "upper_lip_raise", "lower_lip_drop",
+                                 "lip_close", "smile", "blink_l", "blink_r", "brow_raise", "brow_frown", "sad")
+HEAD_CONTROLS: tuple[str, ...] = ("head_dx", "head_dy", "head_roll")
+_BLENDS = ("sad", "surprise", "anger", "disgust", "brow_frown")
+#: The lip shapers, each moving a few lip points a little and overlapping the jaw on landmarks.
+_SHAPERS = ("lip_width", "lip_round", "upper_lip_raise", "lower_lip_drop", "lip_close")
+#: iBUG points of the head similarity: nose bridge and base, eye corners.
+_STABLE = np.array([27, 28, 29, 30, 31, 33, 35, 36, 39, 42, 45])
+_I = {n: i for i, n in enumerate(CONTROL_NAMES)}
+_LO = np.array([CONTROLS[n][1] for n in CONTROL_NAMES])
+_HI = np.array([CONTROLS[n][2] for n in CONTROL_NAMES])
+
+
+def _region_weights() -> np.ndarray:
+    w = np.ones(68)
+    w[0:17] = 0.5  # jaw line: follows the jaw, but Face Mesh places it loosely
+    w[[0, 1, 15, 16]] = 0.2
+    w[27:36] = 0.3  # nose: nearly rigid
+    w[48:60] = 1.5  # outer lips
+    w[60:68] = 2.0  # inner lips: the mouth's opening
+    w[[37, 38, 40, 41, 43, 44, 46, 47]] = 3.0  # lids: a few pixels that say all about a blink
+    return w
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    """How landmarks become controls.
+
+    Attributes
+    ----------
+    neutral_frame : int
+        Driver frame taken as its neutral face (>= 0).
+    ridge : float
+        Ridge weight on every fitted control (>= 0), face units per control.
+    blend_ridge : float
+        Ridge weight on sad and brow_frown, which overlap the base controls
+        and each other (brow_frown against brow_raise) (>= 0).
+    shaper_ridge : float
+        Ridge weight on the lip shapers (width, round, upper raise, lower
+        drop, close), whose landmark motion is small and overlaps the jaw's
+        (>= 0): the jaw explains what it can.
+    step : float
+        Control step of the finite-difference Jacobian (0 < step <= 0.2).
+    iterations : int
+        Linearisations of the rig per frame (1-4).
+    head : bool
+        Retarget head shift and roll (else they stay 0).
+    gaze : bool
+        Retarget gaze from the tracker's dark-blob offsets (else 0).
+    gaze_gain : float
+        Multiplier of the measured iris offset (> 0): the dark blob moves
+        less than the iris, which the lids cut.
+    filter : OneEuroConfig or None
+        Smoothing; None passes the raw solutions.
+    """
+
+    neutral_frame: int = 0
+    ridge: float = 0.01
+    blend_ridge: float = 0.2
+    shaper_ridge: float = 0.1
+    step: float = 0.1
+    iterations: int = 2
+    head: bool = True
+    gaze: bool = True
+    gaze_gain: float = 1.5
+    filter: OneEuroConfig | None = field(default_factory=OneEuroConfig)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.neutral_frame, int) and self.neutral_frame >= 0):
+            raise ValueError(f"neutral_frame must be an integer >= 0, got {self.neutral_frame!r}")
+        if not (self.ridge >= 0 and self.blend_ridge >= 0 and self.shaper_ridge >= 0):
+            raise ValueError("ridge, blend_ridge and shaper_ridge must be >= 0")
+        if not 0 < self.step <= 0.2:
+            raise ValueError(f"step must be in (0, 0.2], got {self.step}")
+        if not (isinstance(self.iterations, int) and 1 <= self.iterations <= 4):
+            raise ValueError(f"iterations must be 1-4, got {self.iterations!r}")
+        if not self.gaze_gain > 0:
+            raise ValueError(f"gaze_gain must be > 0, got {self.gaze_gain}")
+
+
+#: The tracker's eye aspect ratio of a closed eye over an open one, without calibration
+#: (Face Mesh never closes its lids: measured 0.61-0.62 on rendered franck_02159 blinks).
+CLOSED_EAR_RATIO = 0.62
+_BLINK_DEADZONE = 0.1
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """How the tracker sees one target face (:func:`calibrate`).
+
+    Attributes
+    ----------
+    bias : ndarray of shape (136, K)
+        Tracked minus rig landmarks, face units per unit of each of
+        ``FIT_CONTROLS`` (K of them), rows (x0, y0, x1, y1, ...).
+    closed_ear : ndarray of shape (2,)
+        Eye aspect ratio of the closed eyes over the open ones, as tracked
+        (image-left, image-right eye), in (0, 1).
+    """
+
+    bias: np.ndarray
+    closed_ear: np.ndarray
+
+    def __post_init__(self) -> None:
+        k = len(FIT_CONTROLS)
+        if np.shape(self.bias) != (136, k):
+            raise ValueError(f"bias must have shape (136, {k}), got {np.shape(self.bias)}")
+        ce = np.asarray(self.closed_ear, dtype=np.float64)
+        if ce.shape != (2,) or not np.all((ce > 0) & (ce < 0.95)):
+            raise ValueError(f"closed_ear must be 2 ratios in (0, 0.95), got {self.closed_ear}")
+
+
+def blink_from_ear(ear: np.ndarray, neutral_ear: np.ndarray, closed_ratio: np.ndarray) -> np.ndarray:
+    """Blink controls from eye aspect ratios.
+
+    ``b = (1 - ear / neutral_ear) / (1 - closed_ratio)`` (0 at the neutral's
+    openness, 1 at the tracked openness of a closed eye), less a dead zone
+    of 0.1 (rescaled so 1 stays 1), clipped to [0, 1].
+
+    Parameters
+    ----------
+    ear, neutral_ear, closed_ratio : ndarray of shape (2,)
+        Eye aspect ratios of this frame and of the neutral, and the closed
+        eye's ratio over the open one (image-left, image-right).
+
+    Returns
+    -------
+    ndarray of shape (2,)
+        ``blink_l``, ``blink_r``.
+
+    References
+    ----------
+    Soukupova & Cech 2016, "Real-Time Eye Blink Detection using Facial Landmarks".
+    """
+    e = np.asarray(ear, float) / np.maximum(np.asarray(neutral_ear, float), 1e-6)
+    b = (1.0 - e) / (1.0 - np.asarray(closed_ratio, float))
+    return np.clip((b - _BLINK_DEADZONE) / (1.0 - _BLINK_DEADZONE), 0.0, 1.0)
+
+
+def similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Least-squares similarity ``dst ~ s R src + t`` (Umeyama 1991).
+
+    Parameters
+    ----------
+    src, dst : ndarray of shape (K, 2)
+
+    Returns
+    -------
+    s : float
+    R : ndarray of shape (2, 2)
+        A rotation (no reflection).
+    t : ndarray of shape (2,)
+
+    References
+    ----------
+    Umeyama, IEEE PAMI 13(4), 1991.
+    """
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    ms, md = src.mean(0), dst.mean(0)
+    a, b = src - ms, dst - md
+    cov = b.T @ a / len(src)
+    u, sv, vt = np.linalg.svd(cov)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    S = np.diag([1.0, d])
+    R = u @ S @ vt
+    var = (a ** 2).sum() / len(src)
+    s = float((sv * np.diag(S)).sum() / max(var, 1e-12))
+    return s, R, md - s * R @ ms
+
+
+class Retargeter:
+    """Controls for one target rig from one driver's neutral landmarks.
+
+    Parameters
+    ----------
+    rig : facemap.rig.Rig
+        The target face's rig.
+    neutral : ndarray of shape (68, 2)
+        The driver's neutral landmarks, pixels.
+    config : RetargetConfig, optional
+    neutral_gaze : ndarray of shape (2, 2), optional
+        The tracker's gaze offsets at the neutral frame (eye widths).
+    calibration : Calibration, optional
+        How the tracker sees the target (:func:`calibrate`): the fit then
+        models what the tracker would report, ``rig(c) + bias @ c``, and the
+        blinks use the target's closed-eye ratio.
+    """
+
+    def __init__(self, rig, neutral: np.ndarray, config: RetargetConfig | None = None,
+                 neutral_gaze: np.ndarray | None = None, calibration: Calibration | None = None) -> None:
+        self.rig = rig
+        self.calibration = calibration
+        self.config = config or RetargetConfig()
+        self.neutral = np.asarray(neutral, dtype=np.float64)
+        if self.neutral.shape != (68, 2) or not np.all(np.isfinite(self.neutral)):
+            raise ValueError(f"neutral must be finite landmarks of shape (68, 2), got {self.neutral.shape}")
+        self.neutral_gaze = np.zeros((2, 2)) if neutral_gaze is None else np.asarray(neutral_gaze, float)
+        d = self.neutral[45] - self.neutral[36]
+        self._scale = float(np.hypot(*d))
+        if self._scale < 4.0:
+            raise ValueError("the driver's neutral face is too small (eye corners under 4 px apart)")
+        self._u = d / self._scale
+        self._v = np.array([-self._u[1], self._u[0]])
+        self._origin = 0.5 * (self.neutral[36] + self.neutral[45])
+        self._ibug = np.asarray(rig.wireframe.ibug68)
+        self._frame = face_frame(rig.wireframe)
+        self._fit = np.array([_I[n] for n in FIT_CONTROLS])
+        w = np.repeat(np.sqrt(_region_weights()), 2)
+        self._w = w
+        cf = self.config
+        ridge = np.array([cf.blend_ridge if n in _BLENDS else cf.shaper_ridge if n in _SHAPERS else cf.ridge
+                          for n in FIT_CONTROLS])
+        self._ridge = np.diag(ridge)
+        self._rest = self._face(rig.pose_many(np.zeros((1, N_CONTROLS), np.float32))[0])
+        self._head_m = self._head_response()
+        self._gaze_travel = self._gaze_response()
+        # the driver's eye width over its eye distance, per eye, for the gaze's units
+        self._eye_w = np.array([np.hypot(*(self.neutral[39] - self.neutral[36])),
+                                np.hypot(*(self.neutral[45] - self.neutral[42]))]) / self._scale
+
+    # --- the target's responses -------------------------------------------------
+    def _face(self, nodes: np.ndarray) -> np.ndarray:
+        """Rig nodes (N, 2) -> iBUG nodes in the target's rest face units, (68, 2)."""
+        return self._frame.to_face(nodes[self._ibug])
+
+    def _jacobian(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pose of c in face units (68, 2), J (136, K)) at the control vector c (C,)."""
+        h = self.config.step
+        k = len(self._fit)
+        batch = np.repeat(c[None].astype(np.float32), k + 1, axis=0)
+        sign = np.where(c[self._fit] + h <= _HI[self._fit], 1.0, -1.0)
+        batch[np.arange(1, k + 1), self._fit] += (sign * h).astype(np.float32)
+        poses = self.rig.pose_many(batch)
+        f = np.stack([self._face(p) for p in poses])
+        J = ((f[1:] - f[0]).reshape(k, -1) / (sign * h)[:, None]).T
+        return f[0], J
+
+    def _head_response(self) -> np.ndarray:
+        """3 x 3: (eye-mid shift u, v in face units, roll degrees) per unit of head_dx, head_dy, head_roll."""
+        steps = {"head_dx": 0.1, "head_dy": 0.1, "head_roll": 5.0}
+        batch = np.zeros((4, N_CONTROLS), np.float32)
+        for j, n in enumerate(HEAD_CONTROLS):
+            batch[j + 1, _I[n]] = steps[n]
+        f = [self._face(p) for p in self.rig.pose_many(batch)]
+        m = np.zeros((3, 3))
+        for j, n in enumerate(HEAD_CONTROLS):
+            mid = 0.5 * (f[j + 1][36] + f[j + 1][45]) - 0.5 * (f[0][36] + f[0][45])
+            e = f[j + 1][45] - f[j + 1][36]
+            m[:2, j] = mid / steps[n]
+            m[2, j] = np.degrees(np.arctan2(e[1], e[0])) / steps[n]
+        return m
+
+    def _gaze_response(self) -> np.ndarray:
+        """(2,): the irises' travel in face units at gaze_x = 1 (along u) and gaze_y = 1 (along v)."""
+        from ..rig import eyeball_parts
+
+        hubs = [c for c, _, _ in eyeball_parts(self.rig.wireframe).values()]
+        batch = np.zeros((3, N_CONTROLS), np.float32)
+        batch[1, _I["gaze_x"]] = 1.0
+        batch[2, _I["gaze_y"]] = 1.0
+        p = [self._frame.to_face(q[hubs]).mean(0) for q in self.rig.pose_many(batch)]
+        tx, ty = (p[1] - p[0])[0], (p[2] - p[0])[1]
+        return np.array([tx if abs(tx) > 1e-4 else 0.1, ty if abs(ty) > 1e-4 else 0.05])
+
+    # --- per frame --------------------------------------------------------------
+    def solve(self, ibug68: np.ndarray, gaze: np.ndarray | None = None, ear: np.ndarray | None = None,
+              neutral_ear: np.ndarray | None = None) -> np.ndarray:
+        """The unfiltered control vector of one driver frame.
+
+        Parameters
+        ----------
+        ibug68 : ndarray of shape (68, 2)
+            The frame's landmarks, pixels.
+        gaze : ndarray of shape (2, 2), optional
+            The tracker's gaze offsets (eye widths).
+        ear, neutral_ear : ndarray of shape (2,), optional
+            Eye aspect ratios of this frame and the neutral: with them the
+            blinks come from the ratio (:func:`blink_from_ear`) rather than
+            the landmark fit, and gaze is not measured through a lid more
+            than half closed.
+
+        Returns
+        -------
+        ndarray of shape (C,), float32
+            In ``CONTROL_NAMES`` order, within the controls' ranges.
+        """
+        cfg = self.config
+        p = np.asarray(ibug68, dtype=np.float64)
+        s, R, t = similarity(self.neutral[_STABLE], p[_STABLE])
+        c = np.zeros(N_CONTROLS)
+        if cfg.head:
+            o = s * R @ self._origin + t - self._origin
+            shift = np.array([o @ self._u, o @ self._v]) / self._scale
+            roll = np.degrees(np.arctan2(R[1, 0], R[0, 0]))
+            hi = np.array([_I[n] for n in HEAD_CONTROLS])
+            r = lsq_linear(self._head_m, np.array([shift[0], shift[1], roll]), bounds=(_LO[hi], _HI[hi]))
+            c[hi] = r.x
+        back = (p - t) @ R / s  # R^T (p - t) / s, row-wise
+        q = back - self._origin
+        d = np.stack([q @ self._u, q @ self._v], axis=1) / self._scale  # the frame, neutral's face units
+        q0 = self.neutral - self._origin
+        d0 = np.stack([q0 @ self._u, q0 @ self._v], axis=1) / self._scale
+        target = self._rest + (d - d0)  # where the target's nodes should be, target face units
+        fit = self._fit
+        cur = np.zeros(N_CONTROLS)
+        for _ in range(cfg.iterations):
+            pose, J = self._jacobian(cur.astype(np.float32))
+            pose = pose.reshape(-1)
+            if self.calibration is not None:  # what the tracker would see of the target at cur
+                pose = pose + self.calibration.bias @ cur[fit]
+                J = J + self.calibration.bias
+            r = target.reshape(-1) - pose
+            A = np.vstack([J * self._w[:, None], self._ridge])
+            b = np.concatenate([r * self._w, -self._ridge @ cur[fit]])
+            sol = lsq_linear(A, b, bounds=(_LO[fit] - cur[fit], _HI[fit] - cur[fit]), method="bvls")
+            cur[fit] = np.clip(cur[fit] + sol.x, _LO[fit], _HI[fit])
+        c[fit] = cur[fit]
+        if ear is not None and neutral_ear is not None:
+            # the lids from the eyes' aspect ratio: the landmark fit sees a blink only as far as
+            # Face Mesh closes its lids, which is not far
+            ratio = self.calibration.closed_ear if self.calibration is not None else np.full(2, CLOSED_EAR_RATIO)
+            c[_I["blink_l"]], c[_I["blink_r"]] = blink_from_ear(ear, neutral_ear, ratio)
+        if cfg.gaze and gaze is not None:
+            open_ = True
+            if ear is not None and neutral_ear is not None:
+                open_ = bool(np.all(np.asarray(ear) > 0.5 * np.asarray(neutral_ear)))
+            if open_:
+                off = (np.asarray(gaze) - self.neutral_gaze) * self._eye_w[:, None]  # face units
+                g = cfg.gaze_gain * off.mean(0) / self._gaze_travel
+                c[_I["gaze_x"]], c[_I["gaze_y"]] = g[0], g[1]
+            else:
+                c[_I["gaze_x"]] = c[_I["gaze_y"]] = np.nan  # held from the last open frame
+        return c
+
+
+#: Calibration poses: (control, value) pairs posed together, each row one render.
+_CAL_POSES: tuple[tuple[tuple[str, float], ...], ...] = tuple(
+    ((n, a),) for a in (0.4, 0.8) for n in FIT_CONTROLS
+) + ((("jaw_open", 0.6), ("smile", 0.6)), (("jaw_open", 0.6), ("lip_round", 0.6)),
+     (("jaw_open", 0.5), ("lip_close", 1.0)), (("jaw_open", 0.6), ("lip_width", 0.6)),
+     (("blink_l", 1.0), ("blink_r", 1.0)), (("smile", 0.6), ("lip_close", 0.8)))
+
+
+def calibrate(rig, render, *, config: RetargetConfig | None = None) -> np.ndarray:
+    """The tracker's bias on a target face, measured on the face's own renders.
+
+    Face Mesh regresses towards an average face: on a rendered face whose
+    mouth opens by 54 px it reports about 50, a chin drop of 39 px as 35, and
+    a closed eye (aspect ratio 0) as 0.2.  A fit of the rig's own nodes to
+    such landmarks finds the jaw too shut and the lids too open, and trades
+    the missing part for other controls.  The bias is measured here: the
+    target is rendered at rest, at each fitted control alone (values 0.4 and
+    0.8) and at a few pairs; every render is tracked, and ``B`` is the linear
+    least-squares fit of (tracked landmarks - rig nodes) displacements
+    against the controls.  :class:`Retargeter` then fits ``rig(c) + B c``,
+    what the tracker would report of the target at ``c``, to the driver's
+    tracked landmarks: both sides are seen through the same tracker.
+
+    Parameters
+    ----------
+    rig : facemap.rig.Rig
+        The target face's rig.
+    render : callable
+        ``render(nodes (N, 2)) -> (H, W, 3) uint8 BGR``: the target posed at
+        ``nodes``, e.g. through ``render.offscreen.OffscreenRenderer``.
+    config : RetargetConfig, optional
+        Unused except for validation (kept so the call matches ``retarget``).
+
+    Returns
+    -------
+    Calibration
+        ``B`` (face units per control unit) and the tracked closed-eye ratio.
+
+    Raises
+    ------
+    DriverError
+        The tracker does not see the target's rendered face at rest.
+    """
+    from .tracker import Tracker
+
+    fit = [_I[n] for n in FIT_CONTROLS]
+    truth = np.zeros((len(_CAL_POSES) + 1, N_CONTROLS), np.float32)
+    for i, pose in enumerate(_CAL_POSES):
+        for n, v in pose:
+            truth[i + 1, _I[n]] = v
+    nodes = rig.pose_many(truth)
+    frame = face_frame(rig.wireframe)
+    ibug = np.asarray(rig.wireframe.ibug68)
+    tracker = Tracker()
+    rows = []
+    for i, p in enumerate(nodes):
+        tracker.reset()
+        t = tracker.step(render(p))
+        if t is None:
+            if i == 0:
+                raise DriverError("the tracker does not see the target face's own render; cannot calibrate")
+            continue
+        rows.append((i, frame.to_face(t.ibug68).reshape(-1) - frame.to_face(p[ibug]).reshape(-1), t.ear))
+    i0, e0, ear0 = rows[0]
+    X = np.stack([truth[i, fit] for i, _, _ in rows[1:]])  # (S, K)
+    E = np.stack([e - e0 for _, e, _ in rows[1:]])  # (S, 136): the tracker's error, rest's removed
+    shut = [ear for i, _, ear in rows if truth[i, _I["blink_l"]] == 1.0 and truth[i, _I["blink_r"]] == 1.0]
+    closed = np.clip(shut[0] / np.maximum(ear0, 1e-6), 0.05, 0.9) if shut else np.full(2, CLOSED_EAR_RATIO)
+    lam = 1e-3
+    k = len(fit)
+    A = np.vstack([X, np.sqrt(lam) * np.eye(k)])
+    Y = np.vstack([E, np.zeros((k, E.shape[1]))])
+    return Calibration(bias=np.linalg.lstsq(A, Y, rcond=None)[0].T, closed_ear=closed)
+
+
+def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
+             calibration: np.ndarray | None = None) -> np.ndarray:
+    """The control track of a whole driver performance on a target rig.
+
+    Parameters
+    ----------
+    rig : facemap.rig.Rig
+    driver : DriverTrack
+    config : RetargetConfig, optional
+    calibration : Calibration, optional
+        How the tracker sees the target (:func:`calibrate`); without it the tracker's
+        bias (mouth and lids seen less open than they are) stays in.
+
+    Returns
+    -------
+    ndarray of shape (F, C), float32
+        One control vector per driver frame, ``CONTROL_NAMES`` order, filtered
+        and within the controls' ranges.
+
+    Raises
+    ------
+    DriverError
+        ``config.neutral_frame`` is past the driver's end or shows no face.
+    """
+    cfg = config or RetargetConfig()
+    n = len(driver)
+    k = cfg.neutral_frame
+    if k >= n:
+        raise DriverError(f"--neutral-frame {k} is past the driver's last frame ({n - 1})")
+    if not driver.found[k]:
+        raise DriverError(f"the driver's neutral frame {k} shows no face; choose another --neutral-frame")
+    rt = Retargeter(rig, driver.ibug68[k], cfg, neutral_gaze=driver.gaze[k], calibration=calibration)
+    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k]) for i in range(n)])
+    for j in (_I["gaze_x"], _I["gaze_y"]):  # hold gaze through closed eyes
+        col = raw[:, j]
+        last = 0.0
+        for i in range(n):
+            if np.isnan(col[i]):
+                col[i] = last
+            else:
+                last = col[i]
+    if cfg.filter is not None:
+        raw = one_euro(raw, driver.fps, cfg.filter, scale=_HI - _LO)
+    return np.clip(raw, _LO, _HI).astype(np.float32)
