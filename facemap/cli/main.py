@@ -10,7 +10,7 @@ from ..errors import FacemapError
 
 # Modules that define add_commands(subparsers); each owns its commands.
 _COMMAND_MODULES = ("facemap.cli.mapping", "facemap.cli.render", "facemap.cli.speech", "facemap.cli.live",
-                   "facemap.cli.batch", "facemap.cli.web")
+                   "facemap.cli.batch", "facemap.cli.web", "facemap.cli.puppet")
 
 
 # Options (argparse dests) that name a file a command writes; ``composite -o`` names a directory.

@@ -69,7 +69,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                        description="Render the face following a Rhubarb (tsv/xml/json), Moho (.dat), "
                                    "Papagayo (.pgo) or Praat TextGrid timeline.")
     p.add_argument("photo")
-    p.add_argument("--timeline", required=True, help="timeline file")
+    p.add_argument("--timeline", help="timeline file")
+    p.add_argument("--controls", metavar="TRACK.json", help="a control track instead of a timeline (facemap "
+                                                             "puppet --controls-out): replayed frame for frame at its fps")
     p.add_argument("--audio", help="sound to put in the video")
     p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
     p.add_argument("--expressions", help="expression track (.expr.tsv); default: the .json timeline's "
@@ -224,6 +226,12 @@ def _cmd_animate(args) -> int:
     from ..speech import read_audio, read_timeline, samples_to_ms
     from ..speech.formats import read_expressions_of
 
+    if args.controls:
+        from .puppet import animate_controls
+
+        return animate_controls(args)
+    if not args.timeline:
+        raise FacemapError("give a --timeline file (or a --controls track)")
     _check_motion_args(args)
     timeline = read_timeline(args.timeline, fps=args.timeline_fps)
     expressions = (_expressions_arg(args.expressions) if args.expressions is not None

@@ -25,7 +25,8 @@ For each frame:
    target, how the tracker sees it, and the fit then models that.
 3. **Gaze.**  The dark-blob offsets of the tracker, relative to the
    neutral's, over the rig's iris travel (``gaze_x``, ``gaze_y`` posed on the
-   target); held while the eyes are closed.
+   target), less a dead zone of 0.15; held while an eye is less than 85 %
+   as open as at neutral (the lid moves the blob).
 4. **Filter.**  A One Euro filter per control (:mod:`facemap.track.filters`).
 
 Distances are in eye distances (outer eye corners), so a driver of any size
@@ -122,7 +123,7 @@ class RetargetConfig:
     iterations: int = 2
     head: bool = True
     gaze: bool = True
-    gaze_gain: float = 1.5
+    gaze_gain: float = 1.0
     filter: OneEuroConfig | None = field(default_factory=OneEuroConfig)
 
     def __post_init__(self) -> None:
@@ -141,7 +142,8 @@ class RetargetConfig:
 #: The tracker's eye aspect ratio of a closed eye over an open one, without calibration
 #: (Face Mesh never closes its lids: measured 0.61-0.62 on rendered franck_02159 blinks).
 CLOSED_EAR_RATIO = 0.62
-_BLINK_DEADZONE = 0.1
+_BLINK_DEADZONE = 0.2
+_GAZE_DEADZONE = 0.15  # gaze control units
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,10 +158,15 @@ class Calibration:
     closed_ear : ndarray of shape (2,)
         Eye aspect ratio of the closed eyes over the open ones, as tracked
         (image-left, image-right eye), in (0, 1).
+    ear_slope : ndarray of shape (K, 2), optional
+        Change of each eye's tracked aspect ratio (over the rest's) per unit
+        of each fitted control other than the blinks (a smile squints):
+        what a frame's other controls explain is not taken for a blink.
     """
 
     bias: np.ndarray
     closed_ear: np.ndarray
+    ear_slope: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         k = len(FIT_CONTROLS)
@@ -175,7 +182,7 @@ def blink_from_ear(ear: np.ndarray, neutral_ear: np.ndarray, closed_ratio: np.nd
 
     ``b = (1 - ear / neutral_ear) / (1 - closed_ratio)`` (0 at the neutral's
     openness, 1 at the tracked openness of a closed eye), less a dead zone
-    of 0.1 (rescaled so 1 stays 1), clipped to [0, 1].
+    of 0.2 (rescaled so 1 stays 1), clipped to [0, 1].
 
     Parameters
     ----------
@@ -338,7 +345,7 @@ class Retargeter:
             Eye aspect ratios of this frame and the neutral: with them the
             blinks come from the ratio (:func:`blink_from_ear`) rather than
             the landmark fit, and gaze is not measured through a lid more
-            than half closed.
+            than 85 % open.
 
         Returns
         -------
@@ -379,15 +386,24 @@ class Retargeter:
         if ear is not None and neutral_ear is not None:
             # the lids from the eyes' aspect ratio: the landmark fit sees a blink only as far as
             # Face Mesh closes its lids, which is not far
-            ratio = self.calibration.closed_ear if self.calibration is not None else np.full(2, CLOSED_EAR_RATIO)
-            c[_I["blink_l"]], c[_I["blink_r"]] = blink_from_ear(ear, neutral_ear, ratio)
+            cal = self.calibration
+            ratio = cal.closed_ear if cal is not None else np.full(2, CLOSED_EAR_RATIO)
+            base = np.asarray(neutral_ear, dtype=np.float64)
+            if cal is not None and cal.ear_slope is not None:
+                # the openness the other controls leave (a smile's squint), blinks excluded
+                others = cur[fit].copy()
+                others[[FIT_CONTROLS.index("blink_l"), FIT_CONTROLS.index("blink_r")]] = 0.0
+                base = base * np.clip(1.0 + others @ cal.ear_slope, 0.5, 1.5)
+            c[_I["blink_l"]], c[_I["blink_r"]] = blink_from_ear(ear, base, ratio)
         if cfg.gaze and gaze is not None:
             open_ = True
             if ear is not None and neutral_ear is not None:
-                open_ = bool(np.all(np.asarray(ear) > 0.5 * np.asarray(neutral_ear)))
+                open_ = bool(np.all(np.asarray(ear) > 0.85 * np.asarray(neutral_ear)))
             if open_:
                 off = (np.asarray(gaze) - self.neutral_gaze) * self._eye_w[:, None]  # face units
                 g = cfg.gaze_gain * off.mean(0) / self._gaze_travel
+                # the blob's jitter is a sizeable part of the small travel: shrink it away
+                g = np.sign(g) * np.clip(np.abs(g) - _GAZE_DEADZONE, 0.0, None)
                 c[_I["gaze_x"]], c[_I["gaze_y"]] = g[0], g[1]
             else:
                 c[_I["gaze_x"]] = c[_I["gaze_y"]] = np.nan  # held from the last open frame
@@ -466,7 +482,14 @@ def calibrate(rig, render, *, config: RetargetConfig | None = None) -> np.ndarra
     k = len(fit)
     A = np.vstack([X, np.sqrt(lam) * np.eye(k)])
     Y = np.vstack([E, np.zeros((k, E.shape[1]))])
-    return Calibration(bias=np.linalg.lstsq(A, Y, rcond=None)[0].T, closed_ear=closed)
+    # the eyes' openness against the controls (blinks' columns left out: they define closed_ear)
+    R = np.stack([ear / np.maximum(ear0, 1e-6) - 1.0 for _, _, ear in rows[1:]])  # (S, 2)
+    Xo = X.copy()
+    Xo[:, [FIT_CONTROLS.index("blink_l"), FIT_CONTROLS.index("blink_r")]] = 0.0
+    keep = (X[:, FIT_CONTROLS.index("blink_l")] == 0) & (X[:, FIT_CONTROLS.index("blink_r")] == 0)
+    slope = np.linalg.lstsq(np.vstack([Xo[keep], np.sqrt(lam) * np.eye(k)]),
+                            np.vstack([R[keep], np.zeros((k, 2))]), rcond=None)[0]
+    return Calibration(bias=np.linalg.lstsq(A, Y, rcond=None)[0].T, closed_ear=closed, ear_slope=slope)
 
 
 def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,

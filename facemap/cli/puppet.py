@@ -1,0 +1,152 @@
+"""``facemap puppet``: a person's performance, from a video or a camera, drives the photo.
+
+``facemap puppet PHOTO DRIVER.mp4 -o OUT.mp4 [--controls-out track.json] [--neutral-frame N]``
+    Frame i of OUT shows frame i of the driver's performance, at the
+    driver's fps, with the driver's sound.
+``facemap puppet PHOTO --camera [DEVICE|VIDEO]``
+    Live, in a window: the face copies whoever is in front of the camera
+    (a video file stands in for a camera).  Q/Esc quits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .args import add_fit_options, parse_size, video_path
+from ..errors import FacemapError
+
+__all__ = ["add_commands"]
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("puppet", help="a video (or a camera) of a person drives the face",
+                       description="Track the face in DRIVER (BlazeFace + Face Mesh), retarget its mouth, "
+                                   "lids, brows, gaze and head onto the photo's face, and render it frame for "
+                                   "frame at the driver's fps with the driver's sound; or, with --camera, live "
+                                   "in a window.")
+    p.add_argument("photo", help="photo of a frontal face")
+    p.add_argument("driver", nargs="?", help="driver video (its first frame, or --neutral-frame, is the neutral face)")
+    p.add_argument("-o", "--output", type=video_path, help="video to write: .mp4 (or .mov, .mkv, .m4v)")
+    p.add_argument("--camera", nargs="?", const="0", metavar="DEVICE|VIDEO",
+                   help="drive live from a camera (number, default 0) or a video file, in a window")
+    p.add_argument("--controls-out", metavar="TRACK.json",
+                   help="also write the control track (JSON; replay it with facemap animate --controls)")
+    p.add_argument("--neutral-frame", type=int, default=0, metavar="N",
+                   help="driver frame with the neutral face the motion is measured from (default 0)")
+    p.add_argument("--frames", type=int, metavar="N", help="use only the driver's first N frames")
+    p.add_argument("--no-head", action="store_true", help="keep the head still")
+    p.add_argument("--no-gaze", action="store_true", help="keep the eyes looking ahead")
+    p.add_argument("--no-calibrate", action="store_true",
+                   help="skip measuring how the tracker sees the photo's face (faster start, mouth and "
+                        "lids then open less than the driver's)")
+    p.add_argument("--no-sound", action="store_true", help="leave the driver's sound out")
+    add_fit_options(p)
+    p.add_argument("--size", type=parse_size, help="video or window size WxH (default: the photo's)")
+    p.add_argument("--msaa", type=int, choices=(0, 4), default=0)
+    p.set_defaults(func=_cmd_puppet)
+
+
+def _config(args):
+    from ..track import RetargetConfig
+
+    if args.neutral_frame < 0:
+        raise FacemapError(f"--neutral-frame must be >= 0, got {args.neutral_frame}")
+    return RetargetConfig(neutral_frame=args.neutral_frame, head=not args.no_head, gaze=not args.no_gaze)
+
+
+def _check_args(args) -> None:
+    if args.camera is not None:
+        if args.driver or args.output:
+            raise FacemapError("--camera drives the face live in a window: give no DRIVER video and no -o")
+        if args.controls_out:
+            raise FacemapError("--controls-out needs a DRIVER video (not --camera)")
+        return
+    if not args.driver:
+        raise FacemapError("give a DRIVER video (or --camera)")
+    if not args.output:
+        raise FacemapError("give the video to write as -o OUT.mp4")
+    if args.frames is not None and args.frames < 1:
+        raise FacemapError(f"--frames must be >= 1, got {args.frames}")
+    if args.controls_out:
+        from ..files import check_output
+
+        if not args.controls_out.lower().endswith(".json"):
+            raise FacemapError(f"{args.controls_out}: the control track is JSON; name it .json")
+        check_output(args.controls_out, mkdir=bool(getattr(args, "mkdir", False)))
+
+
+def _cmd_puppet(args) -> int:
+    _check_args(args)
+    cfg = _config(args)
+    if args.camera is not None:
+        from ..live.puppet import run_camera_puppet
+
+        return run_camera_puppet(args, cfg)
+    return _puppet_file(args, cfg)
+
+
+def _puppet_file(args, cfg) -> int:
+    from tqdm import tqdm
+
+    from ..export import ExportError, decode_audio
+    from ..files import load_photo_and_fit
+    from ..rigcache import cached_rig
+    from ..track import track_video
+    from ..track.puppet import drive, face_calibration
+    from ..track.trackfile import write_track
+    from ..video import VideoSettings, render_video
+
+    # the driver first: a bad video fails before the photo is fitted
+    bar = tqdm(total=None, unit="frame", desc="tracking", file=sys.stderr, disable=None, leave=False)
+    try:
+        driver = track_video(args.driver, max_frames=args.frames, progress=lambda k: bar.update(k - bar.n))
+    finally:
+        bar.close()
+    audio = rate = None
+    if not args.no_sound:
+        try:
+            pcm = decode_audio(args.driver, sample_rate=48000)
+        except ExportError:
+            pcm = None  # a video OpenCV reads but ffmpeg's audio path does not: picture only
+        if pcm is not None:
+            audio, rate = pcm
+    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+    rig = cached_rig(fit.wireframe)
+    cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+    frames = drive(rig, driver, config=cfg, calibration=cal)
+    settings = VideoSettings(fps=frames.fps, size=args.size, msaa=args.msaa)
+    bar = tqdm(total=len(frames), unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
+    try:
+        render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
+                     audio=audio, sample_rate=rate, settings=settings, rig=rig,
+                     progress=lambda k, n: bar.update(k - bar.n))
+    finally:
+        bar.close()
+    if args.controls_out:
+        write_track(args.controls_out, frames)
+    lost = int((~driver.found).sum())
+    note = f", face lost in {lost} frames (held)" if lost else ""
+    print(f"wrote {args.output} ({len(frames)} frames at {frames.fps:g} fps{', with sound' if audio is not None else ''}"
+          f"{note})" + (f" and {args.controls_out}" if args.controls_out else ""))
+    return 0
+
+
+def animate_controls(args) -> int:
+    """``facemap animate PHOTO --controls TRACK.json``: replay a control track on a face."""
+    from ..files import load_photo_and_fit
+    from ..speech import read_audio
+    from ..track.trackfile import read_track
+    from ..video import VideoSettings, render_video
+
+    if args.timeline:
+        raise FacemapError("give either --timeline or --controls, not both")
+    frames = read_track(args.controls)  # before fitting: a bad track fails fast
+    audio = rate = None
+    if args.audio:
+        audio, rate = read_audio(args.audio)
+    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+    render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms, audio=audio,
+                 sample_rate=rate, settings=VideoSettings(fps=frames.fps, size=args.size, msaa=args.msaa))
+    print(f"wrote {args.output} ({len(frames)} frames at {frames.fps:g} fps)")
+    return 0
