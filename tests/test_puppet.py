@@ -1,0 +1,289 @@
+"""``facemap puppet``: tracking, retargeting, the One Euro filter, control tracks, the command.
+
+The known-answer test renders a face talking from a seeded control track
+with the real renderer and encoder, tracks that video with the real models,
+retargets onto the same face and compares with the track it was made from.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import wave
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from facemap.controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from facemap.track import OneEuroConfig, OneEuroFilter, one_euro
+from facemap.track.trackfile import ControlFrames, TrackFileError, format_track, parse_track, read_track, write_track
+
+ROOT = Path(__file__).resolve().parents[1]
+I = {n: i for i, n in enumerate(CONTROL_NAMES)}
+FPS = 24.0
+BLINKS = (25, 60)  # frames of the true blinks' peaks
+
+
+def _corpus_file(name: str) -> Path:
+    """A file of the test corpus (~/.cache/facemap/corpus or FACEMAP_CORPUS); skips if missing."""
+    d = Path(os.environ.get("FACEMAP_CORPUS", Path.home() / ".cache" / "facemap" / "corpus"))
+    p = d / name
+    if not p.is_file():
+        pytest.skip(f"test data missing: {p} (the corpus)")
+    return p
+
+
+def _cli(*args, timeout=600):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "facemap", *map(str, args)], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+
+
+def _true_track(n: int = 96) -> np.ndarray:
+    """A seeded talking track (F, C): jaw_open varying, blinks at BLINKS, a smile from frame 35 to 55."""
+    rng = np.random.default_rng(0)
+    c = np.zeros((n, N_CONTROLS), np.float32)
+    t = np.arange(n)
+    jaw = np.clip(0.45 + 0.4 * np.sin(2 * np.pi * t / 20 + rng.uniform(0, 6)) * np.sin(2 * np.pi * t / 53), 0, 1)
+    jaw[:6] = 0.0  # the first frame is the neutral
+    c[:, I["jaw_open"]] = jaw
+    for b in BLINKS:
+        for k, v in zip(range(b - 1, b + 2), (0.6, 1.0, 0.6)):
+            c[k, I["blink_l"]] = c[k, I["blink_r"]] = v
+    c[35:55, I["smile"]] = np.sin(np.linspace(0, np.pi, 20)) * 0.8
+    return c
+
+
+@pytest.fixture(scope="module")
+def franck_face():
+    from facemap.files import load_photo_and_fit
+
+    return load_photo_and_fit(_corpus_file("franck_02159.jpg"), quiet=True)
+
+
+# ------------------------------------------------------------------ known answer
+
+def test_recovers_a_rendered_performance(gl, tmp_path, franck_face):
+    from facemap.rigcache import cached_rig
+    from facemap.track import track_video
+    from facemap.track.puppet import drive, face_calibration
+    from facemap.video import VideoSettings, render_video
+
+    photo, fit = franck_face
+    truth = _true_track()
+    frames = ControlFrames(fps=FPS, values=truth)
+    video = tmp_path / "talk.mp4"
+    render_video(video, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
+                 settings=VideoSettings(fps=FPS), context=gl)
+    rig = cached_rig(fit.wireframe)
+    driver = track_video(video)
+    assert len(driver) == len(truth) and driver.found.all()
+    got = drive(rig, driver, calibration=face_calibration(photo, fit, rig, context=gl)).values
+    jaw_rms = float(np.sqrt(np.mean((got[:, I["jaw_open"]] - truth[:, I["jaw_open"]]) ** 2)))
+    assert jaw_rms <= 0.08, f"jaw_open RMS error {jaw_rms:.3f}"
+    for side in ("blink_l", "blink_r"):
+        b = got[:, I[side]]
+        for f in BLINKS:
+            assert b[f - 1:f + 2].max() > 0.5, f"{side}: the blink at frame {f} not found ({b[f - 1:f + 2]})"
+        away = np.ones(len(b), bool)
+        for f in BLINKS:
+            away[f - 3:f + 4] = False
+        assert b[away].max() < 0.5, f"{side}: a false blink at frame {int(np.flatnonzero(away)[np.argmax(b[away])])}"
+    # nothing else moved in the truth: the head stays still, the eyes ahead
+    assert np.abs(got[:, I["head_roll"]]).max() < 3.0
+    assert np.abs(got[:, [I["head_dx"], I["head_dy"]]]).max() < 0.1
+
+
+# ------------------------------------------------------------------ One Euro filter
+
+def test_one_euro_constant_input_unchanged():
+    x = np.tile([0.3, -0.7, 12.0], (50, 1))
+    np.testing.assert_allclose(one_euro(x, 30.0), x, atol=1e-12)
+
+
+def test_one_euro_step_settles():
+    x = np.zeros((60, 1))
+    x[10:] = 1.0
+    y = one_euro(x, 30.0)[:, 0]
+    assert np.all(np.diff(y) >= -1e-12)  # no overshoot, no ringing
+    assert y[9] == 0.0 and abs(y[-1] - 1.0) < 1e-3 and y.max() <= 1.0 + 1e-12
+
+
+def test_one_euro_fast_motion_lags_at_most_one_frame():
+    # the jaw opening fully in 4 frames and closing again: the filtered curve is never
+    # behind the input by more than one frame
+    x = np.concatenate([np.zeros(5), np.linspace(0, 1, 5), np.ones(4), np.linspace(1, 0, 5), np.zeros(6)])
+    y = one_euro(x[:, None], 24.0)[:, 0]
+    for i in range(1, len(x)):
+        lo, hi = sorted((x[i - 1], x[i]))
+        assert lo - 0.02 <= y[i] <= hi + 0.02, f"frame {i}: {y[i]:.3f} is more than a frame behind {x[i - 1]:.3f}->{x[i]:.3f}"
+
+
+def test_one_euro_smooths_jitter_at_rest():
+    rng = np.random.default_rng(1)
+    x = 0.5 + 0.01 * rng.standard_normal((300, 1))
+    y = one_euro(x, 30.0)
+    assert y[50:].std() < 0.5 * x[50:].std()
+
+
+def test_one_euro_scale_makes_units_irrelevant():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(0, 1, (40, 1))
+    a = one_euro(x, 25.0)
+    b = one_euro(x * 60.0, 25.0, scale=60.0) / 60.0
+    np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_one_euro_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="min_cutoff"):
+        OneEuroConfig(min_cutoff=0)
+    with pytest.raises(ValueError, match="beta"):
+        OneEuroConfig(beta=-1)
+    with pytest.raises(ValueError, match="rate"):
+        OneEuroFilter(0.0)
+
+
+# ------------------------------------------------------------------ track files
+
+def test_track_file_round_trip(tmp_path):
+    rng = np.random.default_rng(3)
+    lo = np.array([CONTROLS[n][1] for n in CONTROL_NAMES])
+    hi = np.array([CONTROLS[n][2] for n in CONTROL_NAMES])
+    v = (lo + (hi - lo) * rng.uniform(0, 1, (17, N_CONTROLS))).astype(np.float32)
+    t = ControlFrames(fps=25.0, values=v)
+    p = write_track(tmp_path / "t.json", t)
+    back = read_track(p)
+    assert back.fps == 25.0 and back.values.shape == v.shape
+    np.testing.assert_allclose(back.values, v, atol=5e-5)
+    d = json.loads(p.read_text())
+    assert d["format"] == "facemap-controls" and d["controls"] == list(CONTROL_NAMES)
+
+
+def test_track_file_subset_of_controls_rests_the_others():
+    t = parse_track(json.dumps({"format": "facemap-controls", "version": 1, "fps": 30,
+                                "controls": ["jaw_open", "head_roll"], "frames": [[0.5, -10], [1, 30]]}))
+    assert t.values.shape == (2, N_CONTROLS)
+    assert t.values[1, I["jaw_open"]] == 1.0 and t.values[0, I["head_roll"]] == -10.0
+    assert np.count_nonzero(t.values) == 4
+    ct = t.control_track()
+    np.testing.assert_array_equal(ct.times, [0, 33])
+
+
+@pytest.mark.parametrize("text, match", [
+    ("not json", "not a JSON control track"),
+    ('{"format": "other"}', "not a control track"),
+    ('{"format": "facemap-controls", "version": 2}', "version 2"),
+    ('{"format": "facemap-controls", "version": 1, "fps": 0, "controls": ["jaw_open"], "frames": [[0]]}', "fps"),
+    ('{"format": "facemap-controls", "version": 1, "fps": 24, "controls": ["jaw"], "frames": [[0]]}',
+     "unknown control 'jaw'"),
+    ('{"format": "facemap-controls", "version": 1, "fps": 24, "controls": ["jaw_open"], "frames": [[0, 1]]}',
+     "frame 0 must be a list of 1 numbers"),
+    ('{"format": "facemap-controls", "version": 1, "fps": 24, "controls": ["jaw_open"], "frames": [[1.5]]}',
+     "outside its range"),
+    ('{"format": "facemap-controls", "version": 1, "fps": 24, "controls": ["jaw_open"], "frames": []}',
+     "non-empty"),
+])
+def test_track_file_rejects_bad_tracks(text, match):
+    with pytest.raises(TrackFileError, match=match):
+        parse_track(text, "t.json")
+
+
+def test_format_track_is_parseable_json():
+    t = ControlFrames(fps=24.0, values=np.zeros((3, N_CONTROLS), np.float32))
+    assert parse_track(format_track(t)).values.shape == (3, N_CONTROLS)
+
+
+# ------------------------------------------------------------------ the commands
+
+@pytest.fixture(scope="module")
+def driver_video(tmp_path_factory, franck_face):
+    """A 30-frame, 25 fps talking driver with a 440 Hz tone as its sound (rendered, so it is ours)."""
+    from facemap.video import VideoSettings, render_video
+
+    photo, fit = franck_face
+    d = tmp_path_factory.mktemp("driver")
+    c = _true_track()[:30]
+    frames = ControlFrames(fps=25.0, values=c)
+    sr = 16000
+    tone = (8000 * np.sin(2 * np.pi * 440 * np.arange(int(sr * 30 / 25)) / sr)).astype(np.int16)
+    out = d / "driver.mp4"
+    render_video(out, photo, fit, frames.control_track(), duration_ms=frames.duration_ms, audio=tone,
+                 sample_rate=sr, settings=VideoSettings(fps=25.0))
+    cv2.imwrite(str(d / "face.png"), photo)
+    return out, d / "face.png"
+
+
+def test_puppet_keeps_the_drivers_frames_fps_and_sound(tmp_path, driver_video):
+    from facemap.export import probe
+
+    drv, face = driver_video
+    out, track = tmp_path / "out.mp4", tmp_path / "track.json"
+    r = _cli("puppet", face, drv, "-o", out, "--controls-out", track)
+    assert r.returncode == 0, r.stderr
+    info, src = probe(out), probe(drv)
+    assert info["video"]["frames"] == src["video"]["frames"] == 30
+    assert info["video"]["fps"] == pytest.approx(25.0)
+    assert info["audio"]["duration"] == pytest.approx(info["video"]["duration"], abs=1 / 25)
+    t = read_track(track)
+    assert len(t) == 30 and t.fps == 25.0
+    assert t.values[:, I["jaw_open"]].max() > 0.3  # the driver talks
+
+    # the same performance on another face, frame for frame
+    from skimage import data
+
+    other = tmp_path / "astronaut.png"
+    cv2.imwrite(str(other), cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
+    out2 = tmp_path / "other.mp4"
+    r = _cli("animate", other, "--controls", track, "-o", out2)
+    assert r.returncode == 0, r.stderr
+    i2 = _video_info(out2)  # silent: facemap.export.probe fails on a file without sound (ffmpeg 7's -map 0:a:0?)
+    assert i2["frames"] == 30 and i2["fps"] == pytest.approx(25.0)
+
+
+def _video_info(path) -> dict:
+    import imageio_ffmpeg
+
+    n, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    reader.close()
+    return {"frames": int(n), "fps": float(meta["fps"])}
+
+
+def _one_line_error(r, *needles):
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("facemap: error:"), r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_puppet_bad_drivers_are_one_line_errors_and_write_nothing(tmp_path, driver_video):
+    from facemap.export import write_mp4
+
+    _, face = driver_video
+    out, track = tmp_path / "out.mp4", tmp_path / "t.json"
+    _one_line_error(_cli("puppet", face, tmp_path / "missing.mp4", "-o", out), "no such driver video")
+    bad = tmp_path / "corrupt.mp4"
+    bad.write_bytes(np.random.default_rng(4).integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    _one_line_error(_cli("puppet", face, bad, "-o", out, "--controls-out", track), "corrupt")
+    blank = tmp_path / "blank.mp4"
+    write_mp4(blank, (np.full((96, 128, 3), 128, np.uint8) for _ in range(5)), fps=25, size=(128, 96), n_frames=5)
+    _one_line_error(_cli("puppet", face, blank, "-o", out, "--controls-out", track), "no face in the first frame")
+    assert not out.exists() and not track.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blank.mp4", "corrupt.mp4"]
+
+
+def test_animate_bad_track_is_a_one_line_error(tmp_path, driver_video):
+    _, face = driver_video
+    out = tmp_path / "o.mp4"
+    bad = tmp_path / "t.json"
+    bad.write_text('{"format": "facemap-controls", "version": 1, "fps": 24, "controls": ["jaw_open"], '
+                   '"frames": [[0.2], "x"]}')
+    _one_line_error(_cli("animate", face, "--controls", bad, "-o", out), "frame 1")
+    _one_line_error(_cli("animate", face, "--controls", tmp_path / "none.json", "-o", out), "no such control track")
+    assert not out.exists()
