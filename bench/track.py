@@ -11,11 +11,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # keep `import render` the package
+sys.path.insert(0, str(ROOT))
 
 from facemap.track import Tracker, TrackerConfig
 from facemap.track.tracker import read_video_frames

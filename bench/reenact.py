@@ -1,0 +1,219 @@
+"""Self-reenactment on the corpus's franck.mp4: how close does the puppet come to the real frames?
+
+Usage: python bench/reenact.py [--video franck.mp4] [--frames 300] [--out DIR] [--stills 40,120,200]
+
+The first frame is written to a PNG and fitted (``facemap.fit`` through the
+fit cache); frames 0..N are tracked (frame 0 is the neutral) and drive the
+fitted face (``facemap puppet``'s pipeline: calibrate, retarget, One Euro,
+render, encode to MP4 and decode again).  Frames 1..N of each candidate are
+compared with the real frames on the mouth region:
+
+* every frame (real or candidate) is tracked by the same Face Mesh tracker and
+  brought to a canonical face by a similarity of its *own* stable landmarks
+  (eye corners, nose), eye distance 100 px; the 128 x 96 px box around the
+  neutral's mouth is cut out there;
+* SSIM (``skimage.metrics.structural_similarity``, grey, default 7 x 7
+  window) and PSNR (RGB) of the boxes;
+* mouth-shape LMD: iBUG points 48-67 of the candidate and of the real frame,
+  each centred on its mean, mean point distance over the real frame's eye
+  distance.
+
+Rows: the puppet; the still photo (frame 0 shown throughout); a plain
+piecewise-affine warp of the photo to each real frame's 68 landmarks (cv2
+per-triangle warps over a Delaunay triangulation of the 68 points and the
+image's border; no mouth interior); the perfect copy (the real frames
+re-encoded with the puppet's encoder settings).
+
+References
+----------
+Z. Wang, A. C. Bovik, H. R. Sheikh and E. P. Simoncelli, "Image quality
+assessment: from error visibility to structural similarity", IEEE TIP 13(4), 2004 (SSIM).
+L. Chen et al., "Lip Movements Generation at a Glance", ECCV 2018 (LMD).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # keep `import render` the package
+sys.path.insert(0, str(ROOT))
+from scipy.spatial import Delaunay
+from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+from facemap.export import write_mp4
+from facemap.files import load_photo_and_fit
+from facemap.rigcache import cached_rig
+from facemap.track import Tracker, track_frames
+from facemap.track.puppet import drive, face_calibration
+from facemap.track.retarget import similarity
+from facemap.track.tracker import read_video_frames
+from facemap.video import VideoSettings, render_video
+
+STABLE = np.array([27, 28, 29, 30, 31, 33, 35, 36, 39, 42, 45])
+MOUTH = np.arange(48, 68)
+BOX = (128, 96)  # canonical mouth box, pixels at an eye distance of 100
+
+
+def decode(path) -> list[np.ndarray]:
+    return list(read_video_frames(path))
+
+
+def canonical(neutral: np.ndarray):
+    """Canonical stable points (eye distance 100) and the mouth box's top-left corner there."""
+    s = 100.0 / np.hypot(*(neutral[45] - neutral[36]))
+    pts = (neutral - neutral[STABLE].mean(0)) * s
+    mc = pts[MOUTH].mean(0)
+    return pts[STABLE], mc - np.array(BOX) / 2
+
+
+def mouth_crop(frame: np.ndarray, lm: np.ndarray, canon_stable: np.ndarray, corner: np.ndarray) -> np.ndarray:
+    s, R, t = similarity(lm[STABLE], canon_stable)
+    m = np.hstack([s * R, (t - corner)[:, None]])
+    # pixel-corner coordinates to OpenCV's pixel centres
+    a = m[:, :2]
+    m = np.hstack([a, (m[:, 2] + a.sum(1) * 0.5 - 0.5)[:, None]])
+    return cv2.warpAffine(frame, m, BOX, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def lmd(lm: np.ndarray, real: np.ndarray) -> float:
+    a = lm[MOUTH] - lm[MOUTH].mean(0)
+    b = real[MOUTH] - real[MOUTH].mean(0)
+    return float(np.linalg.norm(a - b, axis=1).mean() / np.hypot(*(real[45] - real[36])))
+
+
+def paw(photo: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Piecewise-affine warp of `photo` taking landmarks `src` to `dst` (68 + border points)."""
+    h, w = photo.shape[:2]
+    border = np.array([[0, 0], [w / 2, 0], [w, 0], [w, h / 2], [w, h], [w / 2, h], [0, h], [0, h / 2]], float)
+    s = np.vstack([src, border])
+    d = np.vstack([dst, border])
+    tri = Delaunay(d).simplices
+    out = np.zeros_like(photo)
+    for t in tri:
+        ds, ss = d[t].astype(np.float32), s[t].astype(np.float32)
+        x0, y0 = np.floor(ds.min(0)).astype(int)
+        x1, y1 = np.ceil(ds.max(0)).astype(int)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1 + 1), min(h, y1 + 1)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        m = cv2.getAffineTransform((ds - [x0, y0]).astype(np.float32), ss)  # output rect -> photo (pixel corners)
+        a = m[:, :2]
+        m = np.hstack([a, (m[:, 2] + a.sum(1) * 0.5 - 0.5)[:, None]])
+        patch = cv2.warpAffine(photo, m, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_REPLICATE)
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(mask, np.round(ds - [x0, y0] - 0.5).astype(np.int32), 1)
+        sub = out[y0:y1, x0:x1]
+        sub[mask.astype(bool)] = patch[mask.astype(bool)]
+    return out
+
+
+def landmarks_of(frames: list[np.ndarray]) -> list[np.ndarray | None]:
+    """Tracked landmarks of each frame (tracking frame to frame, as for the real video)."""
+    tr = Tracker()
+    out = []
+    for f in frames:
+        r = tr.step(f)
+        out.append(None if r is None else r.ibug68.astype(np.float64))
+    return out
+
+
+def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None):
+    lms = landmarks_of(frames)
+    ss, ps, ls = [], [], []
+    lost = 0
+    for i in range(1, len(real_frames)):
+        if lms[i] is None or real_lm[i] is None:
+            lost += 1
+            continue
+        a = mouth_crop(frames[i], lms[i], *canon)
+        b = mouth_crop(real_frames[i], real_lm[i], *canon)
+        ss.append(structural_similarity(cv2.cvtColor(a, cv2.COLOR_BGR2GRAY), cv2.cvtColor(b, cv2.COLOR_BGR2GRAY),
+                                        data_range=255))
+        ps.append(peak_signal_noise_ratio(b, a, data_range=255))
+        ls.append(lmd(lms[i], real_lm[i]))
+    return {"name": name, "ssim": float(np.mean(ss)), "psnr": float(np.mean(ps)), "lmd": float(np.mean(ls)),
+            "lost": lost, "n": len(ss)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--video", default=str(Path.home() / ".cache/facemap/corpus/franck.mp4"))
+    ap.add_argument("--frames", type=int, default=300, help="driver frames after the first (default 300)")
+    ap.add_argument("--out", help="keep the videos and stills here (default: a temporary directory)")
+    ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
+    a = ap.parse_args()
+    out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="reenact-"))
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    real = list(read_video_frames(a.video, max_frames=a.frames + 1))
+    fps = cv2.VideoCapture(a.video).get(cv2.CAP_PROP_FPS)
+    first = out / "first.png"
+    cv2.imwrite(str(first), real[0])
+    photo, fit = load_photo_and_fit(first, quiet=True)
+    rig = cached_rig(fit.wireframe)
+    driver = track_frames(real, fps)
+    real_lm = [lm.astype(np.float64) for lm in driver.ibug68]
+    for i in np.flatnonzero(~driver.found):
+        real_lm[i] = None
+    cal = face_calibration(photo, fit, rig)
+    controls = drive(rig, driver, calibration=cal)
+    h, w = real[0].shape[:2]
+    settings = VideoSettings(fps=float(fps), size=(w // 2 * 2, h // 2 * 2))
+    render_video(out / "puppet.mp4", photo, fit, controls.control_track(), duration_ms=controls.duration_ms,
+                 settings=settings, rig=rig)
+    puppet = decode(out / "puppet.mp4")
+    t_puppet = time.perf_counter() - t0
+
+    still = [photo] * len(real)
+    warped = [photo] + [paw(photo, real_lm[0], lm) if lm is not None else photo for lm in real_lm[1:]]
+    copy_path = out / "copy.mp4"
+    write_mp4(copy_path, (cv2.cvtColor(f, cv2.COLOR_BGR2RGB) for f in real), fps=float(fps), size=(w, h),
+              n_frames=len(real))
+    copy = decode(copy_path)
+
+    canon = canonical(real_lm[0])
+    rows = [score("puppet", puppet, real, real_lm, canon),
+            score("still photo", still, real, real_lm, canon),
+            score("piecewise-affine warp", warped, real, real_lm, canon),
+            score("perfect copy (re-encoded)", copy, real, real_lm, canon)]
+    if a.stills:
+        for i in (int(x) for x in a.stills.split(",")):
+            row = np.hstack([real[i], puppet[i], warped[i]])
+            cv2.putText(row, f"{i}: real | puppet | warp", (4, 16), 0, 0.45, (0, 255, 0), 1)
+            cv2.imwrite(str(out / f"still_{i:04d}.png"), cv2.resize(row, None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC))
+            lm = real_lm[i]
+            if lm is not None:
+                mc = [mouth_crop(f[i], lm_i, *canon) if lm_i is not None else np.zeros((BOX[1], BOX[0], 3), np.uint8)
+                      for f, lm_i in ((real, lm), (puppet, landmarks_of(puppet[i:i + 1])[0]),
+                                      (warped, landmarks_of(warped[i:i + 1])[0]))]
+                cv2.imwrite(str(out / f"mouth_{i:04d}.png"), cv2.resize(np.hstack(mc), None, fx=4, fy=4,
+                                                                         interpolation=cv2.INTER_NEAREST))
+    la = os.getloadavg()
+    print(f"self-reenactment: {Path(a.video).name}, frames 1-{len(real) - 1} at {w}x{h}, {fps:g} fps; "
+          f"puppet pipeline {t_puppet:.1f} s; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; out {out}")
+    print(f"{'':28s}{'mouth SSIM':>11s}{'PSNR dB':>9s}{'mouth LMD':>11s}{'frames':>8s}")
+    for r in rows:
+        print(f"{r['name']:28s}{r['ssim']:11.3f}{r['psnr']:9.2f}{r['lmd']:11.4f}{r['n']:8d}"
+              + (f"  ({r['lost']} untracked)" if r["lost"] else ""))
+    c = controls.values
+    names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "gaze_x")
+    from facemap.controls import CONTROL_NAMES
+
+    print("controls (min/mean/max): " + ", ".join(
+        f"{n} {c[:, CONTROL_NAMES.index(n)].min():.2f}/{c[:, CONTROL_NAMES.index(n)].mean():.2f}/"
+        f"{c[:, CONTROL_NAMES.index(n)].max():.2f}" for n in names))
+
+
+if __name__ == "__main__":
+    main()
