@@ -287,3 +287,28 @@ def test_animate_bad_track_is_a_one_line_error(tmp_path, driver_video):
     _one_line_error(_cli("animate", face, "--controls", bad, "-o", out), "frame 1")
     _one_line_error(_cli("animate", face, "--controls", tmp_path / "none.json", "-o", out), "no such control track")
     assert not out.exists()
+
+
+def test_live_puppet_matches_the_offline_track(driver_video, franck_face):
+    # frame by frame (the camera's way) gives the same controls as the whole-video retarget
+    from facemap.rigcache import cached_rig
+    from facemap.track import track_video
+    from facemap.track.live import LivePuppet
+    from facemap.track.puppet import drive
+    from facemap.track.tracker import read_video_frames
+
+    drv, _ = driver_video
+    photo, fit = franck_face
+    rig = cached_rig(fit.wireframe)
+    offline = drive(rig, track_video(drv)).values
+    live = LivePuppet(rig, 25.0)
+    online = np.stack([live.step(f) for f in read_video_frames(drv)])
+    np.testing.assert_allclose(online, offline, atol=1e-4)
+
+
+def test_puppet_camera_window_under_xvfb(xvfb_display, driver_video):
+    drv, face = driver_video
+    r = _cli("puppet", face, "--camera", drv, "--no-calibrate", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "30 camera frames" in r.stderr
+    _one_line_error(_cli("puppet", face, "--camera", drv.with_name("nope.mp4")), "no such video file")

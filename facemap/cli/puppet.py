@@ -80,7 +80,7 @@ def _cmd_puppet(args) -> int:
     _check_args(args)
     cfg = _config(args)
     if args.camera is not None:
-        from ..live.puppet import run_camera_puppet
+        from ..track.live import run_camera_puppet
 
         return run_camera_puppet(args, cfg)
     return _puppet_file(args, cfg)

@@ -1,0 +1,174 @@
+"""``facemap puppet PHOTO --camera``: the face copies whoever is in front of the camera, in a window.
+
+A worker thread reads the camera (or a video file standing in for one, read
+once at its own frame rate), tracks the face, retargets it and filters it
+causally (the One Euro filter's state carries from frame to frame); the
+window draws the latest pose at its own rate.  The first frame with a face is
+the driver's neutral; when the face is lost the puppet eases back to rest and
+the next face seen is detected afresh, its first frame the new neutral.
+
+References
+----------
+Casiez, Roussel & Vogel, CHI 2012 (One Euro filter); see
+:mod:`facemap.track.retarget` for the solve.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+
+from ..controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from .filters import OneEuroFilter
+from .retarget import Calibration, RetargetConfig, Retargeter
+from .tracker import Tracker
+
+__all__ = ["LivePuppet", "run_camera_puppet"]
+
+_SCALE = np.array([CONTROLS[n][2] - CONTROLS[n][1] for n in CONTROL_NAMES])
+_LO = np.array([CONTROLS[n][1] for n in CONTROL_NAMES])
+_HI = np.array([CONTROLS[n][2] for n in CONTROL_NAMES])
+#: Frames without a face after which the neutral is forgotten.
+_LOST_RESET = 15
+
+
+class LivePuppet:
+    """Frames in, filtered control vectors out, one frame at a time.
+
+    Parameters
+    ----------
+    rig : facemap.rig.Rig
+        The target's rig.
+    fps : float
+        The frames' rate, Hz (the filter's sample rate).
+    config : RetargetConfig, optional
+        ``neutral_frame`` counts frames with a face from the start.
+    calibration : Calibration, optional
+    """
+
+    def __init__(self, rig, fps: float, config: RetargetConfig | None = None,
+                 calibration: Calibration | None = None) -> None:
+        self.rig = rig
+        self.config = config or RetargetConfig()
+        self.calibration = calibration
+        self.tracker = Tracker()
+        self._filter = OneEuroFilter(fps, self.config.filter, scale=_SCALE) if self.config.filter else None
+        self._rt: Retargeter | None = None
+        self._neutral_ear = None
+        self._seen = 0
+        self._lost = 0
+        self._gaze_hold = np.zeros(2)
+        self.controls = np.zeros(N_CONTROLS, np.float32)
+
+    def step(self, frame_bgr: np.ndarray) -> np.ndarray:
+        """Track one frame; returns the control vector (C,) to show now."""
+        t = self.tracker.step(frame_bgr)
+        if t is None:
+            self._lost += 1
+            if self._lost >= _LOST_RESET:
+                self._rt, self._seen = None, 0
+            target = np.zeros(N_CONTROLS)  # ease back to rest through the filter
+        else:
+            self._lost = 0
+            if self._rt is None and self._seen >= self.config.neutral_frame:
+                self._rt = Retargeter(self.rig, t.ibug68, self.config, neutral_gaze=t.gaze,
+                                      calibration=self.calibration)
+                self._neutral_ear = t.ear
+            self._seen += 1
+            if self._rt is None:
+                target = np.zeros(N_CONTROLS)
+            else:
+                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear)
+                g = target[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
+                if np.any(np.isnan(g)):
+                    g = self._gaze_hold
+                self._gaze_hold = g
+                target[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]] = g
+        out = self._filter(target) if self._filter is not None else target
+        self.controls = np.clip(out, _LO, _HI).astype(np.float32)
+        return self.controls
+
+
+def _frames(source, stop: threading.Event):
+    """(frame, fps) pairs from a camera number (live) or a video file (once, paced at its fps)."""
+    import cv2
+
+    from ..live.camera import CameraError, parse_source
+
+    src = parse_source(source)
+    cap = cv2.VideoCapture(src)
+    if not cap.isOpened():
+        raise CameraError(f"cannot open {'video file ' + src if isinstance(src, str) else f'camera {src}'}")
+    fps = float(cap.get(cv2.CAP_PROP_FPS)) or 30.0
+    if not 1 <= fps <= 120:
+        fps = 30.0
+    t0 = time.perf_counter()
+    n = 0
+    try:
+        while not stop.is_set():
+            ok, frame = cap.read()
+            if not ok:
+                return
+            if isinstance(src, str):  # a file: no faster than its frame rate
+                wait = t0 + n / fps - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+            n += 1
+            yield frame, fps
+    finally:
+        cap.release()
+
+
+def run_camera_puppet(args, config: RetargetConfig) -> int:
+    """The ``--camera`` mode of ``facemap puppet`` (see the module's notes)."""
+    from render.window import FaceWindow
+
+    from ..files import load_photo_and_fit
+    from ..live.camera import parse_source
+    from ..rigcache import cached_rig
+    from .puppet import face_calibration
+
+    source = parse_source(args.camera)  # CameraError (one line) for a missing file
+    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+    rig = cached_rig(fit.wireframe)
+    cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+    stop = threading.Event()
+    state: dict = {"controls": np.zeros(N_CONTROLS, np.float32), "error": None, "done": False, "frames": 0}
+    first = threading.Event()
+
+    def work():
+        try:
+            puppet = None
+            for frame, fps in _frames(source, stop):
+                if puppet is None:
+                    puppet = LivePuppet(rig, fps, config, cal)
+                state["controls"] = puppet.step(frame)
+                state["frames"] += 1
+                first.set()
+        except Exception as e:  # reported by the main thread
+            state["error"] = e
+        finally:
+            state["done"] = True
+            first.set()
+
+    worker = threading.Thread(target=work, name="puppet-camera", daemon=True)
+    worker.start()
+    first.wait(timeout=30)
+    if state["error"] is not None:
+        raise state["error"]
+    win = FaceWindow(photo, fit.wireframe, size=args.size, title="facemap puppet", msaa=args.msaa, rig=rig,
+                     frame_source=lambda t: rig.pose(state["controls"]))
+    try:
+        while not state["done"] and win.step():
+            pass
+    finally:
+        stop.set()
+        win.close()
+        worker.join(timeout=5)
+    if state["error"] is not None:
+        raise state["error"]
+    print(f"puppet: {state['frames']} camera frames", file=sys.stderr)
+    return 0
