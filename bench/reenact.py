@@ -55,7 +55,7 @@ from facemap.files import load_photo_and_fit
 from facemap.rigcache import cached_rig
 from facemap.track import Tracker, track_frames
 from facemap.track.puppet import drive, face_calibration
-from facemap.track.retarget import similarity
+from facemap.track.retarget import RetargetConfig, similarity
 from facemap.track.tracker import read_video_frames
 from facemap.video import VideoSettings, render_video
 
@@ -151,6 +151,9 @@ def main() -> None:
     ap.add_argument("--video", default=str(Path.home() / ".cache/facemap/corpus/franck.mp4"))
     ap.add_argument("--frames", type=int, default=300, help="driver frames after the first (default 300)")
     ap.add_argument("--out", help="keep the videos and stills here (default: a temporary directory)")
+    ap.add_argument("--shaper-ridge", type=float, help="RetargetConfig.shaper_ridge (default its default)")
+    ap.add_argument("--ridge", type=float, help="RetargetConfig.ridge (default its default)")
+    ap.add_argument("--no-calibrate", action="store_true", help="retarget without the tracker calibration")
     ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
     a = ap.parse_args()
     out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="reenact-"))
@@ -166,8 +169,9 @@ def main() -> None:
     real_lm = [lm.astype(np.float64) for lm in driver.ibug68]
     for i in np.flatnonzero(~driver.found):
         real_lm[i] = None
-    cal = face_calibration(photo, fit, rig)
-    controls = drive(rig, driver, calibration=cal)
+    cal = None if a.no_calibrate else face_calibration(photo, fit, rig)
+    kw = {k: v for k, v in (("shaper_ridge", a.shaper_ridge), ("ridge", a.ridge)) if v is not None}
+    controls = drive(rig, driver, config=RetargetConfig(**kw), calibration=cal)
     h, w = real[0].shape[:2]
     settings = VideoSettings(fps=float(fps), size=(w // 2 * 2, h // 2 * 2))
     render_video(out / "puppet.mp4", photo, fit, controls.control_track(), duration_ms=controls.duration_ms,

@@ -118,7 +118,7 @@ class RetargetConfig:
     neutral_frame: int = 0
     ridge: float = 0.01
     blend_ridge: float = 0.2
-    shaper_ridge: float = 0.1
+    shaper_ridge: float = 0.3
     step: float = 0.1
     iterations: int = 2
     head: bool = True
