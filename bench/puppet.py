@@ -29,10 +29,10 @@ ROOT = HERE.parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # keep `import render` the package
 sys.path.insert(0, str(ROOT))
 
-import cv2  # noqa: E402
+import cv2
 
-from facemap.export import decode_audio, ffmpeg_exe  # noqa: E402
-from facemap.track.tracker import read_video_frames  # noqa: E402
+from facemap.export import decode_audio, ffmpeg_exe
+from facemap.track.tracker import read_video_frames
 
 
 def main() -> None:
@@ -62,11 +62,11 @@ def main() -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "facemap"]
     subprocess.run(cmd + ["fit", str(d / "first.png"), "-o", str(d / "first.fit.json")], env=env,
-                   capture_output=True)  # warm the fit cache (a second run's start)
+                   capture_output=True, check=False)  # warm the fit cache (a second run's start)
     out = d / "out.mp4"
     t0 = time.perf_counter()
     r = subprocess.run(cmd + ["puppet", str(d / "first.png"), str(drv), "-o", str(out)], env=env,
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         raise SystemExit(r.stderr)

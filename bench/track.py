@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent

@@ -11,7 +11,6 @@ import json
 import os
 import subprocess
 import sys
-import wave
 from pathlib import Path
 
 import cv2
@@ -20,7 +19,14 @@ import pytest
 
 from facemap.controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from facemap.track import OneEuroConfig, OneEuroFilter, one_euro
-from facemap.track.trackfile import ControlFrames, TrackFileError, format_track, parse_track, read_track, write_track
+from facemap.track.trackfile import (
+    ControlFrames,
+    TrackFileError,
+    format_track,
+    parse_track,
+    read_track,
+    write_track,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 I = {n: i for i, n in enumerate(CONTROL_NAMES)}
@@ -40,7 +46,7 @@ def _corpus_file(name: str) -> Path:
 def _cli(*args, timeout=600):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.run([sys.executable, "-m", "facemap", *map(str, args)], capture_output=True, text=True,
-                          env=env, timeout=timeout)
+                          env=env, timeout=timeout, check=False)
 
 
 def _true_track(n: int = 96) -> np.ndarray:
@@ -298,7 +304,7 @@ def test_live_puppet_matches_the_offline_track(driver_video, franck_face):
     from facemap.track.tracker import read_video_frames
 
     drv, _ = driver_video
-    photo, fit = franck_face
+    _, fit = franck_face
     rig = cached_rig(fit.wireframe)
     offline = drive(rig, track_video(drv)).values
     live = LivePuppet(rig, 25.0)

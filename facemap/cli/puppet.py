@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .args import add_fit_options, parse_size, video_path
 from ..errors import FacemapError
+from .args import add_fit_options, parse_size, video_path
 
 __all__ = ["add_commands"]
 

@@ -10,7 +10,30 @@ from __future__ import annotations
 
 from .filters import OneEuroConfig, OneEuroFilter, one_euro
 from .retarget import Calibration, RetargetConfig, Retargeter, calibrate, retarget
-from .tracker import DriverError, DriverTrack, TrackedFrame, Tracker, TrackerConfig, track_frames, track_video
+from .tracker import (
+           DriverError,
+           DriverTrack,
+           TrackedFrame,
+           Tracker,
+           TrackerConfig,
+           track_frames,
+           track_video,
+)
 
-__all__ = ["Calibration", "OneEuroConfig", "OneEuroFilter", "RetargetConfig", "Retargeter", "calibrate",
-           "one_euro", "retarget", "DriverError", "DriverTrack", "TrackedFrame", "Tracker", "TrackerConfig", "track_frames", "track_video"]
+__all__ = [
+           "Calibration",
+           "DriverError",
+           "DriverTrack",
+           "OneEuroConfig",
+           "OneEuroFilter",
+           "RetargetConfig",
+           "Retargeter",
+           "TrackedFrame",
+           "Tracker",
+           "TrackerConfig",
+           "calibrate",
+           "one_euro",
+           "retarget",
+           "track_frames",
+           "track_video",
+]

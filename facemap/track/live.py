@@ -148,7 +148,7 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
                 state["controls"] = puppet.step(frame)
                 state["frames"] += 1
                 first.set()
-        except Exception as e:  # reported by the main thread
+        except Exception as e:  # noqa: BLE001 - any failure is re-raised by the main thread
             state["error"] = e
         finally:
             state["done"] = True

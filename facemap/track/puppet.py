@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from .retarget import Calibration, RetargetConfig, calibrate, retarget
-from .trackfile import ControlFrames
 from .tracker import DriverTrack
+from .trackfile import ControlFrames
 
-__all__ = ["face_calibration", "drive"]
+__all__ = ["drive", "face_calibration"]
 
 
 def face_calibration(photo_bgr: np.ndarray, fit, rig, *, context=None) -> Calibration:
@@ -31,6 +31,7 @@ def face_calibration(photo_bgr: np.ndarray, fit, rig, *, context=None) -> Calibr
         Draw with this context instead of making one.
     """
     import cv2
+
     from render.offscreen import OffscreenRenderer
 
     with OffscreenRenderer(photo_bgr, fit.wireframe, context=context) as r:

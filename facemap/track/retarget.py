@@ -53,7 +53,7 @@ from ..rig import face_frame
 from .filters import OneEuroConfig, one_euro
 from .tracker import DriverError, DriverTrack
 
-__all__ = ["Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate", "retarget", "FIT_CONTROLS", "HEAD_CONTROLS"]
+__all__ = ["FIT_CONTROLS", "HEAD_CONTROLS", "Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate", "retarget"]
 
 #: Controls solved from the landmarks' non-rigid motion.
 #: The blends surprise, anger and disgust are left out: on landmarks they are sums of these
@@ -473,7 +473,7 @@ def calibrate(rig, render, *, config: RetargetConfig | None = None) -> np.ndarra
                 raise DriverError("the tracker does not see the target face's own render; cannot calibrate")
             continue
         rows.append((i, frame.to_face(t.ibug68).reshape(-1) - frame.to_face(p[ibug]).reshape(-1), t.ear))
-    i0, e0, ear0 = rows[0]
+    _, e0, ear0 = rows[0]
     X = np.stack([truth[i, fit] for i, _, _ in rows[1:]])  # (S, K)
     E = np.stack([e - e0 for _, e, _ in rows[1:]])  # (S, 136): the tracker's error, rest's removed
     shut = [ear for i, _, ear in rows if truth[i, _I["blink_l"]] == 1.0 and truth[i, _I["blink_r"]] == 1.0]

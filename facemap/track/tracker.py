@@ -41,7 +41,7 @@ from ..errors import FacemapError
 from ..mapping import detect_mesh as _dm
 from ..mapping.mesh_ibug import ibug68_from_mesh
 
-__all__ = ["TrackedFrame", "Tracker", "TrackerConfig", "DriverError", "eye_aspect_ratio", "eye_gaze"]
+__all__ = ["DriverError", "TrackedFrame", "Tracker", "TrackerConfig", "eye_aspect_ratio", "eye_gaze"]
 
 #: iBUG indices of each eye's six points (p1 outer/inner corner, p2 p3 upper lid, p4 corner, p5 p6 lower lid);
 #: "l" is the eye on the image's left.

@@ -28,7 +28,7 @@ import numpy as np
 from ..controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from ..errors import FacemapError
 
-__all__ = ["ControlFrames", "TrackFileError", "read_track", "write_track", "format_track", "parse_track"]
+__all__ = ["ControlFrames", "TrackFileError", "format_track", "parse_track", "read_track", "write_track"]
 
 FORMAT = "facemap-controls"
 VERSION = 1
