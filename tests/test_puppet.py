@@ -318,3 +318,72 @@ def test_puppet_camera_window_under_xvfb(xvfb_display, driver_video):
     assert r.returncode == 0, r.stderr
     assert "30 camera frames" in r.stderr
     _one_line_error(_cli("puppet", face, "--camera", drv.with_name("nope.mp4")), "no such video file")
+
+
+# ------------------------------------------------------------------ the solve alone
+
+def test_retarget_recovers_the_rigs_own_poses(franck_face):
+    # the driver is the rig itself (no tracker): its iBUG nodes posed at known controls
+    from facemap.rigcache import cached_rig
+    from facemap.track.retarget import RetargetConfig, Retargeter
+
+    _, fit = franck_face
+    rig = cached_rig(fit.wireframe)
+    ib = fit.wireframe.ibug68
+    rest = rig.pose_many(np.zeros((1, N_CONTROLS), np.float32))[0][ib]
+    rt = Retargeter(rig, rest, RetargetConfig(filter=None, gaze=False))
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        c = np.zeros(N_CONTROLS, np.float32)
+        c[I["jaw_open"]] = rng.uniform(0, 0.9)
+        c[I["smile"]] = rng.uniform(0, 0.8)
+        c[I["brow_raise"]] = rng.uniform(0, 0.8)
+        c[I["head_dx"]] = rng.uniform(-0.1, 0.1)
+        c[I["head_roll"]] = rng.uniform(-8, 8)
+        got = rt.solve(rig.pose_many(c[None])[0][ib])
+        for n, tol in (("jaw_open", 0.03), ("smile", 0.06), ("brow_raise", 0.06), ("head_dx", 0.02),
+                       ("head_roll", 0.5)):
+            assert abs(got[I[n]] - c[I[n]]) <= tol, (n, float(got[I[n]]), float(c[I[n]]))
+
+
+def test_retarget_neutral_is_rest(franck_face):
+    from facemap.rigcache import cached_rig
+    from facemap.track.retarget import RetargetConfig, Retargeter
+
+    _, fit = franck_face
+    rig = cached_rig(fit.wireframe)
+    lm = fit.wireframe.nodes[fit.wireframe.ibug68] * 0.5 + 17.0  # a smaller driver elsewhere in its frame
+    rt = Retargeter(rig, lm, RetargetConfig(filter=None))
+    np.testing.assert_allclose(rt.solve(lm, np.zeros((2, 2)), np.array([0.3, 0.3]), np.array([0.3, 0.3])), 0.0,
+                               atol=1e-6)
+
+
+def test_retarget_config_and_neutral_errors(franck_face):
+    from facemap.rigcache import cached_rig
+    from facemap.track import DriverError, DriverTrack, RetargetConfig, retarget
+
+    with pytest.raises(ValueError, match="neutral_frame"):
+        RetargetConfig(neutral_frame=-1)
+    with pytest.raises(ValueError, match="step"):
+        RetargetConfig(step=0.5)
+    _, fit = franck_face
+    rig = cached_rig(fit.wireframe)
+    lm = np.repeat(fit.wireframe.nodes[fit.wireframe.ibug68][None], 3, axis=0)
+    d = DriverTrack(fps=25.0, ibug68=lm, ear=np.full((3, 2), 0.3), gaze=np.zeros((3, 2, 2)),
+                    found=np.array([True, False, True]), size=(360, 288))
+    with pytest.raises(DriverError, match="past the driver's last frame"):
+        retarget(rig, d, RetargetConfig(neutral_frame=3))
+    with pytest.raises(DriverError, match="shows no face"):
+        retarget(rig, d, RetargetConfig(neutral_frame=1))
+    assert retarget(rig, d).shape == (3, N_CONTROLS)
+
+
+def test_blink_from_ear_ends_and_dead_zone():
+    from facemap.track.retarget import blink_from_ear
+
+    ratio = np.array([0.6, 0.6])
+    open_ = np.array([0.3, 0.3])
+    np.testing.assert_allclose(blink_from_ear(open_, open_, ratio), 0.0)
+    np.testing.assert_allclose(blink_from_ear(open_ * 0.6, open_, ratio), 1.0)
+    np.testing.assert_allclose(blink_from_ear(open_ * 0.95, open_, ratio), 0.0)  # 0.125 of the way: dead zone
+    np.testing.assert_allclose(blink_from_ear(open_ * 0.2, open_, ratio), 1.0)  # clipped
