@@ -20,7 +20,10 @@ the layers in only as the shift grows over its first pixel), so the rest pose
 stays the photo.
 
 Per photo (:func:`eye_look`): the layers as two small sRGB textures (both
-eyes side by side), the iris found as the darkest disc in each opening.
+eyes side by side), the iris given by the caller (centre and radius per eye:
+``facemap.mapping.iris.irises_for`` runs MediaPipe's iris model) or, where
+none is given (the model not installed), found as the darkest disc in each
+opening.
 Per frame (:meth:`EyeLook.frame_uniforms`): each eye's posed -> rest map, its
 iris shift and the layers' mix.
 """
@@ -210,6 +213,34 @@ def _linear_to_srgb(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055) * 255.0
 
 
+def _membrane(values: np.ndarray, unknown: np.ndarray, domain: np.ndarray, iters: int = 200) -> np.ndarray:
+    """``values`` (h, w, 3) with the ``unknown`` pixels relaxed towards the harmonic (membrane)
+    fill of the others, neighbours counted only inside ``domain`` (the eye opening: the lids do
+    not bleed in, their edge is a free boundary).
+
+    Jacobi iterations from the given values (the rows' interpolation, close already), so the
+    rows' own noise, which would show as streaks, is smoothed across them.
+
+    References
+    ----------
+    Perez, Gangnet & Blake 2003, "Poisson image editing", SIGGRAPH (the membrane interpolant
+    with a zero guidance field).
+    """
+    if not unknown.any():
+        return values
+    v = values.copy()
+    dom = domain.astype(np.float64)
+    pad = lambda a: np.pad(a, [(1, 1), (1, 1)] + [(0, 0)] * (a.ndim - 2))  # noqa: E731
+    dp = pad(dom)
+    count = dp[:-2, 1:-1] + dp[2:, 1:-1] + dp[1:-1, :-2] + dp[1:-1, 2:]
+    ok = unknown & (count > 0)
+    for _ in range(iters):
+        vp = pad(v * dom[..., None])
+        total = vp[:-2, 1:-1] + vp[2:, 1:-1] + vp[1:-1, :-2] + vp[1:-1, 2:]
+        v[ok] = total[ok] / count[ok][:, None]
+    return v
+
+
 def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool) -> tuple[np.ndarray, np.ndarray]:
     """(sclera RGBA, iris RGBA) uint8 of one eye box (BGR in, RGB out)."""
     h, w = opening.shape
@@ -244,12 +275,32 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
         # from a pixel inside the opening's edge (the lash shadow would streak the rows), then
         # blurred a little across the rows
         keep = cv2.erode(opening.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~hole
+        done, todo = [], []
         for y in range(h):
             xs = np.flatnonzero(keep[y])
             gap = np.flatnonzero(hole[y] & opening[y])
-            if len(xs) == 0 or len(gap) == 0:
+            if len(gap) == 0:
+                continue
+            if len(xs) == 0:
+                todo.append((y, gap))
                 continue
             fill[y, gap] = np.stack([np.interp(gap, xs, lin[y, xs, c]) for c in range(3)], axis=-1)
+            done.append(y)
+        # rows the iris fills from lid to lid (no whites beside it: a large iris, a narrow eye): the
+        # nearest row that has whites, continued up or down, rather than one flat colour
+        if done:
+            rows = np.array(done)
+            for y, gap in todo:
+                near = int(rows[np.argmin(np.abs(rows - y))])
+                fill[y, gap] = fill[near, gap]
+        # the caruncle and the lashes' shadow (the darkest fifth of the whites) are no whites to fill
+        # from: relaxed too, so the fill takes the whites' colour, not a grey between them and the pink
+        kl = lin[keep] @ np.array([0.2126, 0.7152, 0.0722])
+        dark = np.zeros_like(keep)
+        if kl.size > 10:
+            dark[keep] = kl < np.quantile(kl, 0.2)
+        fill = np.where(dark[..., None], white[None, None, :] * 0.92, fill)
+        fill = _membrane(fill, (hole & opening & ~keep) | dark, opening)
         fill = np.where(hole[..., None], cv2.GaussianBlur(fill, (0, 0), 1.2), fill)
     soft = cv2.GaussianBlur(hole.astype(np.float64), (0, 0), 1.0)[..., None]
     soft = np.maximum(soft, hole[..., None])
@@ -272,7 +323,16 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
     return (np.round(sclera).astype(np.uint8), np.round(iris_layer).astype(np.uint8))
 
 
-def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
+def _check_irises(irises) -> np.ndarray:
+    a = np.asarray(irises, np.float64)
+    if a.shape != (2, 3) or not np.all(np.isfinite(a)):
+        raise ValueError(f"irises must be (2, 3) finite numbers (x, y, radius per eye), got shape {a.shape}")
+    if np.any(a[:, 2] < 0):
+        raise ValueError(f"iris radii must be >= 0 pixels, got {a[:, 2].tolist()}")
+    return a
+
+
+def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe, irises: np.ndarray | None = None) -> EyeLook:
     """Measure a photo's eyes for the eye shader (see the module docstring).
 
     Parameters
@@ -280,14 +340,25 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
     photo_bgr : ndarray of shape (H, W, 3), uint8
     wireframe : Wireframe
         Fitted to the photo; its nodes are the rest pose.
+    irises : ndarray of shape (2, 3), optional
+        Per eye (0 the image-left one) the iris centre ``(x, y)`` and radius,
+        photo pixels, as found in the photo (``facemap.mapping.iris``); a
+        radius of 0 on either eye keeps both still (closed or hidden eyes).
+        None: the darkest disc in each opening (:func:`find_iris`).
+
+    Raises
+    ------
+    ValueError
+        ``irises`` is not (2, 3) finite numbers with radii >= 0.
     """
+    given = None if irises is None else _check_irises(irises)
     wf = wireframe
     nodes = wf.nodes.astype(np.float64)
     h, w = photo_bgr.shape[:2]
     scale = face_frame(wf).scale
     parts = eyeball_parts(wf)
     boxes, layers, irises, centres, rigid, found_iris = [], [], [], [], [], []
-    for side in ("l", "r"):
+    for k, side in enumerate(("l", "r")):
         centre, upper_ring, lower_ring = parts[side]
         opening_pts = nodes[wf.group(f"eye_{side}_opening")]
         ring = nodes[np.r_[upper_ring, lower_ring]]
@@ -304,7 +375,12 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
         opening = _poly_mask(opening_pts, crop.shape[:2], off)
         gray = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float64) / 255.0
         width = float(np.linalg.norm(opening_pts[np.argmax(opening_pts[:, 0])] - opening_pts[np.argmin(opening_pts[:, 0])]))
-        iris = find_iris(cv2.GaussianBlur(gray, (0, 0), 0.7), opening, IRIS_TO_OPENING * width)
+        if given is None:
+            iris = find_iris(cv2.GaussianBlur(gray, (0, 0), 0.7), opening, IRIS_TO_OPENING * width)
+        else:
+            r = float(given[k, 2])
+            # the model's iris: "contrast" 1 (there is one to move) or 0 (the gaze is off)
+            iris = Iris(given[k, :2] - off, r if r > 0 else IRIS_TO_OPENING * width, 1.0 if r > 0 else 0.0)
         found_iris.append((crop, opening, iris, off))
         boxes.append((x0, y0, x1 - x0, y1 - y0))
         centres.append(centre)
@@ -312,6 +388,8 @@ def eye_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> EyeLook:
     # the eyes turn together: both move if either shows a clear iris (a shaded eye's darkest disc
     # is still its iris), neither if neither does
     found = max(i.contrast for _, _, i, _ in found_iris) >= _MIN_CONTRAST
+    if given is not None:
+        found = bool(np.all(given[:, 2] > 0))
     axis = face_frame(wf).u
     travel = []
     for (crop, opening, iris, off), side in zip(found_iris, ("l", "r")):
