@@ -35,11 +35,14 @@ BLINKS = (25, 60)  # frames of the true blinks' peaks
 
 
 def _corpus_file(name: str) -> Path:
-    """A file of the test corpus (~/.cache/facemap/corpus or FACEMAP_CORPUS); skips if missing."""
-    d = Path(os.environ.get("FACEMAP_CORPUS", Path.home() / ".cache" / "facemap" / "corpus"))
-    p = d / name
+    """A file of the face corpus (``facemap._paths.corpus_dir``); skips as missing test data if absent."""
+    from _corpus import skip_data_missing
+
+    from facemap._paths import corpus_dir
+
+    p = corpus_dir() / name
     if not p.is_file():
-        pytest.skip(f"test data missing: {p} (the corpus)")
+        skip_data_missing(f"{p} absent; run scripts/fetch_faces.py (scripts/setup.sh does)")
     return p
 
 

@@ -15,10 +15,12 @@ Per frame the tracker derives:
   ``scale`` the outer-eye-corner distance (pixels), ``centre`` their midpoint;
 * eyelid openness: the eye aspect ratio of each eye's six iBUG points
   (Soukupova & Cech 2016), ``(|p2 - p6| + |p3 - p5|) / (2 |p1 - p4|)``;
-* gaze: the darkest blob inside each eye's contour (the iris and pupil), as
-  the offset of its centroid from the contour's centre, in units of the eye's
-  width along the eye line and perpendicular to it.  (MediaPipe's iris model
-  would do better; it is not used here yet.)
+* gaze: the iris centre of MediaPipe's iris model
+  (:func:`facemap.mapping.iris.find_irises`, one pass on the crop the
+  landmarks place), as its offset from the midpoint of the eye's corners, in
+  units of the eye's width along the eye line and perpendicular to it; where
+  the iris model is not installed, the darkest blob inside each eye's contour
+  stands in (:func:`eye_gaze`).
 
 Coordinates follow :mod:`facemap.types`: image pixels, x right, y down.
 
@@ -28,6 +30,8 @@ Kartynnik et al. 2019, "Real-time Facial Surface Geometry from Monocular
 Video on Mobile GPUs", arXiv:1907.06724 (the tracking loop).
 Soukupova & Cech 2016, "Real-Time Eye Blink Detection using Facial
 Landmarks", CVWW 2016 (eye aspect ratio).
+Ablavatski et al. 2020, "Real-time Pupil Tracking from Monocular Video for
+Digital Puppetry", arXiv:2006.11341 (the iris model).
 """
 
 from __future__ import annotations
@@ -62,8 +66,9 @@ class TrackerConfig:
         Face Mesh face-presence probability in (0, 1) below which the face is
         taken as lost and detected again (0.5, MediaPipe's).
     gaze : bool
-        Estimate gaze from the darkest blob inside each eye (costs about
-        0.2 ms a frame); False leaves it at 0.
+        Estimate gaze from the iris model (two 64 x 64 nets a frame), or the
+        darkest blob inside each eye where the model is missing; False
+        leaves it at 0.
     """
 
     min_presence: float = 0.5
@@ -98,9 +103,10 @@ class TrackedFrame:
         Eye aspect ratio of the image-left and image-right eye (about 0.3
         open, below 0.15 closed).
     gaze : ndarray of shape (2, 2)
-        Per eye (image-left, image-right), the dark blob's offset from the eye
-        contour's centre: (along the eye line, perpendicular towards the
-        chin), in eye widths; zeros when gaze is off or the eye is closed.
+        Per eye (image-left, image-right), the iris centre's offset from the
+        midpoint of the eye's corners (or the dark blob's from the contour's
+        centre): (along the eye line, perpendicular towards the chin), in eye
+        widths; zeros when gaze is off.
     """
 
     ibug68: np.ndarray
@@ -196,6 +202,47 @@ def eye_gaze(gray: np.ndarray, ibug68: np.ndarray) -> np.ndarray:
     return out
 
 
+def iris_gaze(image_bgr: np.ndarray, ibug68: np.ndarray) -> np.ndarray | None:
+    """Offset of each iris centre from the midpoint of its eye's corners, by MediaPipe's iris model.
+
+    Parameters
+    ----------
+    image_bgr : ndarray of shape (H, W, 3), uint8
+    ibug68 : ndarray of shape (68, 2)
+        Landmarks, pixels (the eye corners place the model's crops).
+
+    Returns
+    -------
+    ndarray of shape (2, 2) or None
+        Per eye (image-left, image-right): (along the eye line, across it
+        towards the chin), in eye widths; None if the iris model is not
+        installed.
+
+    References
+    ----------
+    Ablavatski et al. 2020, arXiv:2006.11341.
+    """
+    from ..mapping.iris import find_irises
+    from ..mapping.models import ModelsMissing
+
+    try:
+        ir = find_irises(image_bgr, np.asarray(ibug68, dtype=np.float64), refine=0)
+    except ModelsMissing:
+        return None
+    p = np.asarray(ibug68, dtype=np.float64)
+    out = np.zeros((2, 2))
+    for k, (a, b) in enumerate(((36, 39), (42, 45))):
+        u = p[b] - p[a]
+        width = float(np.hypot(*u))
+        if width < 1e-6:
+            continue
+        u = u / width * (1 if u[0] >= 0 else -1)
+        v = np.array([-u[1], u[0]])
+        d = ir.eyes[k].centre - 0.5 * (p[a] + p[b])
+        out[k] = [d @ u / width, d @ v / width]
+    return out
+
+
 class Tracker:
     """Follows the largest face through consecutive frames (see the module's notes).
 
@@ -212,6 +259,7 @@ class Tracker:
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
         self._last: np.ndarray | None = None  # (468, 2) mesh of the previous frame, or None when lost
+        self._iris = True  # the iris model, until it turns out to be missing
 
     def reset(self) -> None:
         """Forget the face: the next frame is detected afresh."""
@@ -262,8 +310,12 @@ class Tracker:
         d = b - a
         gaze = np.zeros((2, 2))
         if self.config.gaze:
-            gray = image[..., 1] if image.ndim == 3 else image  # green: the iris darkest against the sclera
-            gaze = eye_gaze(np.ascontiguousarray(gray), lm)
+            g = iris_gaze(image, lm) if self._iris else None
+            if g is None:
+                self._iris = False
+                gray = image[..., 1]  # green: the iris darkest against the sclera
+                g = eye_gaze(np.ascontiguousarray(gray), lm)
+            gaze = g
         return TrackedFrame(ibug68=lm, points=pts, score=float(score), detected=detected,
                             roll=float(np.degrees(np.arctan2(d[1], d[0]))), scale=float(np.hypot(*d)),
                             centre=0.5 * (a + b), ear=eye_aspect_ratio(lm), gaze=gaze)
