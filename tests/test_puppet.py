@@ -390,3 +390,4 @@ def test_blink_from_ear_ends_and_dead_zone():
     np.testing.assert_allclose(blink_from_ear(open_ * 0.6, open_, ratio), 1.0)
     np.testing.assert_allclose(blink_from_ear(open_ * 0.95, open_, ratio), 0.0)  # 0.125 of the way: dead zone
     np.testing.assert_allclose(blink_from_ear(open_ * 0.2, open_, ratio), 1.0)  # clipped
+    np.testing.assert_allclose(blink_from_ear(open_ * 0.76, open_, ratio), 0.25)  # half way, squared

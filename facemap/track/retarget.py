@@ -182,7 +182,10 @@ def blink_from_ear(ear: np.ndarray, neutral_ear: np.ndarray, closed_ratio: np.nd
 
     ``b = (1 - ear / neutral_ear) / (1 - closed_ratio)`` (0 at the neutral's
     openness, 1 at the tracked openness of a closed eye), less a dead zone
-    of 0.2 (rescaled so 1 stays 1), clipped to [0, 1].
+    of 0.2 (rescaled so 1 stays 1), clipped to [0, 1], and squared: a
+    laugh's squint narrows the eye from below, which the rig's lids cannot
+    show (a blink lowers the upper lid), so a partial narrowing shows as a
+    little lid lowering (half way: a quarter) and only a closing eye as a blink.
 
     Parameters
     ----------
@@ -201,7 +204,7 @@ def blink_from_ear(ear: np.ndarray, neutral_ear: np.ndarray, closed_ratio: np.nd
     """
     e = np.asarray(ear, float) / np.maximum(np.asarray(neutral_ear, float), 1e-6)
     b = (1.0 - e) / (1.0 - np.asarray(closed_ratio, float))
-    return np.clip((b - _BLINK_DEADZONE) / (1.0 - _BLINK_DEADZONE), 0.0, 1.0)
+    return np.clip((b - _BLINK_DEADZONE) / (1.0 - _BLINK_DEADZONE), 0.0, 1.0) ** 2
 
 
 def similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
