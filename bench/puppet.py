@@ -39,9 +39,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--video", default=str(Path.home() / ".cache/facemap/corpus/franck.mp4"))
     ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--size", help="resize the driver (and so the photo, its first frame) to WxH")
     a = ap.parse_args()
     d = Path(tempfile.mkdtemp(prefix="bench-puppet-"))
     frames = list(read_video_frames(a.video, max_frames=a.frames))
+    if a.size:
+        sw, sh = (int(v) for v in a.size.split("x"))
+        frames = [cv2.resize(f, (sw, sh), interpolation=cv2.INTER_CUBIC) for f in frames]
     fps = cv2.VideoCapture(a.video).get(cv2.CAP_PROP_FPS)
     h, w = frames[0].shape[:2]
     cv2.imwrite(str(d / "first.png"), frames[0])
@@ -57,7 +61,7 @@ def main() -> None:
         wf.writeframes(clicks.tobytes())
     drv = d / "driver.mp4"
     subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-y", "-i", a.video, "-i", str(d / "clicks.wav"),
-                    "-frames:v", str(len(frames)), "-map", "0:v:0", "-map", "1:a:0", "-c:v", "libx264",
+                    "-frames:v", str(len(frames)), *(["-vf", f"scale={w}:{h}"] if a.size else []), "-map", "0:v:0", "-map", "1:a:0", "-c:v", "libx264",
                     "-preset", "veryfast", "-c:a", "aac", str(drv)], check=True)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "facemap"]
