@@ -4,7 +4,8 @@ Usage: python bench/puppet.py [--video franck.mp4] [--frames 300]
 
 Makes a driver of the video's first N frames with a click track muxed in (a
 1 ms click every 0.5 s; franck.mp4 itself is silent), fits its first frame
-once (so the fit cache is warm, as on a second run), then times
+and rigs it once (a 2-frame puppet run fills the fit and rig caches, as on
+a second run), then times
 ``facemap puppet FIRST.png DRIVER.mp4 -o OUT.mp4`` as a subprocess: wall
 time over the driver's duration is the real-time factor (< 1 is faster than
 real time).  Sync: the output's sound is cross-correlated with the driver's;
@@ -65,8 +66,10 @@ def main() -> None:
                     "-preset", "veryfast", "-c:a", "aac", str(drv)], check=True)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "facemap"]
-    subprocess.run(cmd + ["fit", str(d / "first.png"), "-o", str(d / "first.fit.json")], env=env,
-                   capture_output=True, check=False)  # warm the fit cache (a second run's start)
+    warm = subprocess.run(cmd + ["puppet", str(d / "first.png"), str(drv), "--frames", "2", "-o",
+                                 str(d / "warm.mp4")], env=env, capture_output=True, text=True, check=False)
+    if warm.returncode != 0:  # fills the fit and rig caches: the timed run is a second run's
+        raise SystemExit(warm.stderr)
     out = d / "out.mp4"
     t0 = time.perf_counter()
     r = subprocess.run(cmd + ["puppet", str(d / "first.png"), str(drv), "-o", str(out)], env=env,

@@ -240,6 +240,16 @@ def test_puppet_keeps_the_drivers_frames_fps_and_sound(tmp_path, driver_video):
     t = read_track(track)
     assert len(t) == 30 and t.fps == 25.0
     assert t.values[:, I["jaw_open"]].max() > 0.3  # the driver talks
+    # drawn as tracked (one pass), the track is the whole-video retarget's
+    from facemap.files import load_photo_and_fit
+    from facemap.rigcache import cached_rig
+    from facemap.track import track_video
+    from facemap.track.puppet import drive, face_calibration
+
+    photo, fit = load_photo_and_fit(face, quiet=True)
+    rig = cached_rig(fit.wireframe)
+    whole = drive(rig, track_video(drv), calibration=face_calibration(photo, fit, rig)).values
+    np.testing.assert_allclose(t.values, whole, atol=2e-4)
 
     # the same performance on another face, frame for frame
     from skimage import data
@@ -251,6 +261,20 @@ def test_puppet_keeps_the_drivers_frames_fps_and_sound(tmp_path, driver_video):
     assert r.returncode == 0, r.stderr
     i2 = _video_info(out2)  # silent: facemap.export.probe fails on a file without sound (ffmpeg 7's -map 0:a:0?)
     assert i2["frames"] == 30 and i2["fps"] == pytest.approx(25.0)
+
+
+def test_puppet_with_a_later_neutral_frame(tmp_path, driver_video):
+    drv, face = driver_video
+    out, track = tmp_path / "out.mp4", tmp_path / "t.json"
+    r = _cli("puppet", face, drv, "-o", out, "--neutral-frame", "3", "--no-calibrate", "--frames", "20",
+             "--controls-out", track)
+    assert r.returncode == 0, r.stderr
+    assert _video_info(out)["frames"] == 20
+    t = read_track(track)
+    span = np.array([CONTROLS[n][2] - CONTROLS[n][1] for n in CONTROL_NAMES])
+    # frame 3 is the neutral: at rest but for what the filter carries from frames 0-2
+    assert len(t) == 20 and (np.abs(t.values[3]) / span).max() < 0.05
+    _one_line_error(_cli("puppet", face, drv, "-o", out, "--neutral-frame", "30"), "past the driver's last frame")
 
 
 def _video_info(path) -> dict:

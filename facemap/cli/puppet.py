@@ -89,43 +89,69 @@ def _cmd_puppet(args) -> int:
 def _puppet_file(args, cfg) -> int:
     from tqdm import tqdm
 
+    from render.context import rasterise_in_calling_thread
+
     from ..export import ExportError, decode_audio
     from ..files import load_photo_and_fit
     from ..rigcache import cached_rig
-    from ..track import track_video
-    from ..track.puppet import drive, face_calibration
+    from ..track import Tracker, TrackerConfig, track_video
+    from ..track.puppet import TrackAhead, count_frames, drive, face_calibration, render_driven
     from ..track.trackfile import write_track
+    from ..track.tracker import DriverError, read_video_frames, video_fps
     from ..video import VideoSettings, render_video
 
     # the driver first: a bad video fails before the photo is fitted
-    bar = tqdm(total=None, unit="frame", desc="tracking", file=sys.stderr, disable=None, leave=False)
-    try:
-        driver = track_video(args.driver, max_frames=args.frames, progress=lambda k: bar.update(k - bar.n))
-    finally:
-        bar.close()
+    n = count_frames(args.driver)
+    if args.frames is not None:
+        n = min(n, args.frames)
+    fps = video_fps(args.driver)
+    if not 1 <= fps <= 120:
+        raise DriverError(f"{args.driver}: its frame rate {fps:g} fps is outside 1-120")
+    if cfg.neutral_frame >= n:
+        raise DriverError(f"--neutral-frame {cfg.neutral_frame} is past the driver's last frame ({n - 1})")
+    if Tracker(TrackerConfig(gaze=False)).step(next(read_video_frames(args.driver, max_frames=1))) is None:
+        raise DriverError(f"{args.driver}: no face in the first frame (the driver's neutral); "
+                          "start the video on a frontal face")
     audio = rate = None
     if not args.no_sound:
         try:
             pcm = decode_audio(args.driver, sample_rate=48000)
         except ExportError:
-            pcm = None  # a video OpenCV reads but ffmpeg's audio path does not: picture only
+            pcm = None  # no sound stream (this ffmpeg reports that as an error): picture only
         if pcm is not None:
             audio, rate = pcm
-    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
-    rig = cached_rig(fit.wireframe)
-    cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
-    frames = drive(rig, driver, config=cfg, calibration=cal)
-    settings = VideoSettings(fps=frames.fps, size=args.size, msaa=args.msaa)
-    bar = tqdm(total=len(frames), unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
+    settings = VideoSettings(fps=fps, size=args.size, msaa=args.msaa)
+    rasterise_in_calling_thread()  # before the first context (the calibration's) is made
+    bar = tqdm(total=n, unit="frame", desc="puppet", file=sys.stderr, disable=None, leave=False)
     try:
-        render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
-                     audio=audio, sample_rate=rate, settings=settings, rig=rig,
-                     progress=lambda k, n: bar.update(k - bar.n))
+        if cfg.neutral_frame == 0:
+            # one pass: the driver is tracked on a thread while the face is fitted, calibrated
+            # and drawn, each frame as soon as it is tracked
+            ahead = TrackAhead(args.driver, n)
+            try:
+                photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+                rig = cached_rig(fit.wireframe)
+                cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+                frames, lost = render_driven(args.output, photo, fit, rig, ahead, fps=fps, config=cfg,
+                                             calibration=cal, audio=audio, sample_rate=rate, settings=settings,
+                                             progress=lambda k, total: bar.update(k - bar.n))
+            finally:
+                ahead.close()
+        else:
+            # the neutral lies ahead: track the whole driver first
+            driver = track_video(args.driver, max_frames=n)
+            photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+            rig = cached_rig(fit.wireframe)
+            cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+            frames = drive(rig, driver, config=cfg, calibration=cal)
+            lost = int((~driver.found).sum())
+            render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
+                         audio=audio, sample_rate=rate, settings=settings, rig=rig,
+                         progress=lambda k, total: bar.update(k - bar.n))
     finally:
         bar.close()
     if args.controls_out:
         write_track(args.controls_out, frames)
-    lost = int((~driver.found).sum())
     note = f", face lost in {lost} frames (held)" if lost else ""
     print(f"wrote {args.output} ({len(frames)} frames at {frames.fps:g} fps{', with sound' if audio is not None else ''}"
           f"{note})" + (f" and {args.controls_out}" if args.controls_out else ""))

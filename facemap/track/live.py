@@ -47,10 +47,15 @@ class LivePuppet:
     config : RetargetConfig, optional
         ``neutral_frame`` counts frames with a face from the start.
     calibration : Calibration, optional
+    hold_lost : bool
+        A frame without a face repeats the last one that had one (as
+        :func:`facemap.track.retarget.retarget` does for a recorded driver);
+        False (a camera): the face eases back to rest, and after 15 such
+        frames the neutral is taken afresh.
     """
 
     def __init__(self, rig, fps: float, config: RetargetConfig | None = None,
-                 calibration: Calibration | None = None) -> None:
+                 calibration: Calibration | None = None, *, hold_lost: bool = False) -> None:
         self.rig = rig
         self.config = config or RetargetConfig()
         self.calibration = calibration
@@ -61,11 +66,19 @@ class LivePuppet:
         self._seen = 0
         self._lost = 0
         self._gaze_hold = np.zeros(2)
+        self._hold = hold_lost
+        self._last = None
         self.controls = np.zeros(N_CONTROLS, np.float32)
 
     def step(self, frame_bgr: np.ndarray) -> np.ndarray:
         """Track one frame; returns the control vector (C,) to show now."""
-        t = self.tracker.step(frame_bgr)
+        return self.update(self.tracker.step(frame_bgr))
+
+    def update(self, t) -> np.ndarray:
+        """The control vector (C,) for a frame the caller tracked (a ``TrackedFrame``, or None: no face)."""
+        if t is None and self._hold and self._last is not None:
+            t = self._last
+        self._last = t
         if t is None:
             self._lost += 1
             if self._lost >= _LOST_RESET:

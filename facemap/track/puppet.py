@@ -53,3 +53,175 @@ def drive(rig, driver: DriverTrack, *, config: RetargetConfig | None = None,
         raise DriverError(f"the driver's frame rate {driver.fps:g} fps is outside 1-120")
     values = retarget(rig, driver, config, calibration=calibration)
     return ControlFrames(fps=driver.fps, values=values)
+
+
+def count_frames(path) -> int:
+    """Frames OpenCV decodes from a video file (grabbed, not converted), ``DriverError`` if none."""
+    import cv2
+
+    from pathlib import Path
+
+    from .tracker import DriverError
+
+    if not Path(path).is_file():
+        raise DriverError(f"{path}: no such driver video")
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    try:
+        while cap.isOpened() and cap.grab():
+            n += 1
+    finally:
+        cap.release()
+    if n == 0:
+        raise DriverError(f"{path}: the driver video has no frame OpenCV can decode (corrupt?)")
+    return n
+
+
+class TrackAhead:
+    """Tracks a driver video's frames on a thread of its own, ahead of whoever consumes them.
+
+    Start it early (fitting and calibrating the face then overlap the
+    tracking); :meth:`get` hands out the frames' ``TrackedFrame`` (or None:
+    no face) in order; :meth:`close` stops the thread.
+
+    Parameters
+    ----------
+    driver_path : str or Path
+    n_frames : int
+        Frames to track from the start.
+    ahead : int
+        Most frames tracked and not yet taken.
+    """
+
+    _END = object()
+
+    def __init__(self, driver_path, n_frames: int, *, ahead: int = 64) -> None:
+        import queue
+        import threading
+
+        self.path, self.n_frames = driver_path, int(n_frames)
+        self._q: queue.Queue = queue.Queue(maxsize=ahead)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="puppet-track", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        from .tracker import Tracker, read_video_frames
+
+        try:
+            tr = Tracker()
+            for frame in read_video_frames(self.path, max_frames=self.n_frames):
+                if self._stop.is_set():
+                    return
+                self._q.put(tr.step(frame))
+        except BaseException as e:  # noqa: BLE001 - handed to the consumer, which raises it
+            self._q.put(e)
+        finally:
+            self._q.put(self._END)
+
+    def get(self, i: int):
+        """The next frame's ``TrackedFrame`` or None (frame ``i``, for the messages)."""
+        from .tracker import DriverError
+
+        t = self._q.get()
+        if t is self._END:
+            self._q.put(self._END)
+            raise DriverError(f"{self.path}: ended after {i} of its {self.n_frames} frames")
+        if isinstance(t, BaseException):
+            raise t
+        return t
+
+    def close(self) -> None:
+        import queue
+
+        self._stop.set()
+        while self._thread.is_alive():  # unblock a tracker waiting on a full queue
+            try:
+                self._q.get(timeout=0.05)
+            except queue.Empty:
+                pass
+        self._thread.join()
+
+
+def render_driven(path, photo_bgr: np.ndarray, fit, rig, tracked: TrackAhead, *, fps: float,
+                  config: RetargetConfig | None = None, calibration: Calibration | None = None,
+                  audio: np.ndarray | None = None, sample_rate: int | None = None, settings=None,
+                  progress=None) -> tuple[ControlFrames, int]:
+    """Retarget and render a driver as it is tracked: frame i is drawn as soon as it is tracked.
+
+    ``tracked`` tracks the driver's frames on its own thread (the tracker's
+    nets and the rasteriser then share the cores); each frame's controls come
+    from :class:`facemap.track.live.LivePuppet` with ``hold_lost=True``, which
+    gives what :func:`drive` gives for the whole video (its filter is
+    causal).  The video is written as by :func:`facemap.video.render_video`
+    (dirty rectangles, I420, a writer thread), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The video to write.
+    photo_bgr, fit, rig
+        The face (its rig already made).
+    tracked : TrackAhead
+        The driver being tracked; its ``n_frames`` frames are drawn.
+    fps : float
+        The driver's frame rate (1-120).
+    config, calibration : optional
+        As for :func:`drive`; ``config.neutral_frame`` must be 0.
+    audio, sample_rate : optional
+        Mono int16 sound and its rate, muxed from frame 0.
+    settings : facemap.video.VideoSettings, optional
+        Its ``fps`` must equal the driver's.
+    progress : callable(done, total), optional
+
+    Returns
+    -------
+    (ControlFrames, int)
+        The control track shown, and the frames in which no face was seen.
+
+    Raises
+    ------
+    facemap.track.DriverError
+        No face in the driver's first frame (nothing is written).
+    """
+    from render.context import rasterise_in_calling_thread
+    from render.frames import DamagedFrames
+    from render.offscreen import OffscreenRenderer
+
+    from ..export import write_mp4
+    from ..video import ENCODER_QUEUE, VideoSettings, output_size
+    from .live import LivePuppet
+    from .tracker import DriverError
+
+    cfg = config or RetargetConfig()
+    if cfg.neutral_frame != 0:
+        raise ValueError("render_driven takes the neutral from frame 0; use drive() for another")
+    settings = settings or VideoSettings(fps=fps)
+    if abs(settings.fps - fps) > 1e-9:
+        raise ValueError(f"settings.fps {settings.fps} differs from the driver's {fps}")
+    n = tracked.n_frames
+    puppet = LivePuppet(rig, fps, cfg, calibration, hold_lost=True)
+    rows: list[np.ndarray] = []
+    lost = 0
+    first = tracked.get(0)  # before anything is written: a driver without a face fails here
+    if first is None:
+        raise DriverError(f"{tracked.path}: no face in the first frame (the driver's neutral); "
+                          "start the video on a frontal face")
+    size = output_size(fit, settings.size)
+    rasterise_in_calling_thread()
+    with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa) as r:
+        source = DamagedFrames(r, pixel_format="yuv420p", buffers=ENCODER_QUEUE + 2)
+
+        def frames():
+            nonlocal lost
+            for i in range(n):
+                t = first if i == 0 else tracked.get(i)
+                lost += t is None
+                c = puppet.update(t)
+                rows.append(c.copy())
+                yield source.render(rig.pose(c))
+
+        write_mp4(path, frames(), fps=fps, size=size, n_frames=n, audio=audio, sample_rate=sample_rate,
+                  queue=ENCODER_QUEUE, threads=settings.encoder_threads,
+                  progress=(lambda k: progress(k, n)) if progress else None)
+    return ControlFrames(fps=fps, values=np.stack(rows)), lost
