@@ -95,9 +95,15 @@ def _puppet_file(args, cfg) -> int:
     from ..files import load_photo_and_fit
     from ..rigcache import cached_rig
     from ..track import Tracker, TrackerConfig, track_video
-    from ..track.puppet import TrackAhead, count_frames, drive, face_calibration, render_driven
-    from ..track.trackfile import write_track
+    from ..track.puppet import (
+        TrackAhead,
+        count_frames,
+        drive,
+        face_calibration,
+        render_driven,
+    )
     from ..track.tracker import DriverError, read_video_frames, video_fps
+    from ..track.trackfile import write_track
     from ..video import VideoSettings, render_video
 
     # the driver first: a bad video fails before the photo is fitted

@@ -57,9 +57,9 @@ def drive(rig, driver: DriverTrack, *, config: RetargetConfig | None = None,
 
 def count_frames(path) -> int:
     """Frames OpenCV decodes from a video file (grabbed, not converted), ``DriverError`` if none."""
-    import cv2
-
     from pathlib import Path
+
+    import cv2
 
     from .tracker import DriverError
 
