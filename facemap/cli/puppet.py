@@ -133,7 +133,7 @@ def _puppet_file(args, cfg) -> int:
         if cfg.neutral_frame == 0:
             # one pass: the driver is tracked on a thread while the face is fitted, calibrated
             # and drawn, each frame as soon as it is tracked
-            ahead = TrackAhead(args.driver, n)
+            ahead = TrackAhead(args.driver, n, config=TrackerConfig(gaze=not args.no_gaze))
             try:
                 photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
                 rig = cached_rig(fit.wireframe)
@@ -145,7 +145,7 @@ def _puppet_file(args, cfg) -> int:
                 ahead.close()
         else:
             # the neutral lies ahead: track the whole driver first
-            driver = track_video(args.driver, max_frames=n)
+            driver = track_video(args.driver, max_frames=n, config=TrackerConfig(gaze=not args.no_gaze))
             photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
             rig = cached_rig(fit.wireframe)
             cal = None if args.no_calibrate else face_calibration(photo, fit, rig)

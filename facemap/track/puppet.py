@@ -91,15 +91,16 @@ class TrackAhead:
         Frames to track from the start.
     ahead : int
         Most frames tracked and not yet taken.
+    config : TrackerConfig, optional
     """
 
     _END = object()
 
-    def __init__(self, driver_path, n_frames: int, *, ahead: int = 64) -> None:
+    def __init__(self, driver_path, n_frames: int, *, ahead: int = 64, config=None) -> None:
         import queue
         import threading
 
-        self.path, self.n_frames = driver_path, int(n_frames)
+        self.path, self.n_frames, self.config = driver_path, int(n_frames), config
         self._q: queue.Queue = queue.Queue(maxsize=ahead)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="puppet-track", daemon=True)
@@ -109,7 +110,7 @@ class TrackAhead:
         from .tracker import Tracker, read_video_frames
 
         try:
-            tr = Tracker()
+            tr = Tracker(self.config)
             for frame in read_video_frames(self.path, max_frames=self.n_frames):
                 if self._stop.is_set():
                     return
