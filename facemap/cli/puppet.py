@@ -38,8 +38,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-head", action="store_true", help="keep the head still")
     p.add_argument("--no-gaze", action="store_true", help="keep the eyes looking ahead")
     p.add_argument("--no-calibrate", action="store_true",
-                   help="skip measuring how the tracker sees the photo's face (faster start, mouth and "
-                        "lids then open less than the driver's)")
+                   help="skip measuring how the tracker sees the photo's face (faster start; the "
+                        "mouth then opens a little less than the driver's)")
     p.add_argument("--no-sound", action="store_true", help="leave the driver's sound out")
     add_fit_options(p)
     p.add_argument("--size", type=parse_size, help="video or window size WxH (default: the photo's)")
