@@ -10,7 +10,8 @@ pixels, x right, y down, origin top-left); ``triangles``: M x 3 node indices;
 ``features``: name -> [x, y] of the detected eye/brow/mouth centres;
 ``detector``, ``init``, ``registered``: how the fit was made; ``timings_ms``:
 stage -> milliseconds; ``residual_before``, ``residual_after``: registration's
-mean squared intensity difference (0-1 scale) before and after; ``notes``: text.
+mean squared intensity difference (0-1 scale) before and after; ``notes``: text;
+``source`` (optional): ``photo_sha256``, ``key`` and ``face`` (see ``Fit.source``).
 """
 
 from __future__ import annotations
@@ -23,13 +24,14 @@ from typing import Mapping
 
 import numpy as np
 
+from .errors import FacemapError
 from .types import FEATURE_NAMES, Landmarks, Wireframe
 
 FORMAT = "facemap-fit"
 VERSION = 1
 
 
-class FitFileError(ValueError):
+class FitFileError(FacemapError, ValueError):
     """A fit.json that cannot be read; the message names the file and the problem."""
 
 
@@ -56,10 +58,13 @@ class Fit:
     residual_before, residual_after : float
         Registration data term before and after (NaN when not registered).
     notes : tuple of str
-        Remarks of the fit (several faces found, ...).
+        Remarks of the fit (several faces found, the face upside down or
+        turned away, ...).
     source : mapping of str to str
         What the fit was made from: ``photo_sha256`` (the photo file's
-        SHA-256) and, for cached fits, ``key`` (see :mod:`facemap.fitcache`).
+        SHA-256), for cached fits ``key`` (see :mod:`facemap.fitcache`), and
+        ``face``, the face's number in the photo (``--face N``; absent for
+        face 0, the largest).
     """
 
     wireframe: Wireframe
@@ -130,8 +135,12 @@ def load_fit(path: str | os.PathLike) -> Fit:
         raise FitFileError(f"{path}: no such fit file") from None
     except OSError as e:
         raise FitFileError(f"{path}: cannot read the fit file ({e.strerror or e})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise FitFileError(f"{path}: not a JSON fit file ({e})") from None
+    except UnicodeDecodeError:
+        raise FitFileError(f"{path}: not a JSON fit file (not UTF-8 text: a photo or another binary file?)") from None
+    except RecursionError:
+        raise FitFileError(f"{path}: not a JSON fit file (nested too deeply)") from None
+    except json.JSONDecodeError as e:
+        raise FitFileError(f"{path}: not a JSON fit file (line {e.lineno}, column {e.colno}: {e.msg})") from None
     return fit_from_json(d, path)
 
 

@@ -142,6 +142,11 @@ BAD_TEXTS = {
     "cjk-stops": ("\u3002\u3001", "nothing to say"),
     "controls": ("\x01\x02\x03\x07", "nothing to say"),
     "nul-only": ("\x00\x00", "nothing to say"),
+    "emoji": ("\U0001f600", "nothing to say"),  # issue 21: no letter or digit
+    "emoji-row": ("\U0001f600\U0001f44d\u2764\ufe0f \U0001f389", "nothing to say"),
+    "symbols": ("# % & * + = ~", "nothing to say"),
+    "tag-and-emoji": ("[smile] \U0001f600", "nothing to say"),
+    "arrows-and-math": ("\u2192 \u2211 \u221e", "nothing to say"),
     "100kB": ("word " * 20_000, "over the limit of"),
     "file-100kB": ("@{in}/text_100k.txt", "over the limit of"),
     "file-2MB": ("@{in}/text_2M.txt", "larger than"),
@@ -153,8 +158,8 @@ GOOD_TEXTS = {
     "plain": "Hello there.",
     "mixed-scripts": "Hello \u041f\u0440\u0438\u0432\u0435\u0442 \u4f60\u597d \u0645\u0631\u062d\u0628\u0627",
     "controls-in-words": "Hello\x00 wor\x07ld\x1b.",
-    "emoji": "\U0001f600",
     "digits": "12345",
+    "emoji-in-words": "Well done \U0001f44d",
     "file": "@{in}/text_ok.txt",
 }
 for name, (text, msg) in BAD_TEXTS.items():
@@ -162,15 +167,15 @@ for name, (text, msg) in BAD_TEXTS.items():
     bad(f"text-speak-{name}", ["speak", "{photo}", text, "--fit", "{fit}", "-o", "{out}/x.mp4"], msg)
 for name, text in GOOD_TEXTS.items():
     good(f"text-phonemes-{name}", ["phonemes", text, "-o", "{out}/c.tsv"], ["c.tsv"])
-for name, opts, msg in [
-    ("unknown-voice", ["--voice", "zz-zz"], "unknown espeak-ng voice 'zz-zz'"),
-    ("empty-voice", ["--voice", ""], "voice must be"),
-    ("slow-rate", ["--rate", "10"], "rate must be"),
-    ("fast-rate", ["--rate", "5000"], "rate must be"),
+for name, opts, msg, rc in [
+    ("unknown-voice", ["--voice", "zz-zz"], "unknown espeak-ng voice 'zz-zz'", 1),
+    ("empty-voice", ["--voice", ""], "voice must be", 1),
+    ("slow-rate", ["--rate", "10"], "argument --rate: must be a whole number 80-450 words per minute", 2),
+    ("fast-rate", ["--rate", "5000"], "argument --rate: must be a whole number 80-450", 2),
 ]:
-    bad(f"text-phonemes-{name}", ["phonemes", "Hi.", *opts, "-o", "{out}/c.tsv"], msg)
-    bad(f"text-speak-{name}", [*SPEAK, *opts], msg)
-bad("text-speak-rate-not-a-number", [*SPEAK, "--rate", "fast"], "invalid int value", rc=2)
+    bad(f"text-phonemes-{name}", ["phonemes", "Hi.", *opts, "-o", "{out}/c.tsv"], msg, rc=rc)
+    bad(f"text-speak-{name}", [*SPEAK, *opts], msg, rc=rc)
+bad("text-speak-rate-not-a-number", [*SPEAK, "--rate", "fast"], "argument --rate: must be a whole number", rc=2)
 bad("text-kiosk-unknown-voice", ["kiosk", "{photo}", "--fit", "{fit}", "--voice", "qq-qq", "--headless",
                                  "--no-http", "--no-sound"], "unknown espeak-ng voice 'qq-qq'")
 
@@ -235,9 +240,9 @@ bad("timeline-missing", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "
 BAD_AUDIO = {
     "missing.wav": "no such audio file",
     "empty.wav": "the file is empty",
-    "text.wav": "not a readable WAV file",
+    "text.wav": "holds no audio: it is text",
     "corrupt_header.wav": "not a readable WAV file",
-    "garbage.mp3": "not a readable audio file",
+    "garbage.mp3": "not an audio file we can read",
     "silence.wav": "silent",
     "header_claims_1h.wav": "over the limit of 10 minutes",
     "sparse_1h.wav": "over the limit of 10 minutes",
@@ -330,6 +335,126 @@ good("out-speak-.mkv", [*SPEAK[:-1], "{out}/x.mkv", "--size", "64x64", "--fps", 
      check="container:matroska")
 good("out-speak-.mov", [*SPEAK[:-1], "{out}/x.mov", "--size", "64x64", "--fps", "8"], ["x.mov"],
      check="container:mov")
+
+
+# ---- issue 21 (and 18, part 6): errors in our words, one --size rule, arguments before devices
+
+RENDER = ("render", "{photo}", "--fit", "{fit}", "-o", "{out}/x.png")
+bad("i21-seed-negative", [*SPEAK, "--seed", "-1"], "argument --seed: must be a whole number 0-4294967295", rc=2)
+bad("i21-seed-not-a-number", [*SPEAK, "--seed", "x"], "argument --seed", rc=2)
+bad("i21-lipsync-photo-as-speech", ["lipsync", "{photo}", "{in}/face.jpg", "--fit", "{fit}", "-o", "{out}/x.mp4"],
+    ("{in}/face.jpg", "holds no audio: it is a JPEG image"))
+bad("i21-audio-text-file", ["phonemes", "--audio", "{in}/text_ok.txt", "-o", "{out}/c.tsv"],
+    ("{in}/text_ok.txt", "holds no audio: it is text"))
+bad("i21-audio-silent-video", ["phonemes", "--audio", "{in}/silent_video.mp4", "-o", "{out}/c.tsv"],
+    ("{in}/silent_video.mp4", "holds no audio: the file has no sound track"))
+bad("i21-audio-directory", ["phonemes", "--audio", "{in}/tl", "-o", "{out}/c.tsv"], "is a directory")
+for name in ("mp3_named.wav", "flac_named.dat", "ogg_named.txt", "m4a_named.bin"):  # by content, not by name
+    good(f"i21-audio-by-content-{name}", ["phonemes", "--audio", "{in}/" + name, "-o", "{out}/c.tsv"], ["c.tsv"],
+         check="speech_cues")
+bad("i21-render-read-only-dir", [*RENDER[:-1], "/sys/out.png"], "/sys/out.png: cannot write in the directory /sys")
+bad("i21-speak-output-in-proc", [*SPEAK[:-1], "/proc/x.mp4"], "/proc/x.mp4: cannot write in the directory /proc")
+bad("i21-unknown-voice-says-run-voices", ["phonemes", "Hi.", "--voice", "zz-zz", "-o", "{out}/c.tsv"],
+    "run 'facemap voices' for the list")
+bad("i21-voices-no-match", ["voices", "no-such-language"], "no espeak-ng voice matches 'no-such-language'")
+bad("i21-size-too-big", [*SPEAK, "--size", "8000x8000"], "argument --size: size 8000x8000 is out of range", rc=2)
+bad("i21-size-too-small", [*RENDER, "--size", "8x8"], "16x16 to 3840x2160", rc=2)
+bad("i21-size-zero", [*SPEAK, "--size", "0x100"], "out of range", rc=2)
+bad("i21-size-negative", [*SPEAK, "--size", "-100x100"], "size", rc=2)
+bad("i21-size-three-numbers", [*SPEAK, "--size", "10x10x10"], "size must look like", rc=2)
+good("i21-size-odd-video-rounded", [*SPEAK, "--size", "65x49", "--fps", "8"], ["x.mp4"], check="video_size:64x48")
+good("i21-size-odd-image-rendered", [*RENDER, "--size", "65x49"], ["x.png"], check="image_size:65x49")
+bad("i21-fps-zero", [*SPEAK, "--fps", "0"], "argument --fps: must be a number 1-120", rc=2)
+bad("i21-fps-nan", [*SPEAK, "--fps", "nan"], "argument --fps", rc=2)
+bad("i21-fps-huge", [*SPEAK, "--fps", "1e9"], "argument --fps", rc=2)
+bad("i21-lead-in-negative", [*SPEAK, "--lead-in", "-5"], "argument --lead-in", rc=2)
+bad("i21-lead-in-one-frame", [*SPEAK, "--lead-in", "10"], "--lead-in 10 ms is 1 frame(s) at 30 fps", rc=2)
+bad("i21-tail-too-long", [*SPEAK, "--tail", "99999999"], "argument --tail", rc=2)
+bad("i21-expression-ramp-negative", [*SPEAK, "--expression-ramp", "-1"], "argument --expression-ramp", rc=2)
+bad("i21-timeline-fps-zero", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "{in}/tl/no_extension",
+                              "--timeline-fps", "0", "-o", "{out}/x.mp4"], "argument --timeline-fps", rc=2)
+bad("i21-phonemes-fps-zero", ["phonemes", "Hi.", "-o", "{out}/c.dat", "--fps", "0"], "argument --fps", rc=2)
+bad("i21-pgo-fractional-fps", ["phonemes", "Hi.", "-o", "{out}/c.pgo", "--fps", "23.5"], "whole frame rates",
+    rc=2)
+bad("i21-cues-pgo-fractional-fps", [*SPEAK, "--cues", "{out}/c.pgo", "--fps", "29.97"], "whole frame rates", rc=2)
+bad("i21-kiosk-port-out-of-range", ["kiosk", "{photo}", "--fit", "{fit}", "--port", "70000", "--headless"],
+    "argument --port: must be a whole number 0-65535", rc=2)
+bad("i21-kiosk-port-negative", ["kiosk", "{photo}", "--fit", "{fit}", "--port", "-1", "--headless"],
+    "argument --port", rc=2)
+bad("i21-kiosk-all-interfaces-hint", ["kiosk", "{photo}", "--fit", "{fit}", "--host", "0.0.0.0", "--headless",
+                                      "--no-sound"], "pass --allow-remote and a token")
+bad("i21-kiosk-record-fps-zero", ["kiosk", "{photo}", "--record", "{out}/k.mp4", "--record-fps", "0"],
+    "argument --record-fps", rc=2)
+bad("i21-kiosk-max-queue-zero", ["kiosk", "{photo}", "--max-queue", "0"], "argument --max-queue", rc=2)
+bad("i21-kiosk-latency-negative", ["kiosk", "{photo}", "--latency", "-1"], "argument --latency", rc=2)
+bad("i21-batch-workers-with-scheduler", ["batch", "{in}/text_ok.txt", "-o", "{out}", "--workers", "2",
+                                         "--scheduler", "tcp://127.0.0.1:8786"], "--workers is for the local pool",
+    rc=2)
+bad("i21-sheet-size-too-small-for-cells", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.png", "--size",
+                                           "40x40"], "is too small")
+
+
+# ---- invented: what a new user tried (issue 21's "at least 30 of your own")
+
+bad("new-size-comma", [*SPEAK, "--size", "640,480"], "size must look like 1280x720", rc=2)
+good("new-size-capital-x", [*SPEAK, "--size", "64X48", "--fps", "8"], ["x.mp4"], check="video_size:64x48")
+bad("new-fps-inf", [*SPEAK, "--fps", "inf"], "got 'inf'", rc=2)
+good("new-output-upper-case-extension", [*SPEAK[:-1], "{out}/x.MP4", "--size", "64x48", "--fps", "8"], ["x.MP4"])
+bad("new-output-is-a-folder", [*SPEAK[:-1], "{out}/"], "is a directory; name a video file in it", rc=2)
+bad("new-output-empty", [*SPEAK[:-1], ""], "the output path is empty", rc=2)
+bad("new-output-dev-null", [*SPEAK[:-1], "/dev/null"], "without an extension", rc=2)
+bad("new-text-from-dev-null", ["phonemes", "@/dev/null", "-o", "{out}/c.tsv"], "text is empty")
+bad("new-text-from-a-folder", ["phonemes", "@{in}/tl", "-o", "{out}/c.tsv"], "is a directory, not a text file")
+bad("new-text-file-not-utf8", ["phonemes", "@{in}/binary.txt", "-o", "{out}/c.tsv"], "not UTF-8 text")
+bad("new-voice-with-a-space", ["phonemes", "Hi.", "--voice", "en us", "-o", "{out}/c.tsv"], "run 'facemap voices'")
+bad("new-rate-zero", [*SPEAK, "--rate", "0"], "argument --rate", rc=2)
+bad("new-tag-intensity-5", ["phonemes", "[smile 5] Hi.", "-o", "{out}/c.tsv"], "intensity must be 0-1, got 5")
+bad("new-unknown-tag", ["phonemes", "[dance] Hi.", "-o", "{out}/c.tsv"], "unknown tag [dance]")
+bad("new-cues-named-like-the-video", [*SPEAK, "--cues", "{out}/x.mp4"], "cannot tell the timeline format", rc=2)
+bad("new-photo-as-fit", [*SPEAK[:3], "--fit", "{in}/face.jpg", "-o", "{out}/x.mp4"], "not a JSON fit file")
+bad("new-seed-too-big", [*SPEAK, "--seed", "99999999999999"], "0-4294967295", rc=2)
+bad("new-msaa-2-for-a-video", [*SPEAK, "--msaa", "2"], "invalid choice", rc=2)
+bad("new-controls-out-of-range", [*RENDER, "--controls", "jaw_open=2"], "jaw_open takes 0 to 1")
+bad("new-unknown-pose", [*RENDER, "--pose", "dance"], "invalid choice: 'dance'", rc=2)
+bad("new-sheet-gif", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.gif"], "a sheet is written as .png")
+bad("new-sheet-expressions-with-size", ["sheet", "{photo}", "--fit", "{fit}", "-o", "{out}/s.png", "--expressions",
+                                        "--size", "800x600"], "do not go together")
+bad("new-photo-as-timeline", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "{in}/face.jpg", "-o",
+                              "{out}/x.mp4"], "face.jpg")
+bad("new-photo-as-animate-audio", ["animate", "{photo}", "--fit", "{fit}", "--timeline", "{in}/tl/no_extension",
+                                   "--audio", "{in}/face.jpg", "-o", "{out}/x.mp4"], "holds no audio")
+bad("new-tags-in-transcript", ["lipsync", "{photo}", "{in}/speech_22k.wav", "--fit", "{fit}", "--text",
+                               "[smile] Hello there.", "-o", "{out}/x.mp4"], "the transcript has the tag [smile]")
+bad("new-photo-as-expressions", ["lipsync", "{photo}", "{in}/speech_22k.wav", "--fit", "{fit}", "--expressions",
+                                 "{in}/face.jpg", "-o", "{out}/x.mp4"], "face.jpg")
+good("new-upper-case-cues-extension", ["phonemes", "Hi.", "-o", "{out}/c.TSV"], ["c.TSV"])
+bad("new-empty-transcript", ["phonemes", "--audio", "{in}/speech_22k.wav", "--text", "", "-o", "{out}/c.tsv"],
+    "no words to align")
+bad("new-wrong-transcript", ["phonemes", "--audio", "{in}/speech_22k.wav", "--text",
+                             "Elephants never forget their old friends in the savanna at night.", "-o",
+                             "{out}/c.tsv"], "does it say what the recording says?")
+bad("new-kiosk-fps-zero", ["kiosk", "{photo}", "--fps", "0"], "argument --fps", rc=2)
+bad("new-kiosk-cors-star", ["kiosk", "{photo}", "--fit", "{fit}", "--cors", "*", "--headless", "--no-sound"],
+    "--cors takes one origin")
+bad("new-kiosk-short-token", ["kiosk", "{photo}", "--fit", "{fit}", "--token", "short", "--allow-remote", "--host",
+                              "0.0.0.0", "--headless", "--no-sound"], "at least 12 printable characters")
+bad("new-kiosk-fit-without-photo", ["kiosk", "--fit", "{fit}"], "give a PHOTO")
+bad("new-batch-photo-as-job-list", ["batch", "{in}/face.jpg", "-o", "{out}"], "not UTF-8 text")
+good("new-text-after-the-options", ["phonemes", "-o", "{out}/c.tsv", "Hello there."], ["c.tsv"])
+bad("new-two-texts", ["phonemes", "-o", "{out}/c.tsv", "Hello", "there"], "unrecognized arguments: there", rc=2)
+bad("new-export-web-no-text", ["export-web", "{photo}", "--fit", "{fit}", "-o", "{out}/web"], "give a TEXT to say")
+bad("new-no-command", [], "required", rc=2)
+bad("new-speak-nothing-given", ["speak"], "required", rc=2)
+bad("new-overlay-as-text-file", ["fit", "{photo}", "-o", "{out}/f.json", "--overlay", "{out}/o.txt",
+                                 "--no-register"], "cannot write an overlay image of type '.txt'")
+bad("new-lead-in-float", [*SPEAK, "--lead-in", "1e3"], "argument --lead-in", rc=2)
+bad("new-voice-a-path", ["phonemes", "Hi.", "--voice", "../../../etc/passwd", "-o", "{out}/c.tsv"],
+    "unknown espeak-ng voice")
+bad("new-controls-empty", [*RENDER, "--controls", ""], "--controls is empty")
+bad("new-photo-and-text-swapped", ["speak", "Hi.", "{photo}", "-o", "{out}/x.mp4"], "Hi.: no such file")
+bad("new-transcript-from-dev-null", ["phonemes", "--audio", "{in}/speech_22k.wav", "--text", "@/dev/null", "-o",
+                                     "{out}/c.tsv"], "no words to align")
+good("new-smallest-video", [*SPEAK, "--size", "16x16", "--fps", "1"], ["x.mp4"], check="video_size:16x16")
 
 
 # ------------------------------------------------------------------ the inputs
@@ -466,6 +591,12 @@ def inputs(tmp_path_factory, astronaut_face, astronaut):
 
     subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(d / "speech_22k.wav"),
                     str(d / "speech.flac")], check=True)
+    ff = imageio_ffmpeg.get_ffmpeg_exe()
+    for name, fmt in (("mp3_named.wav", "mp3"), ("flac_named.dat", "flac"), ("ogg_named.txt", "ogg"),
+                      ("m4a_named.bin", "ipod")):  # encoded audio under another format's name
+        subprocess.run([ff, "-v", "error", "-i", str(d / "speech_22k.wav"), "-f", fmt, str(d / name)], check=True)
+    subprocess.run([ff, "-v", "error", "-f", "lavfi", "-i", "color=c=red:s=64x64:d=1", "-c:v", "libx264",
+                    "-pix_fmt", "yuv420p", str(d / "silent_video.mp4")], check=True)
     (d / "empty.wav").write_bytes(b"")
     (d / "text.wav").write_text("not audio at all\n")
     (d / "corrupt_header.wav").write_bytes(b"RIFF\x10\x00\x00\x00WAVEfmt \xff\xff\xff\xff" + bytes(64))
@@ -556,7 +687,7 @@ def test_cli_row(row, inputs, tmp_path, capfd, monkeypatch):
     out = tmp_path / "out"
     out.mkdir()
     argv = [_fill(a, inputs, out) for a in row.argv]
-    if row.argv[0] == "kiosk":
+    if row.argv[:1] == ("kiosk",):
         argv.append("--exit-on-eof")
     rc, err = run_cli(argv, capfd)
     lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -599,6 +730,16 @@ def _extra_check(row: Row, out: Path, err: str) -> None:
                            capture_output=True, text=True)
         assert f"Input #0, {arg}" in r.stderr, r.stderr[-500:]
         assert "h264" in r.stderr and "aac" in r.stderr
+    elif kind == "video_size":
+        from facemap.export import probe
+
+        v = probe(out / row.writes[0])["video"]
+        assert f"{v['width']}x{v['height']}" == arg
+    elif kind == "image_size":
+        import cv2
+
+        h, w = cv2.imread(str(out / row.writes[0])).shape[:2]
+        assert f"{w}x{h}" == arg
     else:
         raise ValueError(f"unknown check {row.check!r}")
 
@@ -629,6 +770,11 @@ REQS = [
     Req("say-blank-text", "POST", "/say", {"text": " \t\n"}, 400, "empty"),
     Req("say-punctuation", "POST", "/say", {"text": "..."}, 400, "nothing to say"),
     Req("say-controls", "POST", "/say", {"text": "\u0001\u0002"}, 400, "nothing to say"),
+    Req("say-emoji", "POST", "/say", {"text": "\U0001f600"}, 400, "nothing to say"),
+    Req("say-emoji-with-tag", "POST", "/say", {"text": "[smile] \U0001f600\U0001f389"}, 400, "nothing to say"),
+    Req("say-symbols", "POST", "/say", {"text": "# * ~"}, 400, "nothing to say"),
+    Req("say-ok-emoji-in-words", "POST", "/say", {"text": "Hi \U0001f600"}, 202),
+    Req("say-ok-digits", "POST", "/say", {"text": "42"}, 202),
     Req("say-text-number", "POST", "/say", {"text": 5}, 400, "must be a string"),
     Req("say-text-null", "POST", "/say", {"text": None}, 400, "must be a string"),
     Req("say-text-list", "POST", "/say", {"text": ["a"]}, 400, "must be a string"),

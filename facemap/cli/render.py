@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from facemap.cli.args import add_fit_options, parse_size
+from facemap.cli.args import SIZE_HELP, add_fit_options, parse_size
 from facemap.controls import CONTROL_NAMES, CONTROLS
 from facemap.errors import FacemapError
 
@@ -52,7 +52,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     add_fit_options(r)
     r.add_argument("-o", "--output", required=True, help="image to write (.png, .jpg, ...)")
-    r.add_argument("--size", type=parse_size, help="output size WxH (default: the photo's); letterboxed")
+    r.add_argument("--size", type=parse_size, help=f"output size {SIZE_HELP} (default: the photo's); letterboxed")
     r.add_argument("--pose", choices=_POSE_NAMES, default="rest", help="pose to render (default: rest)")
     r.add_argument("--controls", metavar="NAME=VALUE,...",
                    help="set controls by name over the --pose, e.g. jaw_open=0.3,lip_close=1 (names and ranges: "
@@ -68,7 +68,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     add_fit_options(c)
     c.add_argument("-o", "--output", required=True, help="image to write (.png; .jpg also works)")
-    c.add_argument("--size", type=parse_size, help="sheet size WxH (default: 240-pixel-wide cells)")
+    c.add_argument("--size", type=parse_size, help=f"sheet size {SIZE_HELP} (default: 240-pixel-wide cells)")
     c.add_argument("--expressions", action="store_true",
                    help="the expression sheet instead: rest, the six expressions, the brows, the four gaze "
                         "directions and a half blink (facemap.sheet.expression_sheet)")
@@ -80,17 +80,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                    "(rest, jaw-open, smile, blink), Esc/Q quit.")
     v.add_argument("photo", help="the photo (JPEG, PNG, BMP, TIFF)")
     add_fit_options(v)
-    v.add_argument("--size", type=parse_size, help="initial window size WxH")
+    v.add_argument("--size", type=parse_size, help=f"initial window size {SIZE_HELP}")
     _gl_args(v, backend=False)
     v.add_argument("--frames", type=int, default=None, help=argparse.SUPPRESS)  # for tests: stop after N frames
     v.set_defaults(func=_cmd_view)
 
 
-def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False):
+def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False, face: int = 0):
     """The photo (H, W, 3) uint8 BGR and a wireframe fitted to it (from ``fit_path`` or fitted now)."""
     from facemap.files import load_photo_and_fit  # lazily: fitting loads the detectors
 
-    photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit)
+    photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit, face=face)
     return photo, fit.wireframe
 
 
@@ -156,12 +156,19 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from render.offscreen import OffscreenRenderer
 
     overrides = parse_controls(args.controls) if args.controls is not None else {}  # before any slow work
-    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit)
+    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit, args.face)
     vec = POSES[args.pose].copy()
     for name, x in overrides.items():
         vec[CONTROL_NAMES.index(name)] = x
     nodes = cached_rig(wf).pose(vec) if args.pose != "rest" or overrides else None
-    with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend) as r:
+    # the iris model runs only when the eyes turn (a still at rest shows the photo's own eyes)
+    gaze = vec[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
+    irises = None
+    if nodes is not None and np.any(gaze != 0):
+        from facemap.mapping.iris import irises_for
+
+        irises = irises_for(photo, wf)
+    with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend, irises=irises) as r:
         rgba = r.render(nodes, overlay=args.wireframe)
         out = write_image(args.output, rgba)
         w, h = r.size
@@ -180,25 +187,28 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
         raise FacemapError(f"{args.output}: a sheet is written as .png (or .jpg), not {ext or 'no extension'!r}")
     if args.expressions and args.size is not None:
         raise FacemapError("--size and --expressions do not go together (the expression sheet has fixed cells)")
-    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
-    try:
+    photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit, face=args.face)
+    from facemap.cli.progress import progress_bar
+
+    with progress_bar(args, unit="cell", desc="sheet") as bar:
         if args.expressions:
-            rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend)
+            rgb = expression_sheet([(photo, fit)], msaa=args.msaa, backend=args.backend, progress=bar.update_to)
         else:
-            rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend)
-    except ValueError as e:
-        raise FacemapError(str(e)) from None
+            rgb = contact_sheet(photo, fit, size=args.size, msaa=args.msaa, backend=args.backend,
+                                progress=bar.update_to)
     out = write_image(args.output, np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]), png_compression=9)
     print(f"wrote contact sheet {rgb.shape[1]}x{rgb.shape[0]} -> {out}")
     return 0
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    from facemap.mapping.iris import irises_for
     from render.window import FaceWindow
 
-    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit)
+    photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit, args.face)
     if args.frames is not None and args.frames < 0:
         raise FacemapError("--frames must be >= 0")
-    with FaceWindow(photo, wf, size=args.size, msaa=args.msaa, title=f"facemap - {Path(args.photo).name}") as win:
+    with FaceWindow(photo, wf, size=args.size, msaa=args.msaa, title=f"facemap - {Path(args.photo).name}",
+                    irises=irises_for(photo, wf)) as win:
         win.run(max_frames=args.frames)
     return 0

@@ -8,11 +8,11 @@ renderer and encoder make the MP4.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from .args import add_fit_options, parse_size, read_text_arg, video_path
-from ..errors import FacemapError
+from .args import (VIDEO_SIZE_HELP, add_fit_options, number, parse_video_size, read_text_arg,
+                   seed, video_path, words_per_minute)
+from ..errors import FacemapError, UsageError
 
 
 def _video_args(p: argparse.ArgumentParser, *, output: bool = True) -> None:
@@ -21,23 +21,25 @@ def _video_args(p: argparse.ArgumentParser, *, output: bool = True) -> None:
         p.add_argument("-o", "--output", required=True, type=video_path,
                        help="video to write: .mp4 (or .mov, .mkv, .m4v), H.264 + AAC")
     add_fit_options(p)
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
-    p.add_argument("--size", type=parse_size, help="video size WxH (default: the photo's, up to 1920x1080)")
+    p.add_argument("--fps", type=number(1, 120, unit="frames per second"), default=30.0,
+                   help="frames per second, 1-120 (default 30)")
+    p.add_argument("--size", type=parse_video_size,
+                   help=f"video size {VIDEO_SIZE_HELP} (default: the photo's, up to 1920x1080)")
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0, help="multisample anti-aliasing")
     p.add_argument("--no-blinks", action="store_true", help="do not blink")
     p.add_argument("--no-idle", action="store_true", help="no idle head motion or idle gaze")
     p.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
                    help="head, brow and eye motion besides the mouth: none (no idle or speech motion), "
                         "subtle (default) or lively")
-    p.add_argument("--expression-ramp", type=int, default=250, metavar="MS",
+    p.add_argument("--expression-ramp", type=number(0, 10_000, integer=True, unit="ms"), default=250, metavar="MS",
                    help="time an expression ([smile] ...) takes to come and go, ms (default 250)")
-    p.add_argument("--seed", type=int, default=0, help="seed of blinks, idle and speech motion")
+    p.add_argument("--seed", type=seed, default=0, help="seed of blinks, idle and speech motion (0 to 2**32-1)")
     p.add_argument("--cues", type=cues_path,
                    help="also write the mouth cues (.tsv, .json or .dat), timed as in the video "
                         "(expressions: in the .json, or in NAME.expr.tsv beside the others)")
-    p.add_argument("--lead-in", type=int, metavar="MS", help="rest before the speech, ms (default 100, "
+    p.add_argument("--lead-in", type=number(0, 10_000, integer=True, unit="ms"), metavar="MS", help="rest before the speech, ms (default 100, "
                    "at least two frames)")
-    p.add_argument("--tail", type=int, metavar="MS", help="rest after the mouth has settled, ms (default 200, "
+    p.add_argument("--tail", type=number(0, 10_000, integer=True, unit="ms"), metavar="MS", help="rest after the mouth has settled, ms (default 200, "
                    "at least two frames)")
 
 
@@ -51,7 +53,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("photo")
     p.add_argument("text", help="what to say, with optional [tags] (or @FILE to read it from a file)")
     p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us), e.g. en, de, fr, en-us+f3")
-    p.add_argument("--rate", type=int, default=175, help="words per minute (default 175)")
+    p.add_argument("--rate", type=words_per_minute, default=175, help="words per minute (default 175)")
     _video_args(p)
     p.set_defaults(func=_cmd_speak)
 
@@ -73,7 +75,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controls", metavar="TRACK.json", help="a control track instead of a timeline (facemap "
                                                              "puppet --controls-out): replayed frame for frame at its fps")
     p.add_argument("--audio", help="sound to put in the video")
-    p.add_argument("--timeline-fps", type=float, default=24.0, help="frame rate of a Moho .dat (default 24)")
+    p.add_argument("--timeline-fps", type=number(1, 1000, unit="frames per second"), default=24.0,
+                   help="frame rate of a Moho .dat (default 24)")
     p.add_argument("--expressions", help="expression track (.expr.tsv); default: the .json timeline's "
                                          "\"expressions\", or NAME.expr.tsv beside the timeline if there is one")
     _video_args(p)
@@ -87,12 +90,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--audio", help="recording to analyse instead of a text")
     p.add_argument("--text", dest="transcript", help="what --audio says (aligns instead of recognising; or @FILE)")
     p.add_argument("--voice", default="en-us")
-    p.add_argument("--rate", type=int, default=175)
+    p.add_argument("--rate", type=words_per_minute, default=175)
     p.add_argument("-o", "--output", required=True, type=cues_path,
                    help="cues file (.tsv .json .xml .dat .pgo .TextGrid); the [tags] of TEXT go into a .json's "
                         "\"expressions\", else into NAME.expr.tsv beside it (a NAME.expr.tsv output: only them)")
-    p.add_argument("--fps", type=float, default=24.0, help="frame rate of .dat/.pgo output")
+    p.add_argument("--fps", type=number(1, 1000, unit="frames per second"), default=24.0,
+                   help="frame rate of .dat/.pgo output (default 24; whole for .pgo)")
     p.set_defaults(func=_cmd_phonemes)
+
+    p = sub.add_parser("voices", help="list the espeak-ng voices --voice takes",
+                       description="List the installed espeak-ng voices: the code --voice takes (add +f3, +m2 "
+                                   "... for a variant, e.g. en-us+f3), the voice's name and its file.")
+    p.add_argument("filter", nargs="?", help="only voices whose code or name contains this (e.g. en, german)")
+    p.set_defaults(func=_cmd_voices)
 
 
 
@@ -112,22 +122,36 @@ def _face(args):
     """(photo BGR, Fit) for the command's PHOTO and --fit."""
     from ..files import load_photo_and_fit
 
-    return load_photo_and_fit(args.photo, args.fit, refit=args.refit)
+    return load_photo_and_fit(args.photo, args.fit, refit=args.refit, face=args.face)
 
 
 def _check_motion_args(args) -> None:
-    """Bad --expression-ramp fails before any work."""
+    """Bad --expression-ramp, --lead-in or --tail (for the --fps) fails before any work."""
     from ..speech.expression import _MAX_RAMP
+    from ..speech.rest import RestEnds
 
     if not 0 <= args.expression_ramp <= _MAX_RAMP:
-        raise FacemapError(f"--expression-ramp must be 0-{_MAX_RAMP} ms, got {args.expression_ramp}")
+        raise UsageError(f"--expression-ramp must be 0-{_MAX_RAMP} ms, got {args.expression_ramp}")
+    for option, value in (("--lead-in", args.lead_in), ("--tail", args.tail)):
+        if value is None:
+            continue
+        try:
+            RestEnds(**{option[2:].replace("-", "_"): value}).resolve(args.fps)
+        except ValueError as e:  # the checks of these two numbers alone
+            raise UsageError(str(e).replace(f"{option[2:]} of", option, 1)) from None
+    _check_pgo_fps(getattr(args, "cues", None), args.fps)
+
+
+def _check_pgo_fps(path: str | None, fps: float) -> None:
+    """A Papagayo file stores whole frame rates: refuse ``--fps 29.97`` for a .pgo before any work."""
+    if path is not None and Path(path).suffix.lower() == ".pgo" and fps != int(fps):
+        raise UsageError(f"{path}: a Papagayo .pgo file stores whole frame rates; --fps {fps:g} is not one")
 
 
 def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expressions=None, accent=None) -> None:
     """Make the clip and write it: the video, or whatever ``args.deliver`` does with it (``export-web``)."""
-    from tqdm import tqdm
-
     from ..video import VideoSettings, render_video
+    from .progress import progress_bar
 
     settings = VideoSettings(fps=args.fps, size=args.size, msaa=args.msaa)
     rested, timeline, expressions, audio = rested_clip(args, timeline, audio, sample_rate, duration_ms,
@@ -139,17 +163,9 @@ def _render(args, face, timeline, audio, sample_rate, duration_ms, *, expression
         if args.cues:
             _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
         return
-    bar = tqdm(total=None, unit="frame", desc="rendering", file=sys.stderr, disable=None, leave=False)
-
-    def progress(done, total):
-        bar.total = total
-        bar.update(done - bar.n)
-
-    try:
+    with progress_bar(args, unit="frame", desc="rendering") as bar:
         render_video(args.output, *face, track, duration_ms=duration_ms, audio=audio,
-                     sample_rate=sample_rate, settings=settings, progress=progress)
-    finally:
-        bar.close()
+                     sample_rate=sample_rate, settings=settings, progress=bar.update_to)
     if args.cues:
         _write_cues(args.cues, timeline, fps=args.fps, expressions=expressions)
     print(f"wrote {args.output} ({duration_ms / 1000:.2f} s at {args.fps:g} fps)")
@@ -252,6 +268,7 @@ def _cmd_phonemes(args) -> int:
     from ..speech import recognize_file
     from ..speech.expression import ExpressionTrack, speak
 
+    _check_pgo_fps(args.output, args.fps)
     if args.transcript is not None and args.audio is None:
         raise FacemapError("--text is the transcript of --audio; to speak a text give it as TEXT")
     if args.text is None and args.audio is None:
@@ -270,6 +287,21 @@ def _cmd_phonemes(args) -> int:
     also = f"; expressions in {side}" if side else ""
     print(f"wrote {args.output} ({len(speech.timeline)} phonemes, {len(expressions)} expression events, "
           f"{speech.duration / 1000:.2f} s{also})")
+    return 0
+
+
+def _cmd_voices(args) -> int:
+    from ..speech.tts import voice_table
+
+    voices = voice_table()
+    if args.filter:
+        key = args.filter.lower()
+        voices = [v for v in voices if key in v.language.lower() or key in v.name.lower()]
+        if not voices:
+            raise FacemapError(f"no espeak-ng voice matches {args.filter!r}; run 'facemap voices' for them all")
+    width = max(len(v.language) for v in voices)
+    for v in voices:
+        print(f"{v.language:<{width}}  {v.name}  ({v.identifier})")
     return 0
 
 
