@@ -14,7 +14,7 @@ import argparse
 import sys
 
 from ..errors import FacemapError
-from .args import add_fit_options, parse_size, video_path
+from .args import VIDEO_SIZE_HELP, add_fit_options, parse_video_size, video_path
 
 __all__ = ["add_commands"]
 
@@ -42,7 +42,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "mouth then opens a little less than the driver's)")
     p.add_argument("--no-sound", action="store_true", help="leave the driver's sound out")
     add_fit_options(p)
-    p.add_argument("--size", type=parse_size, help="video or window size WxH (default: the photo's)")
+    p.add_argument("--size", type=parse_video_size,
+                   help=f"video or window size {VIDEO_SIZE_HELP} (default: the photo's, up to 1920x1080)")
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0)
     p.set_defaults(func=_cmd_puppet)
 

@@ -269,10 +269,17 @@ class Tracker:
         faces = _dm.detect_faces(image)
         if not faces:
             return None
-        hit = _dm._first_confirmed(image, faces[:3])
+        # the largest of the first few detections the mesh net confirms (a driver's face is upright:
+        # detect_mesh's search of turned copies is not needed)
+        hit = None
+        for face in faces[:3]:
+            xy, _, score = _dm._mesh_once(image, _dm._roi_from_detection(face))
+            if score >= self.config.min_presence:
+                hit = xy, score
+                break
         if hit is None:
             return None
-        _, xy, _, score = hit
+        xy, score = hit
         xy2, _, score2 = _dm._mesh_once(image, _dm._roi_from_mesh(xy))
         return (xy2, score2) if score2 >= self.config.min_presence else (xy, score)
 
