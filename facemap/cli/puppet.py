@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..errors import FacemapError
 from .args import VIDEO_SIZE_HELP, add_fit_options, parse_video_size, video_path
@@ -45,6 +44,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--size", type=parse_video_size,
                    help=f"video or window size {VIDEO_SIZE_HELP} (default: the photo's, up to 1920x1080)")
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0)
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress bar (there is none anyway when stderr is not a terminal, or for work under "
+                        "a second)")
     p.set_defaults(func=_cmd_puppet)
 
 
@@ -88,8 +90,6 @@ def _cmd_puppet(args) -> int:
 
 
 def _puppet_file(args, cfg) -> int:
-    from tqdm import tqdm
-
     from render.context import rasterise_in_calling_thread
 
     from ..export import ExportError, decode_audio
@@ -129,7 +129,9 @@ def _puppet_file(args, cfg) -> int:
             audio, rate = pcm
     settings = VideoSettings(fps=fps, size=args.size, msaa=args.msaa)
     rasterise_in_calling_thread()  # before the first context (the calibration's) is made
-    bar = tqdm(total=n, unit="frame", desc="puppet", file=sys.stderr, disable=None, leave=False)
+    from .progress import progress_bar
+
+    bar = progress_bar(args, unit="frame", desc="puppet", total=n)
     try:
         if cfg.neutral_frame == 0:
             # one pass: the driver is tracked on a thread while the face is fitted, calibrated
@@ -141,7 +143,7 @@ def _puppet_file(args, cfg) -> int:
                 cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
                 frames, lost = render_driven(args.output, photo, fit, rig, ahead, fps=fps, config=cfg,
                                              calibration=cal, audio=audio, sample_rate=rate, settings=settings,
-                                             progress=lambda k, total: bar.update(k - bar.n))
+                                             progress=bar.update_to)
             finally:
                 ahead.close()
         else:
@@ -154,7 +156,7 @@ def _puppet_file(args, cfg) -> int:
             lost = int((~driver.found).sum())
             render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
                          audio=audio, sample_rate=rate, settings=settings, rig=rig,
-                         progress=lambda k, total: bar.update(k - bar.n))
+                         progress=bar.update_to)
     finally:
         bar.close()
     if args.controls_out:
