@@ -196,7 +196,17 @@ def gaze_change(ctx, img, wf, rig) -> float:
     from facemap.quality import polygon_mask
     from render.offscreen import OffscreenRenderer
 
-    with OffscreenRenderer(img, wf, context=ctx) as r:
+    try:  # the irises the commands use (MediaPipe's iris model); a tree without it finds its own
+        import warnings
+
+        from facemap.mapping.iris import irises_for
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a face with closed or hidden eyes: its gaze is off
+            kw = {"irises": irises_for(img, wf)}
+    except ImportError:
+        kw = {}
+    with OffscreenRenderer(img, wf, context=ctx, **kw) as r:
         rest = r.render(rig.pose(controls()))[..., :3].astype(np.int16)
         look = r.render(rig.pose(controls(gaze_x=1.0)))[..., :3].astype(np.int16)
     ctx.make_current()
