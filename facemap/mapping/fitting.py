@@ -362,25 +362,24 @@ def _ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1000.0
 
 
-def _dense_map(back, box: CropBox, coarse: int = 101) -> np.ndarray:
-    """``back`` evaluated at every crop pixel centre, (S, S, 2).
+def _dense_map(back, box: CropBox) -> np.ndarray:
+    """``back`` evaluated at every crop pixel centre: (S, S, 2) float32, image pixels.
 
-    The maps are smooth (affine or thin-plate), so evaluating them on a
-    half-resolution grid and interpolating bilinearly costs a quarter of the
-    full evaluation; measured on the astronaut, it differs from it by at most
-    0.23 px (99th percentile 0.06 px).  Coarser grids miss the thin-plate
-    spline's bends between the closely spaced lip landmarks.
+    Evaluated exactly at every pixel: a thin-plate spline through the 68
+    landmarks bends too sharply between the closely spaced lip landmarks to be
+    interpolated from a coarser grid (on the corpus, bilinear from a 2-px grid
+    was off by up to 3.7 px and Catmull-Rom from it by up to 2.6 px, next to
+    closed lips), so :meth:`facemap.warp.ThinPlateSpline.map32` evaluates it in
+    float32 (within 0.04 px of float64 on the corpus), with OpenBLAS held at
+    one thread (its spinning pool took 4x the CPU time on these small matmuls).
     """
-    s = box.size
-    g = np.linspace(0.5, s - 0.5, coarse)
-    xx, yy = np.meshgrid(g, g)
-    pts = back(box.from_crop(np.c_[xx.ravel(), yy.ravel()])).reshape(coarse, coarse, 2).astype(np.float32)
-    u = (np.arange(s) + 0.5 - 0.5) / (s - 1) * (coarse - 1)
-    i0 = np.clip(np.floor(u).astype(int), 0, coarse - 2)
-    f = (u - i0)[:, None]
-    rows = pts[i0] * (1 - f)[:, :, None] + pts[i0 + 1] * f[:, :, None]  # (s, coarse, 2)
-    out = rows[:, i0] * (1 - f.T)[:, :, None] + rows[:, i0 + 1] * f.T[:, :, None]
-    return out
+    from ._spline_solver import single_threaded_blas
+
+    pts = box.pixel_centres()
+    if isinstance(back, ThinPlateSpline):
+        with single_threaded_blas():
+            return back.map32(pts)
+    return np.asarray(back(pts.reshape(-1, 2)), np.float32).reshape(pts.shape)
 
 
 def _blur_for(box: CropBox) -> float:
@@ -389,13 +388,32 @@ def _blur_for(box: CropBox) -> float:
 
 
 def _ref_blur(pos: np.ndarray) -> float:
-    step = float(np.median(np.linalg.norm(np.diff(pos, axis=1), axis=2)))
+    d = np.diff(pos.astype(np.float32, copy=False), axis=1)
+    step = float(np.median(np.hypot(d[..., 0], d[..., 1])))
     return 0.0 if step <= 1 else 0.5 * (step - 1)
 
 
 def _sample_equalized(gray: np.ndarray, positions: np.ndarray, sigma: float) -> np.ndarray:
-    src = cv2.GaussianBlur(gray, (0, 0), sigma) if sigma > 0.3 else gray
+    """``gray`` blurred (Gaussian, `sigma` px; none below 0.3) and sampled bilinearly at
+    `positions` (S, S, 2), image pixels (centres at +0.5), then histogram-equalized: (S, S) uint8.
+
+    Only the part of ``gray`` the positions reach (plus the blur's reach) is
+    blurred; the result is the same as blurring all of it.
+    """
     p = positions.astype(np.float32) - 0.5
+    h, w = gray.shape[:2]
+    blur = sigma > 0.3
+    # 4 sigma covers OpenCV's kernel for uint8 (radius ~3 sigma); +2 for the bilinear neighbour
+    reach = int(np.ceil(4.0 * sigma)) + 2 if blur else 2
+    lo = np.floor(np.nanmin(p.reshape(-1, 2), axis=0)).astype(int) - reach
+    hi = np.ceil(np.nanmax(p.reshape(-1, 2), axis=0)).astype(int) + reach + 1
+    x0, y0 = min(max(lo[0], 0), w - 1), min(max(lo[1], 0), h - 1)
+    x1, y1 = max(min(hi[0], w), x0 + 1), max(min(hi[1], h), y0 + 1)
+    src = gray[y0:y1, x0:x1]
+    if blur:
+        src = cv2.GaussianBlur(src, (0, 0), sigma)
+    if x0 or y0:
+        p = p - np.array([x0, y0], np.float32)
     c = cv2.remap(src, p[..., 0], p[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return cv2.equalizeHist(c)
 
