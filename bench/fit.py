@@ -14,7 +14,18 @@ registration (the default).
 of Obama are left out together), since the bundled composite contains the
 astronaut and Grace Hopper.
 
-Run: ``python bench/fit.py [--loo] [--repeat 3]``.
+``--corpus`` instead times the default fit against dlib's HOG detector (upsampled once) + 68-point
+shape predictor on the same photos, in one run: the :data:`PORTRAITS` of the fetched corpus
+(``facemap._paths.corpus_dir()``) and the six development faces.  Per photo: facemap's per-stage
+milliseconds (best of ``--repeat`` wall times, warm, in process; ``cpu`` is the best process CPU
+time, all threads), dlib's best wall time, their ratio, and NME68 against dlib's landmarks (for
+the development faces against ``tests/data/dlib68.json``, the test's truth).  Each ``--tree DIR``
+(default: this checkout) is measured in a worker process of its own that imports that tree's
+``facemap``; the trees and dlib take turns photo by photo, so that they share the machine's load.
+With two trees the largest node difference between them is shown too (eye distances, face nodes).
+
+Run: ``python bench/fit.py [--loo] [--repeat 3]``, or
+``python bench/fit.py --corpus [--tree OLD --tree NEW] [--repeat 5]``.
 """
 
 from __future__ import annotations
@@ -29,7 +40,8 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# a --worker imports the facemap of the tree it measures
+sys.path.insert(0, sys.argv[2] if len(sys.argv) == 3 and sys.argv[1] == "--worker" else str(ROOT))
 
 from facemap.mapping.features import nme  # noqa: E402
 from facemap.mapping.fitting import FitConfig, Reference, fit, load_reference  # noqa: E402
@@ -78,12 +90,167 @@ def loo_reference(faces, skip: str) -> Reference:
     return Reference(gray=cv2.cvtColor(c.image, cv2.COLOR_BGR2GRAY), wireframe=c.wireframe)
 
 
+#: Corpus portraits of ``--corpus``: the cropped portraits in which dlib's HOG finds a face.
+PORTRAITS = (
+    "Justin-Bieber2_crop.jpg", "audrey_crop.jpg", "average2_crop.jpg", "bill-murray-snl_crop.jpg",
+    "cage2_crop.jpg", "chuck_crop.jpg", "fragrance-George-Clooney-main_crop.jpg", "joconde_crop.jpg",
+    "kim1_crop.jpg", "obama4_crop.jpg", "picasso_drawing_crop.jpg", "queen20_crop.jpg", "ri_1_crop.jpg",
+    "sean_guru2_crop.jpg", "terminator_crop.jpg", "walter2_crop.jpg",
+)
+CORPUS_STAGES = ("detect", "init", "crop", "register", "apply", "total")
+
+
+def _worker(tree: str) -> None:
+    """``--worker``: fit photos named on stdin (``name<TAB>repeat``), one JSON line each on stdout."""
+    import facemap
+
+    tree_fit, tree_ref = fit, load_reference
+
+    if Path(facemap.__file__).resolve().parents[1] != Path(tree).resolve():
+        raise SystemExit(f"bench/fit.py worker: imported facemap from {facemap.__file__}, not from {tree}")
+    images = dict((n, img) for n, img, _ in _corpus_photos())
+    ref = tree_ref()
+    tree_fit(images["skimage:astronaut"], reference=ref)  # warm: models, caches
+    for line in sys.stdin:
+        name, rep = line.rstrip("\n").split("\t")
+        img = images[name]
+        walls, cpus, stages = [], [], []
+        for _ in range(int(rep)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            f = tree_fit(img, reference=ref)
+            walls.append((time.perf_counter() - t0) * 1000)
+            cpus.append((time.process_time() - c0) * 1000)
+            stages.append(f.timings_ms)
+        best = {s: min(t.get(s, 0.0) for t in stages) for s in CORPUS_STAGES}
+        best["wall"], best["cpu"] = min(walls), min(cpus)
+        face = np.setdiff1d(np.arange(f.wireframe.n_nodes),
+                            np.concatenate([f.wireframe.group("border"), f.wireframe.group("margin")]))
+        print(json.dumps({"ms": best, "ibug68": np.asarray(f.ibug68).tolist(),
+                          "face_nodes": np.asarray(f.nodes)[face].tolist()}), flush=True)
+
+
+def _corpus_photos():
+    """[(name, BGR, truth (68, 2) or None)]: :data:`PORTRAITS`, then the six development faces (with truth)."""
+    from facemap._paths import corpus_dir
+
+    out = []
+    for n in PORTRAITS:
+        img = cv2.imread(str(corpus_dir() / n))
+        if img is None:
+            raise SystemExit(f"bench/fit.py: {corpus_dir() / n} is missing; run scripts/fetch_faces.py")
+        out.append((n, img, None))
+    return out + load_faces()
+
+
+def _dlib_models():
+    try:
+        import dlib
+        import face_recognition_models
+    except ImportError:
+        raise SystemExit("bench/fit.py --corpus needs dlib (pip install 'facemap[bench]')") from None
+    return dlib.get_frontal_face_detector(), dlib.shape_predictor(face_recognition_models.pose_predictor_model_location())
+
+
+def _dlib_68(models, bgr):
+    det, pred = models
+    rgb = np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    faces = det(rgb, 1)
+    if len(faces) == 0:
+        return None
+    face = max(faces, key=lambda r: r.width() * r.height())
+    s = pred(rgb, face)
+    return np.array([(s.part(i).x, s.part(i).y) for i in range(68)], np.float64)
+
+
+def corpus_main(trees: list[str], repeat: int) -> None:
+    import os
+    import subprocess
+
+    photos = _corpus_photos()
+    models = _dlib_models()
+    workers = []
+    for tree in trees:
+        env = dict(os.environ, PYTHONPATH=tree)
+        workers.append(subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker", tree],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env))
+    load = os.getloadavg()
+    print(f"# load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; best of {repeat}")
+    for i, t in enumerate(trees):
+        print(f"# tree {i}: {t}")
+    cols = " ".join(f"{s[:5]:>6s}" for s in CORPUS_STAGES)
+    print(f"{'photo':30s} {'tree':>4s} {cols} {'cpu':>6s} {'dlib':>6s} {'ratio':>6s} {'nme68':>6s} {'nme51':>6s}"
+          + ("  max node diff (iod)" if len(trees) == 2 else ""))
+    rows = {i: [] for i in range(len(trees))}
+    for name, img, truth in photos:
+        results = [None] * len(trees)
+        dl = []
+        for _ in range(repeat):  # take turns, one fit or one dlib call at a time
+            t0 = time.perf_counter()
+            live = _dlib_68(models, img)
+            dl.append((time.perf_counter() - t0) * 1000)
+            for i, w in enumerate(workers):
+                w.stdin.write(f"{name}\t1\n")
+                w.stdin.flush()
+                r = json.loads(w.stdout.readline())
+                if results[i] is not None:
+                    r["ms"] = {k: min(v, results[i]["ms"][k]) for k, v in r["ms"].items()}
+                results[i] = r
+        ref68 = truth if truth is not None else live
+        d_ms = min(dl)
+        for i, r in enumerate(results):
+            p68 = np.asarray(r["ibug68"])
+            e68 = nme(p68, ref68) if ref68 is not None else float("nan")
+            e51 = nme(p68, ref68, slice(17, 68)) if ref68 is not None else float("nan")
+            extra = ""
+            if len(trees) == 2 and i == 1:
+                a, b = (np.asarray(x["face_nodes"]) for x in results)
+                iod = np.linalg.norm(p68[45] - p68[36])
+                extra = f"  {np.linalg.norm(a - b, axis=1).max() / iod:.4f}"
+            ms = r["ms"]
+            rows[i].append((name, ms, d_ms, e68, e51, truth is not None))
+            print(f"{name[:30]:30s} {i:4d} " + " ".join(f"{ms[s]:6.1f}" for s in CORPUS_STAGES)
+                  + f" {ms['cpu']:6.1f} {d_ms:6.1f} {ms['total'] / d_ms:6.2f} {e68:6.4f} {e51:6.4f}{extra}",
+                  flush=True)
+    for w in workers:
+        w.stdin.close()
+        w.wait()
+    print()
+    summary = {}
+    for i, rs in rows.items():
+        ratio = [r[1]["total"] / r[2] for r in rs]
+        dev = [r for r in rs if r[5]]
+        por = [r for r in rs if not r[5]]
+        stage = {s: round(float(np.median([r[1][s] for r in rs])), 1) for s in CORPUS_STAGES}
+        s = {
+            "median_ms": stage, "median_dlib_ms": round(float(np.median([r[2] for r in rs])), 1),
+            "ratio_median": round(float(np.median(ratio)), 2), "ratio_max": round(float(np.max(ratio)), 2),
+            "dev_nme68_mean": round(float(np.mean([r[3] for r in dev])), 4),
+            "dev_nme51_mean": round(float(np.mean([r[4] for r in dev])), 4),
+            "dev_nme51_max": round(float(np.max([r[4] for r in dev])), 4),
+            "portrait_nme68_vs_dlib_mean": round(float(np.nanmean([r[3] for r in por])), 4),
+        }
+        summary[trees[i]] = s
+        print(f"tree {i}: median per stage {stage} ms; dlib median {s['median_dlib_ms']} ms; ratio median "
+              f"{s['ratio_median']} (max {s['ratio_max']}); dev NME68 {s['dev_nme68_mean']} NME51 "
+              f"{s['dev_nme51_mean']} (max {s['dev_nme51_max']}); portraits NME68 vs dlib "
+              f"{s['portrait_nme68_vs_dlib_mean']}")
+    print(json.dumps(summary))
+
+
 def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "--worker":
+        _worker(sys.argv[2])
+        return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--corpus", action="store_true", help="default fit against dlib on corpus portraits + dev faces")
+    ap.add_argument("--tree", action="append", help="with --corpus: a checkout to measure (repeatable)")
     ap.add_argument("--loo", action="store_true", help="also register against leave-one-out composites")
     ap.add_argument("--repeat", type=int, default=3, help="timing repeats per face (median reported)")
     ap.add_argument("--size", type=int, default=512, help="also time the default fit on photos resized to this")
     args = ap.parse_args()
+    if args.corpus:
+        corpus_main([str(Path(t).resolve()) for t in (args.tree or [ROOT])], args.repeat)
+        return
     faces = load_faces()
     ref = load_reference()
     results = {}
