@@ -7,7 +7,7 @@ pattern, and because the grid is regular that pattern is a band.  So the
 system is assembled straight into LAPACK's symmetric band storage
 (``scipy.sparse`` builds the constant thin-plate operator, the per-iteration
 data part is scattered with precomputed band positions) and solved with a
-banded Cholesky (``dpbsv``): about 1 ms on a 26 x 26 grid, 5-10x faster than
+banded Cholesky (``spbsv``, float32): about 1 ms on a 26 x 26 grid, 5-10x faster than
 SuperLU (``scipy.sparse.linalg.splu``/``spsolve``) on the same matrix.
 
 Notation: a level image is ``h x w`` pixels, the grid spacing is ``s`` pixels,
@@ -435,9 +435,16 @@ def normal_equations(grid: Grid, d: LevelData, control: np.ndarray, smoothness: 
 
 @dataclass
 class LevelStats:
+    """What :func:`solve_level` did: iterations (linearisations), rejected trial steps, the energy
+    at the start of the last iteration, whether it stopped converged (a step below ``tol`` or an
+    energy decrease below ``rtol``) and the final warp (:func:`warp`'s four results at the returned
+    control; None when no iteration ran)."""
+
     iterations: int = 0
     rejected: int = 0
     energy: float = float("nan")
+    converged: bool = False
+    final: tuple | None = None
 
 
 def solve_level(
@@ -448,8 +455,14 @@ def solve_level(
     iterations: int,
     smoothness: float,
     tol: float,
+    rtol: float = 0.0,
 ) -> tuple[np.ndarray, LevelStats]:
-    """Refine ``control`` ``(gy, gx, 2)`` by Levenberg-Marquardt on one level."""
+    """Refine ``control`` ``(gy, gx, 2)`` by Levenberg-Marquardt on one level.
+
+    At most ``iterations`` linearisations; the level stops early once a step
+    moves no vertex the data reaches by more than ``tol`` pixels, or once an
+    accepted step lowers the energy by less than ``rtol`` times its value.
+    """
     stats = LevelStats()
     u = to_vector(grid, control)
     lam_bend = smoothness * grid.bend
@@ -477,10 +490,13 @@ def solve_level(
         band += lam_band
         stats.iterations += 1
         accepted = small = False
+        band32 = band.astype(np.float32)
         for _attempt in range(_MAX_TRIES):
-            ab = band.copy()
-            ab[0] += mu * (diag + floor)
-            _, step, info = lapack.dpbsv(ab, -grad, lower=1, overwrite_ab=1, overwrite_b=0)
+            ab = band32.copy()
+            ab[0] += (mu * (diag + floor)).astype(np.float32)
+            # float32: half the time of dpbsv; the steps differ from float64's by about 1e-6 relative
+            _, step, info = lapack.spbsv(ab, (-grad).astype(np.float32), lower=1, overwrite_ab=1, overwrite_b=1)
+            step = step.astype(np.float64)
             if info != 0:  # not positive definite: damp harder
                 mu = max(mu * _MU_UP, _MU_REJECT)
                 continue
@@ -489,8 +505,10 @@ def solve_level(
             c_new = to_control(grid, u_new)
             w_new, r_new, r2_new, in_new = warp(grid, d, c_new)
             bend_new = float(u_new @ (lam_bend @ u_new))
-            if float(np.vdot(wmask, r2_new)) + bend_new <= energy:
+            e_new = float(np.vdot(wmask, r2_new)) + bend_new
+            if e_new <= energy:
                 accepted = True
+                small = small or energy - e_new <= rtol * energy
                 u, control, bend_e = u_new, c_new, bend_new
                 warped, r, r2, inside = w_new, r_new, r2_new, in_new
                 mu = max(mu * _MU_DOWN, _MU_MIN)
@@ -500,5 +518,7 @@ def solve_level(
                 break
             mu = max(mu * _MU_UP, _MU_REJECT)
         if not accepted or small:
+            stats.converged = small
             break
+    stats.final = (warped, r, r2, inside) if stats.iterations else None
     return control, stats

@@ -159,6 +159,7 @@ def register(
     data: str = "intensity",
     weight: np.ndarray | None = None,
     tol: float = 0.01,
+    rtol: float = 0.0,
 ) -> Registration:
     """Register ``moving`` onto ``fixed`` with a smooth spline displacement field.
 
@@ -198,6 +199,10 @@ def register(
     tol : float, keyword-only
         A level stops early once no control vertex that the data reaches
         moves more than ``tol`` pixels (of that level) in an iteration.
+    rtol : float, keyword-only
+        A level also stops early once an accepted step lowers the level's
+        energy (below) by less than ``rtol`` times its value; 0 (default)
+        leaves only ``tol`` and the iteration count.
 
     Returns
     -------
@@ -265,6 +270,8 @@ def register(
         raise ValueError(f"smoothness must be a finite number >= 0, got {smoothness!r}")
     if not isinstance(tol, numbers.Real) or not np.isfinite(tol) or tol < 0:
         raise ValueError(f"tol must be a finite number >= 0 pixels, got {tol!r}")
+    if not isinstance(rtol, numbers.Real) or not np.isfinite(rtol) or not 0 <= rtol < 1:
+        raise ValueError(f"rtol must be a finite number in [0, 1), got {rtol!r}")
     if not isinstance(data, str) or data not in DATA_KINDS:
         raise ValueError(f"data must be one of {DATA_KINDS}, got {data!r}")
     if weight is None:
@@ -278,10 +285,10 @@ def register(
         if not wt.max() > 0:
             raise ValueError("weight is zero everywhere")
     with _s.single_threaded_blas():
-        return _register(f, m, wt, spacing, levels, its, float(smoothness), data, float(tol))
+        return _register(f, m, wt, spacing, levels, its, float(smoothness), data, float(tol), float(rtol))
 
 
-def _register(f, m, wt, spacing, levels, its, smoothness, data, tol) -> Registration:
+def _register(f, m, wt, spacing, levels, its, smoothness, data, tol, rtol) -> Registration:
     fp, mp, wp = _s.pyramid(f, levels), _s.pyramid(m, levels), _s.pyramid(wt, levels)
     control = None
     total = 0
@@ -295,14 +302,15 @@ def _register(f, m, wt, spacing, levels, its, smoothness, data, tol) -> Registra
         d = _s.level_data(fp[lev], mp[lev], wp[lev], data, blur)
         control = np.zeros((grid.gy, grid.gx, 2)) if control is None else _s.upsample_control(control, grid)
         control, stats = _s.solve_level(
-            grid, d, control, iterations=its[levels - 1 - lev], smoothness=smoothness, tol=tol
+            grid, d, control, iterations=its[levels - 1 - lev], smoothness=smoothness, tol=tol, rtol=rtol
         )
         total += stats.iterations
     # The last level is full resolution: its grid and data images are the answer's.
     r0 = np.stack([st[..., 0] for st in d.moving_stacks], axis=-1) - d.fixed
     w_sum = float(wt.sum()) * d.channels
     residual_before = float(np.einsum("ij,ijc,ijc->", wt, r0, r0)) / w_sum
-    _, _, r2, inside = _s.warp(grid, d, control)
+    # the finest level's last warp is at the returned control already
+    _, _, r2, inside = stats.final if stats.final is not None else _s.warp(grid, d, control)
     w_in = wt * inside
     residual_after = float(np.vdot(w_in, r2)) / max(float(w_in.sum()) * d.channels, 1e-12)
     return Registration(
