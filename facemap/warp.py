@@ -145,13 +145,17 @@ class ThinPlateSpline:
         return self._evaluate(points, np.float64)
 
     def map32(self, points: np.ndarray) -> np.ndarray:
-        """Map points ``(..., 2)`` -> ``(..., 2)`` float32, about 3x faster than :meth:`__call__`.
+        """Map points ``(..., 2)`` -> ``(..., 2)`` float32, about 2x faster than :meth:`__call__`.
 
-        For dense grids (the fit's 200 x 200 crop map).  The kernel sums run
-        in float32 on centred, scaled coordinates; against the float64
-        evaluation the result differs by at most 0.04 px on the corpus's
-        face maps (``tests/test_affine_tps.py`` holds it under 0.1 px on a
-        map bent as sharply as closed lips bend it).
+        For dense grids (the fit's 200 x 200 crop map).  The kernel sums of
+        the centres with small weights run in float32, those of the few
+        centres with large weights (closely spaced landmarks that the map
+        pulls apart, e.g. closed lips) in float64: a float32 term errs by
+        about 1e-7 of its weight (in scaled units), so the float32 ones are
+        chosen to keep the summed error near 0.01 px within the centres'
+        extent (it grows with the kernel far outside).  Against the float64
+        evaluation, over a face's crop: at most 0.004 px on the corpus's face maps, 0.003 px on
+        lips pressed shut (``tests/test_affine_tps.py`` holds it under 0.02 px).
 
         Parameters
         ----------
@@ -178,15 +182,31 @@ class ThinPlateSpline:
         c = (self._centres - self._shift) / self._scale
         c2 = (c * c).sum(axis=1)
         w = self._weights * self._scale**2
-        const = np.log(self._scale) * (c2 @ w)
-        a = np.empty((len(u), 4), dtype=dtype)
+        out = (flat + self._affine[0] + u @ self._affine[1:] + np.log(self._scale) * (c2 @ w))
+        if dtype == np.float64:
+            groups = [(np.float64, np.arange(len(c)))]
+        else:
+            # float32 for the centres whose weights add up to at most _F32_WEIGHT, float64 for the rest
+            size = np.abs(w).sum(axis=1)
+            order = np.argsort(size)
+            n32 = int(np.searchsorted(np.cumsum(size[order]), _F32_WEIGHT, side="right"))
+            groups = [(np.float32, order[:n32]), (np.float64, order[n32:])]
+        for dt, idx in groups:
+            if len(idx):
+                out += self._kernel_sum(u, c[idx], c2[idx], w[idx], dt)
+        return out.astype(dtype).reshape(p.shape)
+
+    @staticmethod
+    def _kernel_sum(u, c, c2, w, dt) -> np.ndarray:
+        """``sum_k w_k phi(|u - c_k|)`` (P, 2) float64, computed in ``dt``."""
+        a = np.empty((len(u), 4), dtype=dt)
         a[:, :2] = u
         a[:, 2] = (u * u).sum(axis=1)
         a[:, 3] = 1.0
-        b = np.vstack([-2.0 * c.T, np.ones(len(c)), c2]).astype(dtype)
-        wk = (0.5 * w).astype(dtype)
-        tiny = np.finfo(dtype).tiny
-        out = np.empty((len(u), 2), dtype=dtype)
+        b = np.vstack([-2.0 * c.T, np.ones(len(c)), c2]).astype(dt)
+        wk = (0.5 * w).astype(dt)
+        tiny = np.finfo(dt).tiny
+        out = np.empty((len(u), 2), dtype=dt)
         # in blocks that stay in cache, so a dense grid needs no (P, K) matrix of it all at once
         step = 4096
         for i in range(0, len(u), step):
@@ -195,6 +215,10 @@ class ThinPlateSpline:
             lg = np.log(d2)
             lg *= d2
             np.matmul(lg, wk, out=out[i:i + step])
-        rest = flat + self._affine[0] + u @ self._affine[1:] + const
-        out += rest.astype(dtype)
-        return out.reshape(p.shape)
+        return out
+
+
+#: Summed |weight| (pixels, on the spline's scaled coordinates) of the centres whose kernel terms
+#: :meth:`ThinPlateSpline.map32` sums in float32: at about 1e-7 of it per unit of kernel, their error
+#: stays near 0.01 px.
+_F32_WEIGHT = 2.0e4

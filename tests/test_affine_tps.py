@@ -81,3 +81,53 @@ def test_thin_plate_spline_equals_scipys():
         np.testing.assert_allclose(ThinPlateSpline.from_estimate(src, dst, smoothing=s)(q), ref, atol=1e-6)
     # interpolates exactly without smoothing
     np.testing.assert_allclose(ThinPlateSpline.from_estimate(src, dst)(src), dst, atol=1e-8)
+
+
+def _closed_lips_maps():
+    """(back, box): the fit's target -> reference thin-plate map for a face with its lips pressed shut.
+
+    The target is the bundled reference's 68 landmarks, scaled 1.3x, turned 5 degrees, with each
+    inner-lip point of the upper lip (61-63) 0.3 px from its partner on the lower lip (67-65):
+    the sharpest bend the fit's map meets (the corpus's closed-lip faces).
+    """
+    from facemap.mapping.features import features_from_ibug68
+    from facemap.mapping.fitting import load_reference
+
+    ref = load_reference().wireframe.ibug_points().astype(np.float64)
+    a = np.radians(5.0)
+    rot = 1.3 * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    tgt = ref @ rot.T + [40.0, -20.0]
+    for up, lo in ((61, 67), (62, 66), (63, 65)):
+        mid = (tgt[up] + tgt[lo]) / 2
+        tgt[up], tgt[lo] = mid - [0, 0.15], mid + [0, 0.15]
+    back = ThinPlateSpline.from_estimate(tgt, ref, smoothing=1e-3)
+    return back, feature_box(features_from_ibug68(tgt))
+
+
+def test_tps_map32_within_a_tenth_of_a_pixel_of_float64():
+    """The crop's dense map (float32, :meth:`ThinPlateSpline.map32`) against the float64 evaluation:
+    under 0.02 px at every crop pixel (0.003 px measured), also where closed lips bend the map sharply
+    (all in float32 that was 0.37 px off)."""
+    from facemap.mapping.fitting import _dense_map
+
+    back, box = _closed_lips_maps()
+    full = back(box.pixel_centres())
+    dense = _dense_map(back, box)
+    assert dense.shape == (box.size, box.size, 2) and dense.dtype == np.float32
+    err = np.linalg.norm(dense - full, axis=2)
+    assert err.max() < 0.02, err.max()
+    # the bend is real: the map's step between neighbouring crop pixels varies several-fold here
+    step = np.linalg.norm(np.diff(full, axis=0), axis=2)
+    assert step.max() > 3 * np.median(step)
+    rng = np.random.default_rng(11)
+    q = rng.uniform([box.x0, box.y0], [box.x1, box.y1], (5000, 2))  # off the pixel grid
+    assert np.abs(back.map32(q) - back(q)).max() < 0.02
+
+
+def test_tps_call_keeps_leading_shape_and_rejects_bad_points():
+    back, box = _closed_lips_maps()
+    pts = box.pixel_centres()[:3, :4]
+    assert back(pts).shape == (3, 4, 2) and back.map32(pts).shape == (3, 4, 2)
+    np.testing.assert_allclose(back(pts).reshape(-1, 2), back(pts.reshape(-1, 2)), atol=1e-9)
+    with pytest.raises(ValueError, match=r"\(\.\.\., 2\)"):
+        back(np.zeros((4, 3)))

@@ -370,7 +370,7 @@ def _dense_map(back, box: CropBox) -> np.ndarray:
     interpolated from a coarser grid (on the corpus, bilinear from a 2-px grid
     was off by up to 3.7 px and Catmull-Rom from it by up to 2.6 px, next to
     closed lips), so :meth:`facemap.warp.ThinPlateSpline.map32` evaluates it in
-    float32 (within 0.04 px of float64 on the corpus), with OpenBLAS held at
+    float32 (within 0.004 px of float64 on the corpus), with OpenBLAS held at
     one thread (its spinning pool took 4x the CPU time on these small matmuls).
     """
     from ._spline_solver import single_threaded_blas
