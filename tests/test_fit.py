@@ -69,6 +69,19 @@ def test_registration_improves_affine_placement(faces):
     assert np.mean(after) < np.mean(before) - 0.003, (before, after)
 
 
+def test_convergence_stop_keeps_the_fixed_count_nodes(faces):
+    """The default fit stops its finest registration level on convergence (FitConfig.rtol = 0.03);
+    against the full fixed count (rtol=0) every node lies within 0.01 eye distances (measured
+    at most 0.0033 on the corpus and these faces) and the landmarks' NME is the same."""
+    for name, img, truth in faces:
+        a, b = fit(img), fit(img, rtol=0.0)
+        iod = np.linalg.norm(b.ibug68[45] - b.ibug68[36])
+        d = np.linalg.norm(a.nodes - b.nodes, axis=1) / iod
+        assert d.max() < 0.01, (name, d.max())
+        assert abs(nme(a.ibug68, truth) - nme(b.ibug68, truth)) < 1e-3, name
+        assert a.residual_after < a.residual_before
+
+
 def test_fit_agrees_through_known_transform():
     img = astronaut_bgr()
     ang, s, t = np.radians(6.0), 0.85, np.array([40.0, -25.0])
@@ -137,6 +150,8 @@ def test_config_validation():
         FitConfig(detector="dlib")
     with pytest.raises(ValueError, match="spacing"):
         FitConfig(spacing=0)
+    with pytest.raises(ValueError, match="rtol"):
+        FitConfig(rtol=1.0)
     with pytest.raises(ValueError, match="needs 68 landmarks"):
         fit(astronaut_bgr(), detector="classic", init="landmarks")
 

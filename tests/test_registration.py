@@ -237,6 +237,32 @@ def test_iteration_schedule():
     assert register(f, m, iterations=(2, 1, 1), tol=0.0).iterations <= 4
 
 
+@pytest.mark.parametrize("name", FACES)
+def test_convergence_stop_matches_fixed_count(name):
+    """Stopping the finest level once a step gains less than 3 % (the fit's default) gives the field
+    of the full count to within 0.01 px mean and 0.3 px worst (inner region; measured 0.003 and
+    0.16) and the same accuracy, in fewer iterations; on known warps of 8 px peak, seeded."""
+    f, m, t = synthetic_pair(name, 8.0, 2)
+    its = (8, 4, 6)  # a finest count the stop can cut short
+    fixed = register(f, m, iterations=its, tol=0.0)
+    stop = register(f, m, iterations=its, tol=0.0, rtol=(0.0, 0.0, 0.03))
+    assert stop.iterations < fixed.iterations
+    d = np.linalg.norm(stop.field - fixed.field, axis=-1)[CENTRAL, CENTRAL]
+    assert d.mean() < 0.01 and d.max() < 0.3, (d.mean(), d.max())
+    assert epe(stop.field, t) < 0.12
+    # an rtol too large stops after one step and must show: that is what the bound above measures
+    one = register(f, m, iterations=its, tol=0.0, rtol=(0.0, 0.0, 0.99))
+    assert one.iterations == fixed.iterations - its[-1] + 1
+
+
+def test_rtol_validation():
+    f, m, _ = synthetic_pair("astronaut", 4.0, 0)
+    for bad, msg in ((1.0, "rtol must be"), (-0.1, "rtol must be"), ((0.1, 0.1), "one value per level"),
+                     (float("nan"), "rtol must be"), (True, "rtol must be")):
+        with pytest.raises(ValueError, match=msg):
+            register(f, m, rtol=bad)
+
+
 # ---------------------------------------------------------------------------
 # Solver pieces
 

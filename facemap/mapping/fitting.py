@@ -84,6 +84,14 @@ class FitConfig:
         registration's displacement fades to zero (``landmarks`` init only).
     max_shift : float
         Largest registration displacement applied to any node, eye distances.
+    rtol : float
+        The finest registration level stops once a step lowers its energy by
+        less than this fraction (``register(rtol=...)``); 0 runs its full
+        count.  The coarser levels always run theirs: stopping them at 1-2 %
+        moved the registered nodes by up to 0.04-0.06 eye distances (on the
+        corpus and the development faces), while stopping the finest at 3 %
+        (2.0 of its 3 iterations on average) moved them at most 0.0033
+        (95th percentile 0.0004) and left the NME unchanged.
     """
 
     detector: str = "mesh"
@@ -96,6 +104,7 @@ class FitConfig:
     margin_px: float = 20.0
     protect: float = 0.25
     max_shift: float = 0.15
+    rtol: float = 0.03
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTORS:
@@ -108,6 +117,8 @@ class FitConfig:
             raise ValueError(f"levels must be 1-5, got {self.levels}")
         if self.smoothness < 0 or self.margin_px < 0 or self.protect < 0 or self.max_shift < 0:
             raise ValueError("smoothness, margin_px, protect and max_shift must be >= 0")
+        if not 0 <= self.rtol < 1:
+            raise ValueError(f"rtol must be in [0, 1), got {self.rtol}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,7 +243,7 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
         from .registration import register
 
         reg = register(ref_crop, target_crop, spacing=cfg.spacing, levels=cfg.levels,
-                       smoothness=cfg.smoothness, data=cfg.data)
+                       smoothness=cfg.smoothness, data=cfg.data, rtol=(0.0,) * (cfg.levels - 1) + (cfg.rtol,))
         times["register"] = _ms(t)
         res_before, res_after = reg.residual_before, reg.residual_after
 

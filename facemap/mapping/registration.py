@@ -159,7 +159,7 @@ def register(
     data: str = "intensity",
     weight: np.ndarray | None = None,
     tol: float = 0.01,
-    rtol: float = 0.0,
+    rtol: float | Sequence[float] = 0.0,
 ) -> Registration:
     """Register ``moving`` onto ``fixed`` with a smooth spline displacement field.
 
@@ -199,10 +199,11 @@ def register(
     tol : float, keyword-only
         A level stops early once no control vertex that the data reaches
         moves more than ``tol`` pixels (of that level) in an iteration.
-    rtol : float, keyword-only
+    rtol : float or sequence of float, keyword-only
         A level also stops early once an accepted step lowers the level's
-        energy (below) by less than ``rtol`` times its value; 0 (default)
-        leaves only ``tol`` and the iteration count.
+        energy (below) by less than ``rtol`` times its value: one value for
+        every level or one per level, coarsest first; 0 (default) leaves only
+        ``tol`` and the iteration count.
 
     Returns
     -------
@@ -270,8 +271,7 @@ def register(
         raise ValueError(f"smoothness must be a finite number >= 0, got {smoothness!r}")
     if not isinstance(tol, numbers.Real) or not np.isfinite(tol) or tol < 0:
         raise ValueError(f"tol must be a finite number >= 0 pixels, got {tol!r}")
-    if not isinstance(rtol, numbers.Real) or not np.isfinite(rtol) or not 0 <= rtol < 1:
-        raise ValueError(f"rtol must be a finite number in [0, 1), got {rtol!r}")
+    rtols = _rtols(rtol, levels)
     if not isinstance(data, str) or data not in DATA_KINDS:
         raise ValueError(f"data must be one of {DATA_KINDS}, got {data!r}")
     if weight is None:
@@ -285,10 +285,20 @@ def register(
         if not wt.max() > 0:
             raise ValueError("weight is zero everywhere")
     with _s.single_threaded_blas():
-        return _register(f, m, wt, spacing, levels, its, float(smoothness), data, float(tol), float(rtol))
+        return _register(f, m, wt, spacing, levels, its, float(smoothness), data, float(tol), rtols)
 
 
-def _register(f, m, wt, spacing, levels, its, smoothness, data, tol, rtol) -> Registration:
+def _rtols(rtol, levels: int) -> tuple[float, ...]:
+    vals = (rtol,) * levels if isinstance(rtol, numbers.Real) else tuple(rtol) if np.iterable(rtol) else (rtol,)
+    if len(vals) != levels:
+        raise ValueError(f"rtol needs one value per level, coarsest first: levels={levels}, got {len(vals)}")
+    for v in vals:
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) or not 0 <= v < 1:
+            raise ValueError(f"rtol must be a finite number in [0, 1) (or one per level), got {rtol!r}")
+    return tuple(float(v) for v in vals)
+
+
+def _register(f, m, wt, spacing, levels, its, smoothness, data, tol, rtols) -> Registration:
     fp, mp, wp = _s.pyramid(f, levels), _s.pyramid(m, levels), _s.pyramid(wt, levels)
     control = None
     total = 0
@@ -302,7 +312,8 @@ def _register(f, m, wt, spacing, levels, its, smoothness, data, tol, rtol) -> Re
         d = _s.level_data(fp[lev], mp[lev], wp[lev], data, blur)
         control = np.zeros((grid.gy, grid.gx, 2)) if control is None else _s.upsample_control(control, grid)
         control, stats = _s.solve_level(
-            grid, d, control, iterations=its[levels - 1 - lev], smoothness=smoothness, tol=tol, rtol=rtol
+            grid, d, control, iterations=its[levels - 1 - lev], smoothness=smoothness, tol=tol,
+            rtol=rtols[levels - 1 - lev],
         )
         total += stats.iterations
     # The last level is full resolution: its grid and data images are the answer's.
