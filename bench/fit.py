@@ -178,16 +178,17 @@ def corpus_main(trees: list[str], repeat: int) -> None:
     for i, t in enumerate(trees):
         print(f"# tree {i}: {t}")
     cols = " ".join(f"{s[:5]:>6s}" for s in CORPUS_STAGES)
-    print(f"{'photo':30s} {'tree':>4s} {cols} {'cpu':>6s} {'dlib':>6s} {'ratio':>6s} {'nme68':>6s} {'nme51':>6s}"
+    print(f"{'photo':30s} {'tree':>4s} {cols} {'cpu':>6s} {'dlib':>6s} {'ratio':>6s} {'r_cpu':>6s} {'nme68':>6s} {'nme51':>6s}"
           + ("  max node diff (iod)" if len(trees) == 2 else ""))
     rows = {i: [] for i in range(len(trees))}
     for name, img, truth in photos:
         results = [None] * len(trees)
-        dl = []
+        dl, dl_cpu = [], []
         for _ in range(repeat):  # take turns, one fit or one dlib call at a time
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             live = _dlib_68(models, img)
             dl.append((time.perf_counter() - t0) * 1000)
+            dl_cpu.append((time.process_time() - c0) * 1000)
             for i, w in enumerate(workers):
                 w.stdin.write(f"{name}\t1\n")
                 w.stdin.flush()
@@ -196,7 +197,7 @@ def corpus_main(trees: list[str], repeat: int) -> None:
                     r["ms"] = {k: min(v, results[i]["ms"][k]) for k, v in r["ms"].items()}
                 results[i] = r
         ref68 = truth if truth is not None else live
-        d_ms = min(dl)
+        d_ms, d_cpu = min(dl), min(dl_cpu)
         for i, r in enumerate(results):
             p68 = np.asarray(r["ibug68"])
             e68 = nme(p68, ref68) if ref68 is not None else float("nan")
@@ -207,33 +208,39 @@ def corpus_main(trees: list[str], repeat: int) -> None:
                 iod = np.linalg.norm(p68[45] - p68[36])
                 extra = f"  {np.linalg.norm(a - b, axis=1).max() / iod:.4f}"
             ms = r["ms"]
-            rows[i].append((name, ms, d_ms, e68, e51, truth is not None))
+            rows[i].append((name, ms, d_ms, e68, e51, truth is not None, d_cpu))
             print(f"{name[:30]:30s} {i:4d} " + " ".join(f"{ms[s]:6.1f}" for s in CORPUS_STAGES)
-                  + f" {ms['cpu']:6.1f} {d_ms:6.1f} {ms['total'] / d_ms:6.2f} {e68:6.4f} {e51:6.4f}{extra}",
-                  flush=True)
+                  + f" {ms['cpu']:6.1f} {d_ms:6.1f} {ms['total'] / d_ms:6.2f} {ms['cpu'] / d_cpu:6.2f}"
+                  f" {e68:6.4f} {e51:6.4f}{extra}", flush=True)
     for w in workers:
         w.stdin.close()
         w.wait()
     print()
+    print("ratio: facemap's total over dlib's, best wall times; r_cpu: process CPU times (facemap's all threads, "
+          "dlib's one)")
     summary = {}
     for i, rs in rows.items():
-        ratio = [r[1]["total"] / r[2] for r in rs]
         dev = [r for r in rs if r[5]]
         por = [r for r in rs if not r[5]]
-        stage = {s: round(float(np.median([r[1][s] for r in rs])), 1) for s in CORPUS_STAGES}
-        s = {
-            "median_ms": stage, "median_dlib_ms": round(float(np.median([r[2] for r in rs])), 1),
-            "ratio_median": round(float(np.median(ratio)), 2), "ratio_max": round(float(np.max(ratio)), 2),
-            "dev_nme68_mean": round(float(np.mean([r[3] for r in dev])), 4),
-            "dev_nme51_mean": round(float(np.mean([r[4] for r in dev])), 4),
-            "dev_nme51_max": round(float(np.max([r[4] for r in dev])), 4),
-            "portrait_nme68_vs_dlib_mean": round(float(np.nanmean([r[3] for r in por])), 4),
-        }
+        s = {}
+        for label, sel in (("portraits", por), ("dev", dev)):
+            s[label] = {
+                "median_ms": {st: round(float(np.median([r[1][st] for r in sel])), 1) for st in CORPUS_STAGES},
+                "median_cpu_ms": round(float(np.median([r[1]["cpu"] for r in sel])), 1),
+                "median_dlib_ms": round(float(np.median([r[2] for r in sel])), 1),
+                "ratio_median": round(float(np.median([r[1]["total"] / r[2] for r in sel])), 2),
+                "ratio_max": round(float(np.max([r[1]["total"] / r[2] for r in sel])), 2),
+                "cpu_ratio_median": round(float(np.median([r[1]["cpu"] / r[6] for r in sel])), 2),
+                "nme68_mean": round(float(np.nanmean([r[3] for r in sel])), 4),
+                "nme51_mean": round(float(np.nanmean([r[4] for r in sel])), 4),
+                "nme51_max": round(float(np.nanmax([r[4] for r in sel])), 4),
+            }
+            v = s[label]
+            print(f"tree {i} {label} ({len(sel)}): median per stage {v['median_ms']} ms, cpu {v['median_cpu_ms']}; "
+                  f"dlib median {v['median_dlib_ms']} ms; ratio median {v['ratio_median']} (max {v['ratio_max']}), "
+                  f"cpu ratio median {v['cpu_ratio_median']}; NME68 {v['nme68_mean']} NME51 {v['nme51_mean']} "
+                  f"(max {v['nme51_max']})")
         summary[trees[i]] = s
-        print(f"tree {i}: median per stage {stage} ms; dlib median {s['median_dlib_ms']} ms; ratio median "
-              f"{s['ratio_median']} (max {s['ratio_max']}); dev NME68 {s['dev_nme68_mean']} NME51 "
-              f"{s['dev_nme51_mean']} (max {s['dev_nme51_max']}); portraits NME68 vs dlib "
-              f"{s['portrait_nme68_vs_dlib_mean']}")
     print(json.dumps(summary))
 
 
