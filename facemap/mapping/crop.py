@@ -62,9 +62,13 @@ class CropBox:
 
     def pixel_centres(self) -> np.ndarray:
         """Image positions (size, size, 2) of the crop's pixel centres."""
-        c = np.arange(self.size) + 0.5
-        xx, yy = np.meshgrid(c, c)
-        return self.from_crop(np.c_[xx.ravel(), yy.ravel()]).reshape(self.size, self.size, 2)
+        # the same arithmetic as from_crop, one row and one column of it
+        sx, sy = self.scale
+        c = np.arange(self.size, dtype=np.float64) + 0.5
+        out = np.empty((self.size, self.size, 2))
+        out[..., 0] = (c / sx + self.x0)[None, :]
+        out[..., 1] = (c / sy + self.y0)[:, None]
+        return out
 
 
 def feature_box(features: np.ndarray, *, margin_px: float = 20.0, size: int = CROP_SIZE) -> CropBox:

@@ -416,8 +416,8 @@ def _sample_equalized(gray: np.ndarray, positions: np.ndarray, sigma: float) -> 
     blur = sigma > 0.3
     # 4 sigma covers OpenCV's kernel for uint8 (radius ~3 sigma); +2 for the bilinear neighbour
     reach = int(np.ceil(4.0 * sigma)) + 2 if blur else 2
-    lo = np.floor(np.nanmin(p.reshape(-1, 2), axis=0)).astype(int) - reach
-    hi = np.ceil(np.nanmax(p.reshape(-1, 2), axis=0)).astype(int) + reach + 1
+    lo = np.floor(p.reshape(-1, 2).min(axis=0)).astype(int) - reach
+    hi = np.ceil(p.reshape(-1, 2).max(axis=0)).astype(int) + reach + 1
     x0, y0 = min(max(lo[0], 0), w - 1), min(max(lo[1], 0), h - 1)
     x1, y1 = max(min(hi[0], w), x0 + 1), max(min(hi[1], h), y0 + 1)
     src = gray[y0:y1, x0:x1]
