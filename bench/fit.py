@@ -24,6 +24,11 @@ the development faces against ``tests/data/dlib68.json``, the test's truth).  Ea
 ``facemap``; the trees and dlib take turns photo by photo, so that they share the machine's load.
 With two trees the largest node difference between them is shown too (eye distances, face nodes).
 
+Measured 2026-12-19 (load average 5-7 on the 2 cores, best of 5), main before issue 22's fit work
+against after: on the 16 portraits the median fit went from 296 to 145 ms wall (137 to 68 ms CPU)
+against dlib's 78 ms, ratio 3.69 -> 1.86 (CPU 3.51 -> 1.83); per stage crop 97 -> 29 ms, register
+104 -> 35 ms, detect 41 -> 39 ms; NME unchanged (development faces 0.0427 / 0.0325, max 0.038).
+
 Run: ``python bench/fit.py [--loo] [--repeat 3]``, or
 ``python bench/fit.py --corpus [--tree OLD --tree NEW] [--repeat 5]``.
 """
