@@ -113,7 +113,7 @@ def _worker(tree: str) -> None:
 
     if Path(facemap.__file__).resolve().parents[1] != Path(tree).resolve():
         raise SystemExit(f"bench/fit.py worker: imported facemap from {facemap.__file__}, not from {tree}")
-    images = dict((n, img) for n, img, _ in _corpus_photos())
+    images = {n: img for n, img, _ in _corpus_photos()}
     ref = tree_ref()
     tree_fit(images["skimage:astronaut"], reference=ref)  # warm: models, caches
     for line in sys.stdin:
