@@ -591,3 +591,14 @@ def test_export_plays_from_a_static_web_server(browser, demo):
         srv.shutdown()
         srv.server_close()
     assert np.array_equal(local, served)
+
+
+def test_export_web_reports_each_step_to_its_progress_bar(demo_run, tmp_path):
+    from facemap.web.export import EXPORT_FILES, export_web
+
+    _, (photo, fit), rested = demo_run
+    seen = []
+    res = export_web(tmp_path / "again", photo, fit, rested, progress=lambda done, total: seen.append((done, total)))
+    total = 3 + len(EXPORT_FILES)
+    assert seen == [(k, total) for k in range(1, total + 1)]
+    assert sorted(res.files) == sorted(EXPORT_FILES)

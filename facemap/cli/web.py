@@ -77,9 +77,12 @@ def _write_folder(args, face, rested, audio, sample_rate) -> None:
     except OSError:
         source = None
     lead = 0 if audio is None else int(round(rested.lead_in * sample_rate / 1000))
-    res = export_web(args.output, photo, fit, rested, audio=audio, sample_rate=sample_rate, size=args.size,
-                     photo_source=source, speech_samples=None if audio is None else len(audio) - lead,
-                     mkdir=args.mkdir)
+    from .progress import progress_bar
+
+    with progress_bar(args, unit="step", desc="export-web") as bar:
+        res = export_web(args.output, photo, fit, rested, audio=audio, sample_rate=sample_rate, size=args.size,
+                         photo_source=source, speech_samples=None if audio is None else len(audio) - lead,
+                         mkdir=args.mkdir, progress=bar.update_to)
     ref = res.photo_bytes + res.audio_bytes
     print(f"wrote {res.path}/index.html ({res.duration_ms / 1000:.2f} s): {res.total_bytes / 1024:.0f} kB, "
           f"{res.ratio:.2f}x the photo and sound ({ref / 1024:.0f} kB)")

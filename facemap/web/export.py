@@ -111,7 +111,7 @@ def _script(var: str, obj) -> str:
 def export_web(path: str | os.PathLike, photo_bgr: np.ndarray, fit, rested, *, audio: np.ndarray | None = None,
                sample_rate: int | None = None, size: tuple[int, int] | None = None,
                photo_source: bytes | None = None, speech_samples: int | None = None,
-               mkdir: bool = False) -> WebExport:
+               mkdir: bool = False, progress=None) -> WebExport:
     """Write the player folder for one clip.
 
     Parameters
@@ -132,6 +132,9 @@ def export_web(path: str | os.PathLike, photo_bgr: np.ndarray, fit, rested, *, a
         The photo file, embedded as it is when it decodes to ``photo_bgr``.
     speech_samples : int, optional
         Length of the speech as given (before the lead-in), for the size report.
+    progress : callable, optional
+        ``progress(done, total)`` after each of the export's steps (the rig, the face's bundle, the
+        clip, each file written).
 
     Raises
     ------
@@ -152,9 +155,14 @@ def export_web(path: str | os.PathLike, photo_bgr: np.ndarray, fit, rested, *, a
     w, h = output_size(fit, size, limit=(1280, 720)) if size is None else size
     from ..rig import Rig
 
+    steps = 3 + len(EXPORT_FILES)
+    tell = progress if progress is not None else (lambda done, total: None)
     rig = Rig(fit.wireframe)
+    tell(1, steps)
     bundle = face_bundle(photo_bgr, fit.wireframe, rig=rig, photo_source=photo_source)
+    tell(2, steps)
     clip = clip_payload(rested, audio, sample_rate, rig)
+    tell(3, steps)
     contents = {
         "index.html": page_html(("face.js", "clip.js")),
         "player.js": asset_text("player.js"),
@@ -172,6 +180,7 @@ def export_web(path: str | os.PathLike, photo_bgr: np.ndarray, fit, rested, *, a
             (tmp / name).write_bytes(data)
             os.chmod(tmp / name, file_mode())
             sizes[name] = len(data)
+            tell(3 + len(sizes), steps)
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}-old-", dir=out.parent))
             os.replace(out, old / out.name)
