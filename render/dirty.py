@@ -11,7 +11,7 @@ uniforms differ from their rest values:
 * the mouth interior (the cavity fan and its shader): all of it, as soon as
   any of its uniforms (functions of the lip and teeth nodes) or its nodes
   differ from rest;
-* the eyes (the eyeball layer and its shader, :mod:`render.eyes`): all of
+* the eyes (the eyeball layer and its shader, :mod:`facemap.look.eyes`): all of
   it, as soon as its uniforms differ from rest;
 * the edge strips (:mod:`render.fringe`): triangles with a vertex (position
   or alpha) that differs from rest.

@@ -5,11 +5,11 @@ filtering happens in linear light; mipmaps used when the output is smaller than
 the photo, see :func:`photo_filter`); one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
 layer group; the mouth interior's mask and colours measured on the photo
-(:mod:`render.mouth`).  Per frame: the node positions go into one dynamic
+(:mod:`facemap.look.mouth`).  Per frame: the node positions go into one dynamic
 vertex buffer (N x 2 float32, written in place) and four draw calls paint,
 back to front, the mouth interior (on the cavity triangles: cavity, tongue,
 teeth from the photo or synthesized), the eyeballs (the photo's iris moved by
-the gaze over its whites, :mod:`render.eyes`), the skin with the surround and,
+the gaze over its whites, :mod:`facemap.look.eyes`), the skin with the surround and,
 once the face moves, the anti-aliasing strips along the lip and lid openings
 (:mod:`render.fringe`).
 """
@@ -28,8 +28,8 @@ from facemap.types import Wireframe
 from .errors import RenderError
 from .fringe import Fringe, build_fringe
 from .mesh import MeshData, View, build_mesh, view
-from .eyes import EyeLook, eye_look
-from .mouth import MouthLook, mouth_look
+from facemap.look.eyes import EyeLook, eye_look
+from facemap.look.mouth import MouthLook, mouth_look
 from .programs import load_program
 
 __all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
@@ -104,7 +104,7 @@ class Renderer:
         (:func:`facemap.wireframe.retile_surround`) so the skin covers the frame.
     irises : ndarray of shape (2, 3), optional
         Per eye the iris centre (x, y) and radius, photo pixels, for the eye
-        look (:func:`render.eyes.eye_look`; ``facemap.mapping.iris.irises_for``
+        look (:func:`facemap.look.eyes.eye_look`; ``facemap.mapping.iris.irises_for``
         finds them); None: the darkest disc in each eye.
 
     Notes
@@ -161,7 +161,7 @@ class Renderer:
         self.prog_eye = keep(load_program(ctx, "eye"))
         for p in (self.prog_face, self.prog_mouth, self.prog_fringe, self.prog_eye):
             p["u_photo"].value = 0
-        # the eyes' layers (render/eyes.py), sRGB like the photo so they filter in linear light
+        # the eyes' layers (facemap/look/eyes.py), sRGB like the photo so they filter in linear light
         ey = self.eyes
         self.eye_textures = []
         for unit, (name, data) in enumerate((("u_sclera", ey.sclera), ("u_iris", ey.iris)), start=2):

@@ -10,7 +10,7 @@ from _faces import fitted_shared_faces
 from facemap.controls import controls
 from facemap.mapping.iris import irises_for
 from facemap.quality import polygon_mask
-from render.eyes import find_iris
+from facemap.look.eyes import find_iris
 
 pytestmark = pytest.mark.gl
 

@@ -206,7 +206,7 @@ def test_no_iris_keeps_the_eyes_still(gl_context, fitted):
 
 
 def test_bad_input_is_refused(faces, fitted):
-    from render.eyes import eye_look
+    from facemap.look.eyes import eye_look
 
     name, img, ib = faces[0]
     with pytest.raises(ValueError, match="68 finite"):

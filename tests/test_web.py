@@ -214,7 +214,7 @@ def test_export_of_the_bundled_face_is_under_1_5x_its_photo_and_sound(tmp_path, 
 def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, demo, face_files):
     """The page's own JavaScript on control vectors: each control alone at both ends, and seeded mixtures."""
     from render.fringe import build_fringe
-    from render.mouth import mouth_look
+    from facemap.look.mouth import mouth_look
 
     from facemap.files import load_photo_and_fit
     from facemap.web.bundle import resolve_controls
@@ -253,7 +253,7 @@ def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, 
     mo, fr, mesh = mouth_look(photo, wf), build_fringe(wf, (256, 256)), build_mesh(wf, (256, 256))
     looks = [mo]
     try:
-        from render.eyes import eye_look
+        from facemap.look.eyes import eye_look
     except ImportError:  # a renderer without its own eye layers draws the eyeballs with the photo
         pass
     else:

@@ -182,7 +182,7 @@ class Irises:
     def as_array(self) -> np.ndarray:
         """(2, 3) float64: per eye ``(x, y, radius)``, photo pixels; radius 0 where the gaze is off.
 
-        The form :func:`render.eyes.eye_look` takes.  Both eyes get the mean of the two
+        The form :func:`facemap.look.eyes.eye_look` takes.  Both eyes get the mean of the two
         radii: irises are one size (11.7 +- 0.5 mm, Hashemi et al. 2015) and the model's
         radius of one eye varies by about 10 % with the crop, more than two eyes of one face
         differ in the photo.

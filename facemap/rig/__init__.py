@@ -26,7 +26,7 @@ Blends pull on the muscles they share (surprise on ``brow_raise`` and
 ``jaw_open``, anger on ``brow_frown``, disgust on ``upper_lip_raise``; a smile
 leaves ``lip_width`` only what the corners have left), each sum saturating at
 full contraction.  ``gaze_x``, ``gaze_y`` move the eyeball fans' hubs (the
-renderer moves the photo's iris by them, ``render/eyes.py``) and, vertically,
+renderer moves the photo's iris by them, ``facemap/look/eyes.py``) and, vertically,
 the upper lids with the cornea.
 
 Rules (after K. Waters and T. Levergood, "DECface: an automatic lip-synchronization

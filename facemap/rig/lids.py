@@ -115,7 +115,7 @@ class _LidFields:
     def _gaze_fields(self) -> tuple[np.ndarray, np.ndarray]:
         """(gaze_x, gaze_y) fields: the eyeball centre nodes travel; for gaze_y the upper lids ride along.
 
-        The renderer (``render/eyes.py``) reads the iris offset from the centre
+        The renderer (``facemap/look/eyes.py``) reads the iris offset from the centre
         node, so the travel is the iris's travel.  Both eyes turn together
         (conjugate gaze).
         """

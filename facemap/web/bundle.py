@@ -16,8 +16,8 @@ The rules that combine controls before the fields (a blend driving a shared
 muscle) stay in Python: tracks reach the page resolved (:func:`resolve_controls`).
 :func:`check_rig_model` poses a few control vectors both ways and refuses a
 rig whose formula has grown terms the page does not know.  The mouth
-interior's and the eyes' per-frame uniforms (:meth:`render.mouth.MouthLook.frame_uniforms`,
-:meth:`render.eyes.EyeLook.frame_uniforms`) and the edge strips
+interior's and the eyes' per-frame uniforms (:meth:`facemap.look.mouth.MouthLook.frame_uniforms`,
+:meth:`facemap.look.eyes.EyeLook.frame_uniforms`) and the edge strips
 (:meth:`render.fringe.Fringe.vertices`) are likewise computed in the page from
 the same objects' arrays; the photo beyond the border ring (the mesh's
 backdrop) comes as static vertices.
@@ -262,7 +262,7 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
     """
     from render.fringe import build_fringe
     from render.mesh import build_mesh
-    from render.mouth import mouth_look
+    from facemap.look.mouth import mouth_look
     from render.renderer import MIPMAP_BELOW_SCALE
 
     photo = np.ascontiguousarray(photo_bgr)
@@ -281,7 +281,7 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
     # the photo beyond the border ring, where the renderer has it (static vertices after the nodes)
     backdrop = np.asarray(getattr(m, "backdrop", np.zeros((0, 2))), np.float32).reshape(-1, 2)
     back_tris = np.asarray(getattr(m, "backdrop_triangles", np.zeros((0, 3))), np.uint32).reshape(-1, 3)
-    # the eyeballs are a layer of their own where the renderer has render.eyes, else part of the photo's
+    # the eyeballs are a layer of their own where the renderer has facemap.look.eyes, else part of the photo's
     photo_layers = [back_tris, m.triangles["skin"]] if eyes is not None else [m.triangles["eyeballs"],
                                                                                 m.triangles["skin"]]
     data: dict[str, Any] = {
@@ -322,10 +322,10 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
 
 
 def _eyes(photo: np.ndarray, wireframe: Wireframe, mesh) -> dict | None:
-    """The eyeballs' layers and rest frames (``render.eyes``), or None where the renderer draws the
-    eyeballs with the photo (no ``render.eyes``)."""
+    """The eyeballs' layers and rest frames (``facemap.look.eyes``), or None where the renderer draws the
+    eyeballs with the photo (no ``facemap.look.eyes``)."""
     try:
-        from render.eyes import eye_look
+        from facemap.look.eyes import eye_look
     except ImportError:
         return None
     from facemap.mapping.iris import irises_for

@@ -198,7 +198,7 @@
       return Math.min(Math.max(1 - change / fade, 0), 1);
     }
 
-    // render/mouth.py MouthLook.frame_uniforms.
+    // facemap/look/mouth.py MouthLook.frame_uniforms.
     mouthUniforms(pos) {
       const mo = this.data.mouth;
       const toRest = (idx, pinv) => {
@@ -234,7 +234,7 @@
                u_lip_upper: lip(mo.lip_upper, mo.w_upper), u_lip_lower: lip(mo.lip_lower, mo.w_lower) };
     }
 
-    // render/eyes.py EyeLook.frame_uniforms (both eyes: 0 image-left, 1 image-right).
+    // facemap/look/eyes.py EyeLook.frame_uniforms (both eyes: 0 image-left, 1 image-right).
     eyeUniforms(pos) {
       const ey = this.data.eyes, maps = new Float32Array(18), shift = new Float32Array(4), mix = new Float32Array(2);
       for (let k = 0; k < 2; ++k) {
