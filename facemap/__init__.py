@@ -36,3 +36,40 @@ def __getattr__(name: str) -> Any:
     if mod is None:
         raise AttributeError(f"module 'facemap' has no attribute {name!r}")
     return getattr(import_module(mod), name)
+
+
+class _Provider:
+    """What the renderer (``render``, which imports nothing from facemap) asks the app for.
+
+    Registered with :func:`render.scene.provide` on import: a photo's look
+    (:mod:`facemap.look`), the face's scale and the rig's poses (:mod:`facemap.rig`).
+    """
+
+    def look(self, photo_bgr, mesh, irises):
+        from .look import look_of
+
+        return look_of(photo_bgr, mesh, irises)
+
+    def scale(self, mesh) -> float:
+        from .rig import face_frame
+
+        return float(face_frame(mesh).scale)
+
+    def rig(self, mesh):
+        from .rig import Rig
+
+        return Rig(mesh)
+
+    def poses(self):
+        from .rig import POSES
+
+        return POSES
+
+
+def _provide() -> None:
+    from render.scene import provide
+
+    provide(_Provider())
+
+
+_provide()

@@ -45,3 +45,10 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int) -> None:
         super().__init__(signum)
         self.signum = int(signum)
+
+
+from render.errors import RenderError  # noqa: E402 - the renderer's base error, mapped below
+
+#: The errors that mean "this input cannot be used" (reported in words, exit 1): facemap's own
+#: and the renderer's (``render`` imports nothing from facemap, so it has a base error of its own).
+REPORTED: tuple[type[Exception], ...] = (FacemapError, RenderError)

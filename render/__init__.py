@@ -11,25 +11,31 @@ Photos are (H, W, 3) uint8 **BGR** arrays (OpenCV's order), as
 (H, W, 4) uint8 RGBA, top row first.
 """
 
-from .context import GLContext, create_offscreen, create_window
-from .errors import GLBackendError, RenderError, ShaderError
-from .mesh import build_mesh, letterbox, view
-from .offscreen import OffscreenRenderer, render_frame
-from .programs import load_program
-from .renderer import Renderer
+from __future__ import annotations
+
+from importlib import import_module
+
+# Lazy, so the application can register its provider (render.scene) without paying for
+# moderngl and OpenCV; the window pulls in glfw only when asked for.
+_EXPORTS = {
+    "GLContext": "context", "create_offscreen": "context", "create_window": "context",
+    "GLBackendError": "errors", "RenderError": "errors", "ShaderError": "errors",
+    "build_mesh": "mesh", "letterbox": "mesh", "view": "mesh",
+    "OffscreenRenderer": "offscreen", "render_frame": "offscreen",
+    "load_program": "programs", "Renderer": "renderer", "FaceWindow": "window",
+    "Look": "scene", "Mesh": "scene", "provide": "scene",
+}
 
 __all__ = [
     "Renderer", "OffscreenRenderer", "render_frame", "FaceWindow",
     "GLContext", "create_offscreen", "create_window",
     "RenderError", "GLBackendError", "ShaderError",
-    "load_program", "build_mesh", "letterbox", "view",
+    "load_program", "build_mesh", "letterbox", "view", "Look", "Mesh", "provide",
 ]
 
 
 def __getattr__(name: str):
-    # the window pulls in glfw; import it only when asked for
-    if name == "FaceWindow":
-        from .window import FaceWindow
-
-        return FaceWindow
-    raise AttributeError(f"module 'render' has no attribute {name!r}")
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'render' has no attribute {name!r}")
+    return getattr(import_module(f".{mod}", __name__), name)

@@ -1,13 +1,11 @@
-"""The renderer's errors; all are :class:`facemap.errors.FacemapError`, so the CLI reports them."""
+"""The renderer's errors: all are :class:`RenderError` (``facemap.errors.REPORTED`` lets the CLI report them)."""
 
 from __future__ import annotations
-
-from facemap.errors import FacemapError
 
 __all__ = ["RenderError", "GLBackendError", "ShaderError"]
 
 
-class RenderError(FacemapError):
+class RenderError(Exception):
     """Rendering cannot go ahead (bad input, missing asset, unusable size)."""
 
 

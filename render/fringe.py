@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from facemap.types import Wireframe
+from .scene import Mesh
 
 __all__ = ["Fringe", "build_fringe", "HOLE_GROUPS"]
 
@@ -97,7 +97,7 @@ def _normals(p: np.ndarray) -> np.ndarray:
     return n / np.maximum(length, 1e-9)
 
 
-def build_fringe(wireframe: Wireframe, image_size: tuple[int, int]) -> Fringe:
+def build_fringe(wireframe: Mesh, image_size: tuple[int, int]) -> Fringe:
     """The edge strips of ``wireframe``'s holes, textured from a photo of ``image_size`` (width, height)."""
     rest = wireframe.nodes.astype(np.float64)
     w, h = image_size

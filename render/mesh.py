@@ -19,8 +19,7 @@ from typing import Mapping
 
 import numpy as np
 
-from facemap.rig import face_frame
-from facemap.types import Wireframe
+from .scene import Mesh, provider
 
 __all__ = ["View", "view", "letterbox", "MeshData", "build_mesh", "DRAW_ORDER"]
 
@@ -160,8 +159,12 @@ def _edges(tris: np.ndarray) -> np.ndarray:
     return np.unique(e, axis=0).astype(np.uint32)
 
 
-def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
-    """Arrays for drawing ``wireframe`` (rest pose = its nodes) textured with a photo of ``image_size``."""
+def build_mesh(wireframe: Mesh, image_size: tuple[int, int], *, scale: float | None = None) -> MeshData:
+    """Arrays for drawing ``wireframe`` (rest pose = its nodes) textured with a photo of ``image_size``.
+
+    ``scale`` is the face's inter-ocular distance at rest (pixels); default the
+    registered provider's (:func:`render.scene.provider`).
+    """
     wf = wireframe
     w, h = (int(v) for v in image_size)
     if w <= 0 or h <= 0:
@@ -171,7 +174,6 @@ def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
             raise ValueError(f"wireframe has no {name!r} layer (known: {', '.join(sorted(wf.layers))})")
     rest = wf.nodes.astype(np.float32)
     uv = (rest / np.array([w, h], np.float32)).astype(np.float32)
-    fr = face_frame(wf)
 
     tris = {
         "cavity": wf.layer("mouth_cavity"),
@@ -192,7 +194,7 @@ def build_mesh(wireframe: Wireframe, image_size: tuple[int, int]) -> MeshData:
     return MeshData(
         image_size=(w, h), rest=rest, uv=uv, triangles=tris,
         edges={"skin": _edges(tris["skin"]), "inner": _edges(inner)}, lip_pairs=(up, lo),
-        rest_gap=rest_gap, scale=fr.scale, backdrop=backdrop, backdrop_triangles=back_tris,
+        rest_gap=rest_gap, scale=float(provider().scale(wf) if scale is None else scale), backdrop=backdrop, backdrop_triangles=back_tris,
     )
 
 

@@ -13,11 +13,10 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from facemap.types import Wireframe
-
 from .context import GLContext, bind_default_framebuffer, create_offscreen
 from .errors import RenderError
 from .renderer import GL_SRGB8_ALPHA8, Renderer
+from .scene import Look, Mesh
 
 __all__ = ["OffscreenRenderer", "render_frame", "MAX_SIZE"]
 
@@ -44,7 +43,7 @@ class OffscreenRenderer:
     ----------
     photo : ndarray of shape (H, W, 3), uint8
         **BGR** (OpenCV order), top row first.
-    wireframe : Wireframe
+    wireframe : render.scene.Mesh
         Fitted to ``photo``; its nodes are the rest pose.
     size : (width, height), optional
         Output size; default the photo's.  A different aspect is letterboxed
@@ -64,9 +63,9 @@ class OffscreenRenderer:
         :class:`render.renderer.Renderer`).
     """
 
-    def __init__(self, photo: np.ndarray, wireframe: Wireframe, *, size: tuple[int, int] | None = None,
+    def __init__(self, photo: np.ndarray, wireframe: Mesh, *, size: tuple[int, int] | None = None,
                  msaa: int = 0, backend: str | None = None, context: GLContext | moderngl.Context | None = None,
-                 overlay: bool = False, irises: np.ndarray | None = None) -> None:
+                 overlay: bool = False, irises: np.ndarray | None = None, look: Look | None = None) -> None:
         photo = np.asarray(photo)
         self.size = _check_size(size, photo.shape)
         if msaa not in (0, 2, 4, 8):
@@ -91,7 +90,7 @@ class OffscreenRenderer:
             limit = int(ctx.info.get("GL_MAX_RENDERBUFFER_SIZE", MAX_SIZE))
             if max(self.size) > limit:
                 raise RenderError(f"output size {self.size[0]}x{self.size[1]} exceeds this GL's limit {limit}")
-            self.renderer = Renderer(ctx, photo, wireframe, irises=irises)
+            self.renderer = Renderer(ctx, photo, wireframe, irises=irises, look=look)
             w, h = self.size
             # sRGB colour buffers: the GL encodes linear shader output, and resolves in linear light.
             # (Textures, not renderbuffers: moderngl's renderbuffers ignore internal_format.)
@@ -236,14 +235,14 @@ class OffscreenRenderer:
             pass
 
 
-def render_frame(photo: np.ndarray, wireframe: Wireframe, nodes: np.ndarray | None = None, *,
+def render_frame(photo: np.ndarray, wireframe: Mesh, nodes: np.ndarray | None = None, *,
                  size: tuple[int, int] | None = None, msaa: int = 0, overlay: bool = False,
                  backend: str | None = None, context: GLContext | moderngl.Context | None = None,
-                 irises: np.ndarray | None = None) -> np.ndarray:
+                 irises: np.ndarray | None = None, look: Look | None = None) -> np.ndarray:
     """Render one frame: (H, W, 4) uint8 RGBA, top row first (a fresh array).
 
     See :class:`OffscreenRenderer` for the parameters; ``photo`` is BGR.
     """
     with OffscreenRenderer(photo, wireframe, size=size, msaa=msaa, backend=backend, context=context,
-                           overlay=overlay, irises=irises) as r:
+                           overlay=overlay, irises=irises, look=look) as r:
         return r.render(nodes).copy()

@@ -27,8 +27,6 @@ from typing import Mapping
 
 import moderngl
 
-from facemap._paths import SHADERS
-
 from .errors import ShaderError
 
 __all__ = ["load_program", "stage_sources", "shader_path", "STAGES"]
@@ -37,6 +35,19 @@ GLSL_VERSION = "330 core"
 #: (define, moderngl keyword) for each stage a file may contain, in pipeline order.
 STAGES = (("VERTEX_SHADER", "vertex_shader"), ("GEOMETRY_SHADER", "geometry_shader"),
           ("FRAGMENT_SHADER", "fragment_shader"))
+
+def _shaders_dir() -> Path:
+    # a checkout (or editable install) has shaders/ beside render/; an installed wheel puts
+    # them inside the facemap package (facemap/shaders), which a wheel installs beside render/
+    root = Path(__file__).resolve().parent.parent
+    for d in (root / "shaders", root / "facemap" / "shaders"):
+        if d.is_dir():
+            return d
+    return root / "shaders"
+
+
+#: The directory of the bundled programs (``shaders/``).
+SHADERS = _shaders_dir()
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
 
 

@@ -23,14 +23,11 @@ import cv2
 import moderngl
 import numpy as np
 
-from facemap.types import Wireframe
-
 from .errors import RenderError
 from .fringe import Fringe, build_fringe
 from .mesh import MeshData, View, build_mesh, view
-from facemap.look.eyes import EyeLook, eye_look
-from facemap.look.mouth import MouthLook, mouth_look
 from .programs import load_program
+from .scene import EyeLook, Look, Mesh, MouthLook, provider
 
 __all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
 
@@ -98,14 +95,17 @@ class Renderer:
     photo : ndarray of shape (H, W, 3), uint8
         The photo, **BGR** (OpenCV's channel order), top row first.  Converted
         to RGBA and uploaded once.
-    wireframe : Wireframe
-        Fitted to the photo (pixels); its nodes are the rest pose and give the
+    wireframe : render.scene.Mesh
+        Fitted to the photo (pixels, e.g. a ``facemap.types.Wireframe``); its nodes are the rest pose and give the
         texture coordinates.  The surround should reach the image border
         (:func:`facemap.wireframe.retile_surround`) so the skin covers the frame.
     irises : ndarray of shape (2, 3), optional
         Per eye the iris centre (x, y) and radius, photo pixels, for the eye
         look (:func:`facemap.look.eyes.eye_look`; ``facemap.mapping.iris.irises_for``
         finds them); None: the darkest disc in each eye.
+    look : render.scene.Look, optional
+        The mouth's and eyes' arrays measured on the photo; default: the
+        registered provider's (:func:`render.scene.provider`, ``facemap.look``).
 
     Notes
     -----
@@ -113,8 +113,8 @@ class Renderer:
     node positions and a few uniforms.  Call :meth:`release` when done.
     """
 
-    def __init__(self, ctx: moderngl.Context, photo: np.ndarray, wireframe: Wireframe, *,
-                 irises: np.ndarray | None = None) -> None:
+    def __init__(self, ctx: moderngl.Context, photo: np.ndarray, wireframe: Mesh, *,
+                 irises: np.ndarray | None = None, look: Look | None = None) -> None:
         self.ctx = ctx
         rgba = photo_to_rgba(photo)
         h, w = rgba.shape[:2]
@@ -122,9 +122,11 @@ class Renderer:
         limit = ctx.info.get("GL_MAX_TEXTURE_SIZE", 8192)
         if max(w, h) > limit:
             raise RenderError(f"photo {w}x{h} exceeds this GL's texture size limit {limit}")
-        self.mesh: MeshData = build_mesh(wireframe, (w, h))
-        self.mouth: MouthLook = mouth_look(np.asarray(photo), wireframe)
-        self.eyes: EyeLook = eye_look(np.asarray(photo), wireframe, irises)
+        if look is None:
+            look = provider().look(np.asarray(photo), wireframe, irises)
+        self.mesh: MeshData = build_mesh(wireframe, (w, h), scale=look.scale)
+        self.mouth: MouthLook = look.mouth
+        self.eyes: EyeLook = look.eyes
         self.fringe: Fringe = build_fringe(wireframe, (w, h))
         self._wireframe = wireframe
         self._objects: list = []

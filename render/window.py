@@ -20,12 +20,10 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from facemap.rig import POSES, Rig
-from facemap.types import Wireframe
-
 from .context import create_window
 from .errors import RenderError
 from .renderer import Renderer
+from .scene import Look, Mesh, provider
 
 __all__ = ["FaceWindow", "POSE_KEYS"]
 
@@ -42,17 +40,18 @@ class FaceWindow:
     ----------
     photo : ndarray of shape (H, W, 3), uint8
         **BGR** (OpenCV order).
-    wireframe : Wireframe
+    wireframe : render.scene.Mesh
         Fitted to ``photo``; its nodes are the rest pose.
     size : (width, height), optional
         Initial window size; default the photo's, shrunk to fit 1280 x 720.
     title : str
     msaa : int
         Multisample count of the window (0: off).
-    rig : Rig, optional
-        Poses for the number keys; default ``Rig(wireframe)``.
+    rig : object with ``pose(controls) -> (N, 2) nodes``, optional
+        Poses for the number keys; default the registered provider's
+        (:func:`render.scene.provider`: ``facemap.rig.Rig(wireframe)``).
     poses : mapping of str to control vectors, optional
-        Default :data:`facemap.rig.POSES`; keys ``1``-``4`` pick :data:`POSE_KEYS`.
+        Default the provider's (:data:`facemap.rig.POSES`); keys ``1``-``4`` pick :data:`POSE_KEYS`.
     clock : callable () -> float, optional
         Current time in seconds (default ``time.perf_counter``); drives pose
         easing and is passed to ``frame_source``.
@@ -71,14 +70,16 @@ class FaceWindow:
     irises : ndarray of shape (2, 3), optional
         Per eye the iris centre (x, y) and radius, photo pixels (see
         :class:`render.renderer.Renderer`).
+    look : render.scene.Look, optional
+        See :class:`render.renderer.Renderer`.
     """
 
-    def __init__(self, photo: np.ndarray, wireframe: Wireframe, *, size: tuple[int, int] | None = None,
-                 title: str = "facemap", msaa: int = 0, rig: Rig | None = None,
+    def __init__(self, photo: np.ndarray, wireframe: Mesh, *, size: tuple[int, int] | None = None,
+                 title: str = "facemap", msaa: int = 0, rig=None,
                  poses: Mapping[str, np.ndarray] | None = None, clock: Callable[[], float] | None = None,
                  frame_source: Callable[[float], np.ndarray | None] | None = None, transition: float = 0.25,
                  vsync: bool = True, visible: bool = True, dirty: bool = True,
-                 irises: np.ndarray | None = None) -> None:
+                 irises: np.ndarray | None = None, look: Look | None = None) -> None:
         if transition < 0:
             raise ValueError(f"transition must be >= 0 seconds, got {transition}")
         photo = np.asarray(photo)
@@ -102,9 +103,9 @@ class FaceWindow:
                                  vsync=vsync)
         self.window = self._gl.window
         try:
-            self.renderer = Renderer(self._gl.ctx, photo, wireframe, irises=irises)
-            self.rig = rig or Rig(wireframe)
-            self.poses = dict(poses or POSES)
+            self.renderer = Renderer(self._gl.ctx, photo, wireframe, irises=irises, look=look)
+            self.rig = rig or provider().rig(wireframe)
+            self.poses = dict(poses or provider().poses())
             missing = [k for k in POSE_KEYS if k not in self.poses]
             if missing:
                 raise ValueError(f"poses lack {', '.join(missing)} (needed for keys 1-{len(POSE_KEYS)})")

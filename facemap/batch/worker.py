@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import FacemapError
+from ..errors import REPORTED
 from .jobs import Job
 from .make import StageTimes, make_video
 
@@ -55,15 +55,15 @@ def is_transient(e: BaseException) -> bool:
 
     if isinstance(e, (ExportError, RenderError)):
         return True
-    return not isinstance(e, (FacemapError, ValueError))
+    return not isinstance(e, (*REPORTED, ValueError))
 
 
 def one_line(e: BaseException) -> str:
     """The error's message on one line (prefixed with its type unless it is facemap's own)."""
     msg = " ".join(str(e).split()) or type(e).__name__
-    if isinstance(e, OSError) and not isinstance(e, FacemapError) and e.strerror:
+    if isinstance(e, OSError) and not isinstance(e, REPORTED) and e.strerror:
         msg = f"{e.filename}: {e.strerror}" if e.filename else e.strerror
-    return msg if isinstance(e, (FacemapError, ValueError)) else f"{type(e).__name__}: {msg}"
+    return msg if isinstance(e, (*REPORTED, ValueError)) else f"{type(e).__name__}: {msg}"
 
 
 def file_sha256(path: str | os.PathLike) -> str:

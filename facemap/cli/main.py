@@ -12,7 +12,7 @@ import tempfile
 import threading
 import traceback
 
-from ..errors import FacemapError, Interrupted, UsageError
+from ..errors import REPORTED, Interrupted, UsageError
 
 # Modules that define add_commands(subparsers); each owns its commands.
 _COMMAND_MODULES = ("facemap.cli.mapping", "facemap.cli.render", "facemap.cli.speech", "facemap.cli.live",
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, sys.stdout.fileno())  # so that the exit's flush does not complain again
             return 128 + signal.SIGPIPE
-        except (FacemapError, OSError) as e:
+        except (*REPORTED, OSError) as e:
             print(f"facemap: error: {_one_line(e)}", file=sys.stderr)
             return 1
         except Interrupted as e:
@@ -177,7 +177,7 @@ def _write_traceback(e: BaseException, argv: list[str] | None) -> str:
 
 def _one_line(e: BaseException) -> str:
     """The error's message on one line (an OSError without a file name gets its strerror)."""
-    if isinstance(e, OSError) and not isinstance(e, FacemapError) and e.strerror:
+    if isinstance(e, OSError) and not isinstance(e, REPORTED) and e.strerror:
         msg = f"{e.filename}: {e.strerror}" if e.filename else e.strerror
     else:
         msg = str(e) or type(e).__name__

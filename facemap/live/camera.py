@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import FacemapError, FeatureError, ImageError, NoFaceFound
+from ..errors import REPORTED, FacemapError, FeatureError, ImageError, NoFaceFound
 
 __all__ = ["CameraError", "CameraConfig", "parse_source", "Camera", "LiveFace", "LookConfig", "Visitor",
            "VisitorTracker", "gaze_toward"]
@@ -207,7 +207,7 @@ class LiveFace:
         def work() -> None:
             try:
                 photo, fit = self.capture()
-            except FacemapError as e:
+            except REPORTED as e:
                 self._warn(f"facemap: warning: refit failed, keeping the current face ({e})")
             else:
                 self.refits += 1
