@@ -192,7 +192,7 @@ def gaze_change(ctx, img, wf, rig) -> float:
     """Percentage of eye-opening pixels changed by more than GAZE_THRESHOLD between rest and gaze_x=1."""
     import numpy as np
 
-    from facemap.controls import controls
+    from facemap.rig.control import controls
     from facemap.quality import polygon_mask
     from render.offscreen import OffscreenRenderer
 

@@ -39,7 +39,7 @@ def _poses():
     import numpy as np
 
     from facemap.files import load_photo_and_fit
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from facemap.speech import synthesize
     from facemap.speech.rest import rested_clip
 
@@ -126,7 +126,7 @@ def msaa() -> dict:
 
     from facemap.files import load_photo_and_fit
     from facemap.rig import POSES
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from render.offscreen import OffscreenRenderer
 
     photo, fit = load_photo_and_fit(PHOTO, quiet=True)

@@ -43,7 +43,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from facemap import quality as Q  # noqa: E402
-from facemap.controls import controls  # noqa: E402
+from facemap.rig.control import controls  # noqa: E402
 from facemap.mapping.fitting import fit  # noqa: E402
 from facemap.rig import Rig  # noqa: E402
 from facemap.wireframe import retile_surround  # noqa: E402

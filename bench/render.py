@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from facemap.controls import controls  # noqa: E402
+from facemap.rig.control import controls  # noqa: E402
 from facemap.rig import Rig  # noqa: E402
 from facemap.wireframe import SURROUND_REACH, default_wireframe, retile_surround  # noqa: E402
 from render.context import create_offscreen  # noqa: E402

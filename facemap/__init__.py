@@ -11,7 +11,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: F401 - facemap.__version__
 
 _EXPORTS = {
     "fit": "facemap.mapping.fitting",

@@ -72,7 +72,7 @@ def photo_digest(path: str | os.PathLike) -> str:
 def _assets_digest() -> str:
     # The wireframe and the composite reference shape every fit; a regenerated
     # asset must not be matched with fits made from the old one.
-    from . import __version__
+    from ._version import __version__
 
     h = hashlib.sha256(f"facemap {__version__} cache {CACHE_FORMAT}\n".encode())
     for p in [WIREFRAME, *sorted(Path(REFERENCE).glob("*"))]:

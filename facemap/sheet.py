@@ -69,12 +69,12 @@ def sheet_poses() -> list[tuple[str, np.ndarray]]:
 def expression_poses() -> list[tuple[str, np.ndarray]]:
     """(label, control vector (C,)) for each cell of the expression sheet.
 
-    Rest, the six expressions (``facemap.expressions``), the two brow
+    Rest, the six expressions (``facemap.rig.expressions``), the two brow
     controls alone, the four gaze directions, and a half blink looking right
     (the lids closing over a moved iris).
     """
-    from .controls import controls
-    from .expressions import EXPRESSION_POSES, GAZE_POSES
+    from .rig.control import controls
+    from .rig.expressions import EXPRESSION_POSES, GAZE_POSES
 
     out = [("rest", controls())]
     out += [(k, v.copy()) for k, v in EXPRESSION_POSES.items()]

@@ -128,12 +128,12 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     rig : facemap.rig.Rig, optional
         The rig of ``fit.wireframe``, if already made (setting one up costs
         seconds; a batch worker makes one per face); default the stored rig of
-        this wireframe, or a new one (:func:`facemap.rigcache.cached_rig`).
+        this wireframe, or a new one (:func:`facemap.rig.cache.cached_rig`).
     """
     from render.frames import DamagedFrames
     from render.offscreen import OffscreenRenderer
 
-    from .rigcache import cached_rig
+    from .rig.cache import cached_rig
 
     t_setup = time.perf_counter()
     size = output_size(fit, settings.size)

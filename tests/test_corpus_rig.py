@@ -22,7 +22,7 @@ import pytest
 
 from _corpus import VIDEO, corpus_names, skip_data_missing
 from facemap._paths import corpus_dir
-from facemap.controls import CONTROLS, CONTROL_NAMES, N_CONTROLS
+from facemap.rig.control import CONTROLS, CONTROL_NAMES, N_CONTROLS
 from facemap.errors import FacemapError
 from facemap.image import load_image
 from facemap.mapping.fitting import fit

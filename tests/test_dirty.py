@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, CONTROLS, controls
+from facemap.rig.control import CONTROL_NAMES, CONTROLS, controls
 from facemap.rig import Rig
 
 ROOT = Path(__file__).resolve().parents[1]

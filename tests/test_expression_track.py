@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.speech import Phoneme, PhonemeTimeline, TimelineFormatError, format_timeline, parse_timeline
 from facemap.speech.expression import (
     ExpressionEvent,

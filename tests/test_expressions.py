@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from _faces import fitted_shared_faces
-from facemap.controls import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls
+from facemap.rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls
 from facemap.quality import polygon_mask
 from facemap.rig import POSES, RigConfig
 from facemap.types import signed_areas

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from _faces import fitted_shared_faces
-from facemap.controls import controls
+from facemap.rig.control import controls
 from facemap.mapping.iris import irises_for
 from facemap.quality import polygon_mask
 from facemap.look.eyes import find_iris

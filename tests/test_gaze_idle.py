@@ -101,7 +101,7 @@ def test_config_is_validated():
 
 
 def test_pipeline_gaze_only_with_motion():
-    from facemap.controls import CONTROL_NAMES
+    from facemap.rig.control import CONTROL_NAMES
     from facemap.speech.motion import MotionConfig
     from facemap.speech.pipeline import control_track
 

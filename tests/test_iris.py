@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from _faces import fitted_shared_faces, shared_faces
-from facemap.controls import controls
+from facemap.rig.control import controls
 from facemap.mapping import iris as iris_mod
 from facemap.mapping.iris import MIN_OPENNESS, find_irises, irises_for
 from facemap.mapping.models import ModelsMissing, model_path

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from facemap import quality as Q
-from facemap.controls import CONTROL_NAMES, controls
+from facemap.rig.control import CONTROL_NAMES, controls
 from facemap.rig import Rig
 from facemap.wireframe import default_wireframe
 

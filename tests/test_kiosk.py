@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from facemap.live.audio_out import ManualClock, WallOutput
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.fitfile import Fit, save_fit
 from facemap.live.kiosk import (
     Ambient,
@@ -467,7 +467,7 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
     assert mouth.std(axis=0).mean() > 5 * max(corner.std(axis=0).mean(), 0.5)  # the mouth moves
     # ... and rests at both ends: the first two and last two frames are the face at rest (--no-idle: the
     # rest pose itself), in the recorder exactly, in the video within what the encoder leaves after motion.
-    from facemap.controls import neutral
+    from facemap.rig.control import neutral
     from facemap.files import load_photo_and_fit
 
     rig = Rig(load_photo_and_fit(photo, fit)[1].wireframe)  # as the kiosk loads it (surround near the face)
@@ -501,7 +501,7 @@ def test_recording_rests_at_both_ends_even_when_speech_starts_and_stops_at_the_e
     rec.finish()  # idempotent
     assert rec.lead == 2 and rec.tail == 2 and rec.n_frames == 2 + 20 + 2
     assert all(f[3] for f in rec.frames[:2] + rec.frames[-2:]) and not rec.frames[2][3]
-    from facemap.controls import neutral
+    from facemap.rig.control import neutral
 
     mouth_rest = face.rig.pose(neutral())
     for f in rec.frames[:2] + rec.frames[-2:]:

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.fitfile import Fit
 from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.live.camera import Camera, LookConfig, VisitorTracker, gaze_toward

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from facemap.controls import CONTROL_NAMES, neutral
+from facemap.rig.control import CONTROL_NAMES, neutral
 from facemap.live.kiosk import FrameState, Recorder
 
 BL, BR = CONTROL_NAMES.index("blink_l"), CONTROL_NAMES.index("blink_r")

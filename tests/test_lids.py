@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, controls
+from facemap.rig.control import CONTROL_NAMES, controls
 from facemap.rig import Rig, _corner_controls
 from facemap.types import signed_areas
 

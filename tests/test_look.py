@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from facemap import quality as Q
-from facemap.controls import controls
+from facemap.rig.control import controls
 from render.offscreen import OffscreenRenderer
 
 from _faces import fitted_shared_faces

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, neutral
+from facemap.rig.control import CONTROL_NAMES, neutral
 from facemap.speech import Phoneme, PhonemeTimeline, synthesize_detail
 from facemap.speech.blinks import blink_schedule
 from facemap.speech.motion import MotionConfig, accents, pauses, speech_motion

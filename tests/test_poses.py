@@ -310,7 +310,7 @@ def test_rig_of_a_turned_fit_opens_the_jaw_not_the_nose(k):
     """What ``speak`` animates: on the fit of a photo lying on its side or upside down, jaw_open
     moves the chin away from the eyes (in the face's frame) as on the upright photo, and the nose not at all."""
     require_models()
-    from facemap.controls import CONTROL_NAMES, N_CONTROLS
+    from facemap.rig.control import CONTROL_NAMES, N_CONTROLS
     from facemap.mapping.fitting import fit
     from facemap.rig import Rig
 

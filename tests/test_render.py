@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROLS, controls
+from facemap.rig.control import CONTROLS, controls
 from facemap.rig import POSES, Rig
 from render import OffscreenRenderer, Renderer, render_frame
 from render.context import bind_default_framebuffer, create_offscreen

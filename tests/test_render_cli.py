@@ -87,7 +87,7 @@ def test_parse_size_and_atomic_write(tmp_path):
 
 
 def test_render_controls_override_the_pose(files, tmp_path, capsys):
-    from facemap.controls import controls
+    from facemap.rig.control import controls
     from facemap.rig import Rig
     from render.offscreen import OffscreenRenderer
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.rig import POSES, Rig
 from render import OffscreenRenderer
 from render.mesh import letterbox

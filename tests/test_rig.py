@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls, neutral
+from facemap.rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls, neutral
 from facemap.rig import POSES, Rig, RigConfig, _corner_controls, face_frame
 from facemap.types import Wireframe, signed_areas
 from facemap.wireframe import default_wireframe

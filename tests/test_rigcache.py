@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from facemap.controls import CONTROLS
+from facemap.rig.control import CONTROLS
 from facemap.rig import Rig, RigConfig
-from facemap.rigcache import cached_rig, rig_key
+from facemap.rig.cache import cached_rig, rig_key
 
 
 def test_stored_rig_poses_like_a_new_one(astronaut, tmp_path):

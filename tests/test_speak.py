@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.export import frame_count, probe
 from facemap.mapping.fitting import fit
 from facemap.rig import Rig

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, CONTROLS
+from facemap.rig.control import CONTROL_NAMES, CONTROLS
 from facemap.speech import (
     IDLE_AMPLITUDE,
     MOUTH_CONTROLS,

@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.speech import (
     MAX_TEXT_CHARS,
     Phoneme,

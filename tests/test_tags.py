@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 from facemap.speech import synthesize
 from facemap.speech.expression import speak
 from facemap.speech.rest import rest_ends

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, CONTROLS
+from facemap.rig.control import CONTROL_NAMES, CONTROLS
 from facemap.fitfile import Fit, save_fit
 from facemap.quality import mean_abs_diff, mouth_box_mask
 from facemap.rig import Rig

@@ -5,7 +5,7 @@ workers share no disk with it.  The task graph is
 
 * one **fit task** per distinct photo (and fit.json): it loads the fit from
   the worker machine's fit cache or fits the photo and stores it there,
-  sets up the face's rig in that machine's rig cache (``facemap.rigcache``:
+  sets up the face's rig in that machine's rig cache (``facemap.rig.cache``:
   the other workers on the machine load it), and returns the photo's bytes
   with its fit.json; the scheduler moves that
   result to whichever workers need it, so each photo is fitted once per

@@ -5,7 +5,7 @@ GL context, the faces it has loaded (photo, fit and rig), the detector
 networks once used, and a speech fork server (``speechfork``: each job's
 speech is made as a fresh process makes it); all of them are reused for
 every job it runs.  A face's rig (``facemap.rig.Rig``, seconds to set
-up) comes from the rig cache (``facemap.rigcache``): the first job of a
+up) comes from the rig cache (``facemap.rig.cache``): the first job of a
 photo sets it up and stores it, before the photo's other jobs start, and
 every other worker on the machine loads it in milliseconds.
 :func:`state` gives the calling thread's
@@ -99,7 +99,7 @@ class Worker:
 
     def __init__(self, cache_dir: str | os.PathLike | None = None) -> None:
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
-        # rigs beside the fits, as facemap.rigcache keeps them (None: its default, $FACEMAP_CACHE/rigs)
+        # rigs beside the fits, as facemap.rig.cache keeps them (None: its default, $FACEMAP_CACHE/rigs)
         self.rig_dir = None if cache_dir is None else Path(cache_dir).parent / "rigs"
         self._gl = None
         self._faces: dict[tuple, Face] = {}
@@ -217,7 +217,7 @@ class Worker:
 
     def rig(self, face: Face, times: StageTimes | None = None):
         """The ``facemap.rig.Rig`` of ``face``'s fit: kept by this worker, else from the rig cache (set up once)."""
-        from ..rigcache import cached_rig
+        from ..rig.cache import cached_rig
 
         key = id(face.fit)
         if key not in self._rigs or self._rigs[key][0] is not face.fit:

@@ -147,7 +147,7 @@ def _output(args, *, time_source=time.monotonic):
 
 def _cmd_play(args) -> int:
     from ..live.player import Player, run_window, utterance_from_audio, utterance_from_text, utterance_from_timeline
-    from ..rigcache import cached_rig  # the stored rig of this face, or a new one
+    from ..rig.cache import cached_rig  # the stored rig of this face, or a new one
 
     sources = [n for n, v in (("TEXT", args.text), ("--timeline", args.timeline)) if v is not None]
     if args.audio is not None and args.timeline is None:
@@ -219,7 +219,7 @@ def _cmd_kiosk(args) -> int:
     from ..live.audio_out import AudioOutput
     from ..live.kiosk import Face, KioskConfig, KioskSession, Recorder, run_window
     from ..live.kiosk_http import check_bind, check_origin, check_token, make_server
-    from ..rigcache import cached_rig  # the stored rig of this face, or a new one
+    from ..rig.cache import cached_rig  # the stored rig of this face, or a new one
 
     if args.photo is None and args.camera is None:
         raise FacemapError("give a PHOTO, --camera N|VIDEO, or both (the face from the photo, looking at the "

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from facemap.cli.args import SIZE_HELP, add_fit_options, parse_size
-from facemap.controls import CONTROL_NAMES, CONTROLS
+from facemap.rig.control import CONTROL_NAMES, CONTROLS
 from facemap.errors import FacemapError
 
 from render.errors import RenderError
@@ -97,7 +97,7 @@ def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool 
 def parse_controls(text: str) -> dict[str, float]:
     """``"jaw_open=0.3,lip_close=1"`` -> ``{"jaw_open": 0.3, "lip_close": 1.0}``, checked.
 
-    Names are those of ``facemap.controls.CONTROLS``; each value must be a
+    Names are those of ``facemap.rig.control.CONTROLS``; each value must be a
     finite number inside the control's range.  Any other input raises
     ``FacemapError`` with a one-line message naming the control and its range.
     """
@@ -151,7 +151,7 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: i
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from facemap.rig import POSES
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
 
     from render.offscreen import OffscreenRenderer
 

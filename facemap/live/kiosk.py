@@ -45,7 +45,7 @@ from typing import Callable
 import numpy as np
 
 from .audio_out import TimeSource
-from ..controls import CONTROL_NAMES, clip, neutral
+from ..rig.control import CONTROL_NAMES, clip, neutral
 from ..errors import FacemapError
 
 __all__ = [
@@ -396,7 +396,7 @@ class KioskSession:
                  time_source: TimeSource = time.monotonic, synthesize: Callable | None = None,
                  recorder: "Recorder | None" = None, on_event: Callable[[str, dict], None] | None = None,
                  looker=None, pursuit=None) -> None:
-        from ..controls import CONTROL_NAMES
+        from ..rig.control import CONTROL_NAMES
         from ..speech.gaze import Pursuit, PursuitConfig
 
         self.config = cfg = config or KioskConfig()

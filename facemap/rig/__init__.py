@@ -58,10 +58,15 @@ Coordinates follow ``facemap.types``: image pixels, x right, y down.
 from __future__ import annotations
 
 from .assembly import Rig
+from .cache import cached_rig, rig_key
+from .control import CONTROL_NAMES, CONTROLS, N_CONTROLS, clip, controls, neutral
+from .expressions import EXPRESSION_POSES, GAZE_POSES
 from .config import RigConfig
 from .frame import FaceFrame, face_frame
 from .indices import _EXPRESSION_ROWS, _I, _SHARED_FROM, POSES  # noqa: F401 - the private rows: web.bundle, tests
 from .lids import eyeball_parts
 from .limits import FaceNotAnimatable, _corner_controls  # noqa: F401 - _corner_controls: tests
 
-__all__ = ["Rig", "RigConfig", "FaceNotAnimatable", "FaceFrame", "face_frame", "eyeball_parts", "POSES"]
+__all__ = ["Rig", "RigConfig", "FaceNotAnimatable", "FaceFrame", "face_frame", "eyeball_parts", "POSES",
+           "CONTROLS", "CONTROL_NAMES", "N_CONTROLS", "controls", "neutral", "clip",
+           "EXPRESSION_POSES", "GAZE_POSES", "cached_rig", "rig_key"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controls import N_CONTROLS, clip
+from .control import N_CONTROLS, clip
 from ..types import Wireframe, signed_areas
 from .config import RigConfig
 from .frame import face_frame

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controls import CONTROL_NAMES, controls
-from ..expressions import EXPRESSION_POSES, GAZE_POSES
+from .control import CONTROL_NAMES, controls
+from .expressions import EXPRESSION_POSES, GAZE_POSES
 
 _I = {name: k for k, name in enumerate(CONTROL_NAMES)}
 # controls that pull on another control's muscle (Rig._shared_muscles)

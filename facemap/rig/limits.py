@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controls import CONTROLS, N_CONTROLS
+from .control import CONTROLS, N_CONTROLS
 from ..errors import FacemapError
 from .indices import _EXPRESSION_ROWS, _FOLD_FLOOR, _I, _LIP_CORNERS, _LIP_ROWS
 

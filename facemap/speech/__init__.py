@@ -3,7 +3,7 @@
 Phoneme sources (espeak-ng TTS, pocketsphinx alignment/recognition, timeline
 files) all produce a ``PhonemeTimeline`` (or, for mouth-cue files, a
 ``ShapeTimeline``); pure passes turn it into a ``ControlTrack`` of control
-vectors (``facemap.controls``) for ``facemap.rig``::
+vectors (``facemap.rig.control``) for ``facemap.rig``::
 
     speech = synthesize("Bob bought a map.")
     track = control_track(speech.timeline, fps=30, seed=0)

@@ -36,7 +36,7 @@ from typing import Mapping
 
 import numpy as np
 
-from facemap.controls import neutral
+from facemap.rig.control import neutral
 
 from .timeline import Timeline
 from .track import ControlTrack

@@ -20,7 +20,7 @@ The TSV file (``NAME.expr.tsv``)::
 
 One event a line: integer milliseconds, a control of
 ``EXPRESSION_CONTROLS``, a value within that control's range
-(``facemap.controls``), separated by tabs (or spaces); times never
+(``facemap.rig.control``), separated by tabs (or spaces); times never
 decrease; ``#`` lines and blank lines are ignored; the header line is
 optional.  A malformed line raises ``TimelineFormatError`` naming the file and
 the line.
@@ -41,7 +41,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from facemap.controls import CONTROLS
+from facemap.rig.control import CONTROLS
 
 from .errors import TimelineFormatError
 from .tags import EXPRESSION_CONTROLS, TaggedText, parse_tags

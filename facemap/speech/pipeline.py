@@ -9,7 +9,7 @@ expressions.  Each pass is also usable alone.
 from __future__ import annotations
 
 
-from facemap.controls import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES
 
 from .blinks import add_blinks, blink_schedule
 from .expression import DEFAULT_RAMP, ExpressionTrack, add_expressions

@@ -21,7 +21,7 @@ start and end with the face at rest: mouth closed, eyes open, head still.
    over the lead-in and the tail.
 
 The first two and the last two frames then hold exactly
-``facemap.controls.neutral()``.
+``facemap.rig.control.neutral()``.
 
 Times are integer milliseconds; frame ``k`` is at ``round(k * 1000 / fps)``
 (``frame_times``), the clock ``facemap.video.render_video`` samples with.
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from facemap.controls import CONTROL_NAMES, CONTROLS, clip, neutral
+from facemap.rig.control import CONTROL_NAMES, CONTROLS, clip, neutral
 
 from .blinks import add_blinks, blink_schedule
 from .expression import DEFAULT_RAMP, ExpressionTrack, expression_curves

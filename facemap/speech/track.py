@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from facemap.controls import CONTROL_NAMES, clip
+from facemap.rig.control import CONTROL_NAMES, clip
 
 __all__ = ["ControlTrack", "frame_times"]
 
@@ -61,7 +61,7 @@ class ControlTrack:
     values : ndarray of shape (F, C), float32
         Control vector at each time, columns in ``names`` order.
     names : tuple of str
-        Column names; ``facemap.controls.CONTROL_NAMES`` by default.
+        Column names; ``facemap.rig.control.CONTROL_NAMES`` by default.
     """
 
     times: np.ndarray

@@ -1,7 +1,7 @@
 """Visemes: the mouth postures speech is drawn with, as parametric control poses.
 
 A viseme is what a group of phonemes looks like.  Each ``Viseme`` has a
-``VisemePose``: a target for the six mouth controls of ``facemap.controls``
+``VisemePose``: a target for the six mouth controls of ``facemap.rig.control``
 (``MOUTH_CONTROLS``) plus the Cohen-Massaro dominance parameters that say how
 strongly, and how far in time, the segment imposes that target on its
 neighbours (see ``facemap.speech.coarticulation``).  The dominance values
@@ -29,7 +29,7 @@ from typing import ClassVar, Mapping
 
 import numpy as np
 
-from facemap.controls import CONTROL_NAMES, controls
+from facemap.rig.control import CONTROL_NAMES, controls
 
 from .phonemes import Phoneme
 from .shapes import MouthShape, ShapeTimeline, split_diphthong
@@ -93,7 +93,7 @@ class VisemePose:
     ----------
     target : ndarray of shape (6,), float32
         Value of each ``MOUTH_CONTROLS`` control at the viseme, in the units
-        of ``facemap.controls`` (0-1, lip_width -1..1).
+        of ``facemap.rig.control`` (0-1, lip_width -1..1).
     dominance : ndarray of shape (6,), float32
         Cohen-Massaro magnitude alpha (> 0) per control: how strongly the
         segment pulls that control to its target relative to its neighbours.

@@ -40,7 +40,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from facemap.controls import CONTROL_NAMES, CONTROLS, clip
+from facemap.rig.control import CONTROL_NAMES, CONTROLS, clip
 from facemap.rig import Rig
 from facemap.types import Wireframe
 

@@ -27,7 +27,7 @@ import threading
 
 import numpy as np
 
-from ..controls import CONTROL_NAMES
+from ..rig.control import CONTROL_NAMES
 from .bundle import face_bundle, resolve_controls, track_payload, wav_bytes
 
 __all__ = ["EventHub", "KioskFeed", "sse_message", "MAX_STREAMS"]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controls import controls
+from .control import controls
 
 __all__ = ["EXPRESSION_POSES", "GAZE_POSES"]
 

@@ -8,7 +8,7 @@ code, so it is stored under ``$FACEMAP_CACHE/rigs/<key>.pickle`` (beside the
 fits of :mod:`facemap.fitcache`) and loaded the next time.
 
 The key hashes the wireframe's arrays, the configuration and the source of
-the ``facemap/rig/`` package and ``facemap/controls.py``: an edited rig never meets
+the ``facemap/rig/`` package (its controls included): an edited rig never meets
 an old stored one.  Only files owned by this user are loaded (a pickle runs
 code when loaded, so a cache others can write to is not trusted).
 """
@@ -22,18 +22,16 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-from .fitcache import cache_dir as _fit_dir
+from ..fitcache import cache_dir as _fit_dir
 
 __all__ = ["cached_rig", "rig_key"]
 
 
 @lru_cache(maxsize=1)
 def _code_digest() -> str:
-    from . import controls, rig
-
     h = hashlib.sha256()
-    # every module of the rig package, in a fixed order, and the controls
-    files = sorted(Path(rig.__file__).parent.glob("*.py")) + [Path(controls.__file__)]
+    # every module of the rig package (the controls included), in a fixed order
+    files = sorted(Path(__file__).parent.glob("*.py"))
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())
@@ -78,7 +76,7 @@ def cached_rig(wireframe, config=None, *, directory: str | os.PathLike | None = 
     Rig
         Equal in every array to ``Rig(wireframe, config)``.
     """
-    from .rig import Rig
+    from .assembly import Rig
 
     key = rig_key(wireframe, config)
     path = _directory(directory) / f"{key}.pickle"
@@ -96,7 +94,7 @@ def cached_rig(wireframe, config=None, *, directory: str | os.PathLike | None = 
         pass  # missing, unreadable or stale: set it up again
     rig = Rig(wireframe, config)
     try:
-        from .files import write_atomic
+        from ..files import write_atomic
 
         path.parent.mkdir(parents=True, exist_ok=True)
         # the rig's own arrays; the wireframe (its frozen tables do not pickle) is the caller's
