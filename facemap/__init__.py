@@ -16,9 +16,9 @@ from ._version import __version__  # noqa: F401 - facemap.__version__
 _EXPORTS = {
     "fit": "facemap.mapping.fitting",
     "FitConfig": "facemap.mapping.fitting",
-    "Fit": "facemap.fitfile",
-    "load_fit": "facemap.fitfile",
-    "save_fit": "facemap.fitfile",
+    "Fit": "facemap.store.fitfile",
+    "load_fit": "facemap.store.fitfile",
+    "save_fit": "facemap.store.fitfile",
     "register": "facemap.mapping.registration",
     "Registration": "facemap.mapping.registration",
     "Wireframe": "facemap.types",

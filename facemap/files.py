@@ -129,14 +129,14 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
     A fit.json must belong to a photo of the same size (``FacemapError``
     otherwise); its border ring is re-tiled near the face
     (:data:`facemap.wireframe.SURROUND_REACH`).  Without ``fit_path`` the fit comes from
-    :func:`facemap.fitcache.cached_fit`: a fit stored for this photo's content
+    :func:`facemap.store.fitcache.cached_fit`: a fit stored for this photo's content
     (or a matching ``PHOTO_STEM.fit.json`` beside it) is loaded, otherwise the
     photo is fitted and the fit stored; ``refit`` forces a new fit.  Notes of
     a new fit (several faces ...) go to stderr unless ``quiet``.  ``face``
     picks the photo's face (0, the largest, then by size); a fit.json made
     from another face of the photo is a ``FacemapError``.
     """
-    from .fitfile import load_fit
+    from .store.fitfile import load_fit
     from .image import load_image
     from .wireframe import SURROUND_REACH, retile_surround
 
@@ -151,7 +151,7 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
         if face and made != str(face):
             raise FacemapError(f"{fit_path} was fitted to face {made} of the photo, not face {face}")
     else:
-        from .fitcache import cached_fit
+        from .store.fitcache import cached_fit
 
         c = cached_fit(photo_path, refit=refit, quiet=quiet, face=face)
         photo, fit = c.photo, c.fit

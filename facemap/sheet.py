@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import FacemapError
-from .fitfile import Fit
+from .store.fitfile import Fit
 
 
 class SheetError(FacemapError, ValueError):

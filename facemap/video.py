@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from .export import frame_count, write_mp4
-from .fitfile import Fit
+from .store.fitfile import Fit
 
 
 @dataclass(frozen=True)

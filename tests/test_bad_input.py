@@ -495,7 +495,7 @@ def inputs(tmp_path_factory, astronaut_face, astronaut):
     import cv2
     from PIL import Image
 
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
     from facemap.speech import synthesize
     from facemap.speech.audio import resample
 
@@ -809,7 +809,7 @@ REQS = [
 @pytest.fixture(scope="module")
 def kiosk_server(astronaut_face):
     """A kiosk session (wall clock, no sound, not ticking: what is queued stays queued) behind a real server."""
-    from facemap.fitfile import Fit
+    from facemap.store.fitfile import Fit
     from facemap.live.audio_out import WallOutput
     from facemap.live.kiosk import Face, KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server

@@ -21,7 +21,7 @@ from facemap.live.editor import (
     move_node,
     pick_node,
 )
-from facemap.fitfile import Fit, load_fit
+from facemap.store.fitfile import Fit, load_fit
 
 
 @pytest.fixture(scope="module")

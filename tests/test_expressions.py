@@ -196,7 +196,7 @@ def test_smile_and_disgust_leave_the_brows_alone(renders):
 @pytest.mark.parametrize("name", NEW)
 def test_render_cli_takes_every_new_control(name, tmp_path, astronaut_face, gl_context):
     from facemap.cli.main import main
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
 
     photo, wf = astronaut_face
     p, fit = tmp_path / "face.png", tmp_path / "fit.json"
@@ -217,7 +217,7 @@ def test_render_cli_takes_every_new_control(name, tmp_path, astronaut_face, gl_c
 
 def test_sheet_cli_draws_the_expressions(tmp_path, astronaut_face, gl_context):
     from facemap.cli.main import main
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
     from facemap.sheet import expression_poses
 
     photo, wf = astronaut_face

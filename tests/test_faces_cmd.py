@@ -145,7 +145,7 @@ def test_every_fitting_command_takes_face(command):
 
 
 def test_cache_key_has_the_face_and_face_0_keeps_the_old_key(group):
-    from facemap.fitcache import fit_key
+    from facemap.store.fitcache import fit_key
 
     d = "ab" * 32
     assert fit_key(d) == fit_key(d, None, 0)
@@ -153,7 +153,7 @@ def test_cache_key_has_the_face_and_face_0_keeps_the_old_key(group):
 
 
 def test_cached_fits_of_different_faces_are_kept_apart(group, tmp_path):
-    from facemap.fitcache import cached_fit, sidecar_path
+    from facemap.store.fitcache import cached_fit, sidecar_path
 
     path, rects = group
     cache = tmp_path / "fits"

@@ -19,7 +19,7 @@ import pytest
 from facemap.errors import FeatureError, NoFaceFound
 from facemap.mapping.features import nme
 from facemap.mapping.fitting import FitConfig, fit
-from facemap.fitfile import load_fit
+from facemap.store.fitfile import load_fit
 from facemap.wireframe import validate
 
 from _faces import ROOT, astronaut_bgr, shared_faces

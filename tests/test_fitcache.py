@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemap.fitcache import cached_fit, fit_key, photo_digest, sidecar_path
-from facemap.fitfile import load_fit
+from facemap.store.fitcache import cached_fit, fit_key, photo_digest, sidecar_path
+from facemap.store.fitfile import load_fit
 from facemap.mapping.fitting import FitConfig
 
 ROOT = Path(__file__).resolve().parents[1]

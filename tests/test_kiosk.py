@@ -19,7 +19,7 @@ import pytest
 
 from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.rig.control import CONTROL_NAMES
-from facemap.fitfile import Fit, save_fit
+from facemap.store.fitfile import Fit, save_fit
 from facemap.live.kiosk import (
     Ambient,
     BadRequest,

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from facemap.rig.control import CONTROL_NAMES
-from facemap.fitfile import Fit
+from facemap.store.fitfile import Fit
 from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.live.camera import Camera, LookConfig, VisitorTracker, gaze_toward
 from facemap.live.kiosk import Face, KioskConfig, KioskSession

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from facemap.live.audio_out import ManualClock, WallOutput
-from facemap.fitfile import Fit, save_fit
+from facemap.store.fitfile import Fit, save_fit
 from facemap.live.player import Player, Utterance, run_window, utterance_from_text
 from facemap.rig import Rig
 

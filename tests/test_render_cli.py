@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from facemap.cli.main import main
-from facemap.fitfile import Fit, save_fit
+from facemap.store.fitfile import Fit, save_fit
 from facemap.cli.render import parse_size, write_image
 
 pytestmark = pytest.mark.gl

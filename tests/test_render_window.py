@@ -137,7 +137,7 @@ def test_view_command_under_xvfb(xvfb_display, tmp_path, astronaut_face, gl_cont
     import cv2
 
     from facemap.cli.main import main
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
 
     photo, wf = astronaut_face
     p = tmp_path / "face.png"

@@ -129,7 +129,7 @@ def _mouth_box(wf, size, photo_shape):
 def test_speak_video_starts_and_ends_at_the_rest_render(tmp_path, astronaut_face, gl_context):
     from render.offscreen import OffscreenRenderer
 
-    from facemap.fitfile import Fit
+    from facemap.store.fitfile import Fit
     from facemap.rig import Rig
     from facemap.video import VideoSettings, render_video
 
@@ -179,7 +179,7 @@ def test_speak_video_starts_and_ends_at_the_rest_render(tmp_path, astronaut_face
 @pytest.mark.gl
 def test_cli_speak_lead_in_tail(tmp_path, astronaut_face, gl_context):
     from facemap.cli.main import main
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
 
     photo, wf = astronaut_face
     p = tmp_path / "face.png"

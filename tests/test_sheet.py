@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from facemap.cli.main import main
-from facemap.fitfile import Fit, save_fit
+from facemap.store.fitfile import Fit, save_fit
 from facemap.sheet import BACKGROUND, MIN_CELL, contact_sheet, face_box, layout, sheet_poses
 
 pytestmark = pytest.mark.gl

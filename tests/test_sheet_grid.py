@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from facemap.fitfile import Fit
+from facemap.store.fitfile import Fit
 from facemap.sheet import BACKGROUND, expression_poses, expression_sheet
 
 pytestmark = pytest.mark.gl

@@ -29,7 +29,7 @@ LONG_TEXT = ("The quick brown fox jumps over the lazy dog, and then it runs all 
 def inputs(tmp_path_factory, astronaut_face):
     import cv2
 
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
     from facemap.speech import format_timeline, synthesize
 
     d = tmp_path_factory.mktemp("signals")

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from facemap.rig.control import CONTROL_NAMES, CONTROLS
-from facemap.fitfile import Fit, save_fit
+from facemap.store.fitfile import Fit, save_fit
 from facemap.quality import mean_abs_diff, mouth_box_mask
 from facemap.rig import Rig
 

@@ -454,7 +454,7 @@ def load_jobs(path: str | os.PathLike, *, check_files: bool = True) -> list[Job]
 # ---------------------------------------------------------------- job hash
 
 def _file_digest(path: Path) -> str:
-    from ..fitcache import photo_digest
+    from ..store.fitcache import photo_digest
 
     return photo_digest(path)
 
@@ -473,7 +473,7 @@ def job_hash(job: Job, *, digests: dict[Path, str] | None = None) -> str:
         Path -> file SHA-256 memo, shared across the jobs of a list so each
         file is read once.
     """
-    from ..fitcache import fit_key
+    from ..store.fitcache import fit_key
 
     memo = digests if digests is not None else {}
 

@@ -94,7 +94,7 @@ class Worker:
     Parameters
     ----------
     cache_dir : path, optional
-        Fit cache directory (default: ``facemap.fitcache.cache_dir()``).
+        Fit cache directory (default: ``facemap.store.fitcache.cache_dir()``).
     """
 
     def __init__(self, cache_dir: str | os.PathLike | None = None) -> None:
@@ -147,7 +147,7 @@ class Worker:
             img, ft = load_photo_and_fit(photo, fit, quiet=True)
             hit, path = None, Path(fit)
         else:
-            from ..fitcache import cached_fit
+            from ..store.fitcache import cached_fit
 
             c = cached_fit(photo, directory=self.cache_dir, quiet=True)
             hit, path = c.hit, c.path

@@ -49,14 +49,14 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     import cv2
 
     from ..mapping.fitting import fit, load_reference
-    from ..fitfile import save_fit
+    from ..store.fitfile import save_fit
     from ..files import write_atomic
     from ..image import load_image
     from ..overlay import draw_overlay
 
     from ..errors import FeatureError, NoFaceFound
 
-    from ..fitcache import photo_digest, with_source
+    from ..store.fitcache import photo_digest, with_source
 
     if args.overlay and not cv2.haveImageWriter(args.overlay):  # before the fit: refused at once
         raise FacemapError(f"{args.overlay}: cannot write an overlay image of type "

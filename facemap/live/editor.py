@@ -13,7 +13,7 @@ The geometry is pure functions (testable without a window):
 one handler per input event (``on_press``, ``on_drag``, ``on_release``,
 ``on_key``); the window code only forwards events to it, so tests drive the
 same handlers with synthetic calls.  ``S`` saves ``fit.json`` atomically
-(``facemap.fitfile.save_fit`` writes a temporary file and renames it).
+(``facemap.store.fitfile.save_fit`` writes a temporary file and renames it).
 
 The border ring (the nodes on the image frame, which keep the mesh covering
 the whole photo) is not editable.
@@ -32,7 +32,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..fitfile import Fit, save_fit
+from ..store.fitfile import Fit, save_fit
 from ..types import Wireframe, signed_areas
 
 __all__ = [

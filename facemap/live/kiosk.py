@@ -362,7 +362,7 @@ class Face:
     """A photo and its rig (what the kiosk draws)."""
 
     photo: np.ndarray  # (H, W, 3) uint8 BGR
-    fit: object  # facemap.fitfile.Fit
+    fit: object  # facemap.store.fitfile.Fit
     rig: object  # facemap.rig.Rig
 
 

@@ -45,7 +45,7 @@ from .crop import CropBox, feature_box
 from .detect import DETECTORS, detect
 from .features import features_from_ibug68, yaw_from_ibug68
 from ..errors import FeatureError
-from ..fitfile import Fit
+from ..store.fitfile import Fit
 from ..image import load_image
 from ..types import Features, Landmarks, Wireframe
 from ..warp import ThinPlateSpline

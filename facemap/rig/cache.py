@@ -5,7 +5,7 @@ every control's range for folded triangles on this face, which costs far
 more than anything else a command does before its first frame.  The result
 depends only on the fitted wireframe, the rig's configuration and the rig's
 code, so it is stored under ``$FACEMAP_CACHE/rigs/<key>.pickle`` (beside the
-fits of :mod:`facemap.fitcache`) and loaded the next time.
+fits of :mod:`facemap.store.fitcache`) and loaded the next time.
 
 The key hashes the wireframe's arrays, the configuration and the source of
 the ``facemap/rig/`` package (its controls included): an edited rig never meets
@@ -22,7 +22,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-from ..fitcache import cache_dir as _fit_dir
+from ..store.fitcache import cache_dir as _fit_dir
 
 __all__ = ["cached_rig", "rig_key"]
 

@@ -120,7 +120,7 @@ def export_web(path: str | os.PathLike, photo_bgr: np.ndarray, fit, rested, *, a
         The folder to write; an existing one is replaced only if it holds an
         earlier export's files and nothing else.
     photo_bgr : ndarray of shape (H, W, 3), uint8
-    fit : facemap.fitfile.Fit
+    fit : facemap.store.fitfile.Fit
         Fitted to the photo, surround tiled.
     rested : facemap.speech.rest.RestedTrack
         The clip's controls (``rest_ends``).

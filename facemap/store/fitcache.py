@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._paths import REFERENCE, WIREFRAME
-from .errors import FacemapError
+from .._paths import REFERENCE, WIREFRAME
+from ..errors import FacemapError
 
 #: Bumped whenever a change to the fitting makes older cached fits wrong.
 CACHE_FORMAT = 3  # 3: fits are untangled (no folded skin triangle)
@@ -72,7 +72,7 @@ def photo_digest(path: str | os.PathLike) -> str:
 def _assets_digest() -> str:
     # The wireframe and the composite reference shape every fit; a regenerated
     # asset must not be matched with fits made from the old one.
-    from ._version import __version__
+    from .._version import __version__
 
     h = hashlib.sha256(f"facemap {__version__} cache {CACHE_FORMAT}\n".encode())
     for p in [WIREFRAME, *sorted(Path(REFERENCE).glob("*"))]:
@@ -83,7 +83,7 @@ def _assets_digest() -> str:
 
 
 def _config_text(config) -> str:
-    from .mapping.fitting import FitConfig
+    from ..mapping.fitting import FitConfig
 
     cfg = config if config is not None else FitConfig()
     return json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str)
@@ -188,11 +188,11 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
     ValueError
         `face` is not an integer >= 0.
     """
-    from .mapping.detect_mesh import check_face_index
+    from ..mapping.detect_mesh import check_face_index
 
     face = check_face_index(face)
     from .fitfile import load_fit, save_fit
-    from .image import load_image
+    from ..image import load_image
 
     photo = load_image(photo_path)  # first: its errors name a bad photo best
     digest = photo_digest(photo_path)
@@ -208,8 +208,8 @@ def cached_fit(photo_path: str | os.PathLike, *, refit: bool = False, config=Non
                     _print_notes(fit, quiet)
                     return CachedFit(photo, fit, True, path, digest)
 
-    from .errors import FeatureError, NoFaceFound
-    from .mapping.fitting import fit as fit_photo
+    from ..errors import FeatureError, NoFaceFound
+    from ..mapping.fitting import fit as fit_photo
 
     try:
         fit = fit_photo(photo, config=config, face=face)

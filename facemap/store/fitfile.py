@@ -24,8 +24,8 @@ from typing import Mapping
 
 import numpy as np
 
-from .errors import FacemapError
-from .types import FEATURE_NAMES, Landmarks, Wireframe
+from ..errors import FacemapError
+from ..types import FEATURE_NAMES, Landmarks, Wireframe
 
 FORMAT = "facemap-fit"
 VERSION = 1
@@ -121,7 +121,7 @@ def _num(x: float) -> float | None:
 
 def save_fit(fit: Fit, path: str | os.PathLike) -> Path:
     """Write ``fit`` as JSON atomically (a temporary file renamed into place)."""
-    from .files import write_atomic
+    from ..files import write_atomic
 
     return write_atomic(path, json.dumps(fit.to_json(), separators=(",", ":")))
 
