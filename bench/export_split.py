@@ -38,7 +38,7 @@ TEXT = ("Hello, and welcome to the museum of computing. Today we will look at th
 def _poses():
     import numpy as np
 
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.rig.cache import cached_rig
     from facemap.speech import synthesize
     from facemap.speech.rest import rested_clip
@@ -124,7 +124,7 @@ def presets() -> dict:
 def msaa() -> dict:
     import numpy as np
 
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.rig import POSES
     from facemap.rig.cache import cached_rig
     from render.offscreen import OffscreenRenderer

@@ -106,7 +106,7 @@ def start_pulse() -> tuple[subprocess.Popen, str] | None:
 
 def load_face():
     from facemap.cli.live import load_face as _load
-    from facemap.live.kiosk import Face
+    from facemap.face import Face
     from facemap.rig import Rig
 
     photo, fit = _load(str(ROOT / "assets" / "faces" / "astronaut.jpg"), None)

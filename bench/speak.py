@@ -138,7 +138,7 @@ def _stages(checkout: Path, size, env: dict) -> dict:
     code = f"""
 import json, sys, time
 sys.path.insert(0, {str(checkout)!r})
-from facemap.files import load_photo_and_fit
+from facemap.face import load_photo_and_fit
 from facemap.speech import synthesize
 from facemap.speech.rest import RestEnds, pad_audio, rest_ends
 from facemap.video import RenderTimes, VideoSettings, render_video

@@ -1,8 +1,7 @@
-"""Shared file plumbing: atomic writes, and a photo with its fit."""
+"""Shared file plumbing: output paths checked, files written atomically (nothing else)."""
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import sys
 import tempfile
@@ -122,45 +121,4 @@ def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = Fa
     return path
 
 
-def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLike | None = None, *,
-                       quiet: bool = False, refit: bool = False, face: int = 0):
-    """(photo (H, W, 3) uint8 BGR, Fit) from a photo and its fit.json, or a stored or new fit.
-
-    A fit.json must belong to a photo of the same size (``FacemapError``
-    otherwise); its border ring is re-tiled near the face
-    (:data:`facemap.wireframe.SURROUND_REACH`).  Without ``fit_path`` the fit comes from
-    :func:`facemap.store.fitcache.cached_fit`: a fit stored for this photo's content
-    (or a matching ``PHOTO_STEM.fit.json`` beside it) is loaded, otherwise the
-    photo is fitted and the fit stored; ``refit`` forces a new fit.  Notes of
-    a new fit (several faces ...) go to stderr unless ``quiet``.  ``face``
-    picks the photo's face (0, the largest, then by size); a fit.json made
-    from another face of the photo is a ``FacemapError``.
-    """
-    from .store.fitfile import load_fit
-    from .image import load_image
-    from .wireframe import SURROUND_REACH, retile_surround
-
-    if fit_path:
-        photo = load_image(photo_path)
-        h, w = photo.shape[:2]
-        fit = load_fit(fit_path)
-        if (fit.width, fit.height) != (w, h):
-            raise FacemapError(f"{fit_path} was fitted to a {fit.width}x{fit.height} photo, but {photo_path} "
-                               f"is {w}x{h}")
-        made = fit.source.get("face", "0")
-        if face and made != str(face):
-            raise FacemapError(f"{fit_path} was fitted to face {made} of the photo, not face {face}")
-    else:
-        from .store.fitcache import cached_fit
-
-        c = cached_fit(photo_path, refit=refit, quiet=quiet, face=face)
-        photo, fit = c.photo, c.fit
-        h, w = photo.shape[:2]
-    # the border ring near the face (older fit files have it on the photo's frame): the photo
-    # beyond it is a still backdrop, which keeps what a frame changes near the face
-    fit = dataclasses.replace(fit, wireframe=retile_surround(fit.wireframe, w, h, reach=SURROUND_REACH))
-    return photo, fit
-
-
-__all__ = ["OutputError", "allow_mkdir", "check_output", "file_mode", "temp_beside", "write_atomic",
-           "load_photo_and_fit"]
+__all__ = ["OutputError", "allow_mkdir", "check_output", "file_mode", "temp_beside", "write_atomic"]

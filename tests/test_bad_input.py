@@ -811,7 +811,8 @@ def kiosk_server(astronaut_face):
     """A kiosk session (wall clock, no sound, not ticking: what is queued stays queued) behind a real server."""
     from facemap.store.fitfile import Fit
     from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server
     from facemap.rig import Rig
 

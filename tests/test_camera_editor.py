@@ -118,7 +118,8 @@ def test_kiosk_window_refits_from_the_camera_on_f(xvfb_display, video):
     import glfw
 
     from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession, run_window
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession, run_window
     from facemap.rig import Rig
 
     live = LiveFace(Camera(str(video)))

@@ -18,7 +18,7 @@ PHOTO = ROOT / "assets" / "faces" / "astronaut.jpg"
 
 @pytest.fixture(scope="module")
 def face():
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
 
     photo, fit = load_photo_and_fit(PHOTO, quiet=True)
     return photo, fit, Rig(fit.wireframe)

@@ -179,7 +179,7 @@ def test_cached_fits_of_different_faces_are_kept_apart(group, tmp_path):
 
 def test_fit_file_of_another_face_is_refused(group, tmp_path):
     from facemap.errors import FacemapError
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
 
     path, _ = group
     out = tmp_path / "f1.json"

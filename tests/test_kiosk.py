@@ -468,7 +468,7 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
     # ... and rests at both ends: the first two and last two frames are the face at rest (--no-idle: the
     # rest pose itself), in the recorder exactly, in the video within what the encoder leaves after motion.
     from facemap.rig.control import neutral
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
 
     rig = Rig(load_photo_and_fit(photo, fit)[1].wireframe)  # as the kiosk loads it (surround near the face)
     rest_nodes = rig.pose(neutral())
@@ -572,7 +572,8 @@ def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
         import json, threading, time, http.client
         from facemap.live.audio_out import open_output, AudioOutput
         from facemap.cli.live import load_face
-        from facemap.live.kiosk import Face, KioskSession, Recorder, run_headless
+        from facemap.face import Face
+        from facemap.live.kiosk import KioskSession, Recorder, run_headless
         from facemap.live.kiosk_http import make_server
         from facemap.rig import Rig
         photo, fit = load_face({str(photo)!r}, {str(fit)!r})

@@ -21,7 +21,8 @@ from facemap.rig.control import CONTROL_NAMES
 from facemap.store.fitfile import Fit
 from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.live.camera import Camera, LookConfig, VisitorTracker, gaze_toward
-from facemap.live.kiosk import Face, KioskConfig, KioskSession
+from facemap.face import Face
+from facemap.live.kiosk import KioskConfig, KioskSession
 from facemap.rig import Rig
 from facemap.speech.gaze import PursuitConfig
 

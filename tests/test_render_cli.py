@@ -103,7 +103,7 @@ def test_render_controls_override_the_pose(files, tmp_path, capsys):
     assert "jaw_open=0.3 lip_close=1" in capsys.readouterr().out
     assert np.abs(out["jaw"] - out["rest"]).mean() > 0.3
     # --pose gives the base vector, --controls overrides entries: smile with smile=0 is its lip_width alone
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
 
     wf = load_photo_and_fit(photo_path, fit)[1].wireframe  # as the command loads it (surround near the face)
     with OffscreenRenderer(photo, wf, msaa=0) as r:

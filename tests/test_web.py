@@ -216,7 +216,7 @@ def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, 
     from render.fringe import build_fringe
     from facemap.look.mouth import mouth_look
 
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.web.bundle import resolve_controls
 
     photo, fit = load_photo_and_fit(face_files[0], face_files[1])  # the face as export-web read it
@@ -350,7 +350,8 @@ def test_export_plays_to_the_end_from_file_url(browser, demo):
 def kiosk(astronaut_face):
     """A kiosk session (espeak-ng, wall clock, no idle motion) ticking at 60 fps behind a server with a token."""
     from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession, run_headless
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession, run_headless
     from facemap.live.kiosk_http import make_server
 
     photo, wf = astronaut_face
@@ -440,7 +441,8 @@ def _req(url, method, path, body=None, headers=None):
 def test_remote_kiosk_needs_its_token(astronaut_face, capsys, monkeypatch):
     from facemap.cli.main import main
     from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import BindError, make_server
 
     photo, wf = astronaut_face
@@ -534,7 +536,8 @@ def test_operator_page_logs_in_and_says_and_the_page_follows_a_new_face(browser,
 def test_kiosk_page_idles_with_the_kiosks_own_blinks_and_motion(browser, astronaut_face):
     """With idle motion on, the page's face between utterances is the kiosk's Ambient at the page's time."""
     from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server
     from facemap.web.bundle import resolve_controls
 

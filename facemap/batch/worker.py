@@ -19,10 +19,10 @@ import hashlib
 import os
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import REPORTED
+from ..face import Face, load_photo_and_fit
 from .jobs import Job
 from .make import StageTimes, make_video
 
@@ -73,21 +73,6 @@ def file_sha256(path: str | os.PathLike) -> str:
     return sha256_file(path)
 
 
-@dataclass(frozen=True)
-class Face:
-    """A loaded photo and its fit (``hit``: the fit came from the cache; None for a job's own fit.json).
-
-    ``path`` is the fit.json the fit was read from (``load_photo_and_fit``
-    may re-tile its border ring onto the photo after reading it).
-    """
-
-    photo: object
-    fit: object
-    hit: bool | None
-    seconds: float
-    path: Path | None = None
-
-
 class Worker:
     """One worker's reusable state: a GL context and the faces it has loaded.
 
@@ -136,12 +121,10 @@ class Worker:
         so every job of a photo renders the same face.  With ``remember``
         the face is kept for the worker's later jobs of the photo.
         """
-        from ..files import load_photo_and_fit
-
         key = (str(photo), None if fit is None else str(fit), None if self.cache_dir is None else str(self.cache_dir))
         if key in self._faces:
             f = self._faces[key]
-            return Face(f.photo, f.fit, True if f.hit is not None else None, 0.0, f.path)
+            return Face(f.photo, f.fit, hit=True if f.hit is not None else None, seconds=0.0, path=f.path)
         t0 = time.perf_counter()
         if fit is not None:
             img, ft = load_photo_and_fit(photo, fit, quiet=True)
@@ -154,25 +137,23 @@ class Worker:
             if path is None:
                 raise OSError(f"cannot store the fit of {photo} in the fit cache")
             img, ft = load_photo_and_fit(photo, path, quiet=True)
-        f = Face(img, ft, hit, time.perf_counter() - t0, path)
+        f = Face(img, ft, hit=hit, seconds=time.perf_counter() - t0, path=path)
         if remember:
             self._faces[key] = f
         return f
 
     def face_from_bytes(self, digest: str, name: str, photo: bytes, fit_json: str, tmpdir: Path) -> Face:
         """The face of a photo and fit.json sent as bytes (a Dask worker has no shared disk)."""
-        from ..files import load_photo_and_fit
-
         key = ("bytes", digest, hashlib.sha256(fit_json.encode()).hexdigest())
         if key in self._faces:
             f = self._faces[key]
-            return Face(f.photo, f.fit, True, 0.0)
+            return Face(f.photo, f.fit, hit=True, seconds=0.0)
         t0 = time.perf_counter()
         p, f = tmpdir / Path(name).name, tmpdir / "fit.json"
         p.write_bytes(photo)
         f.write_text(fit_json)
         img, ft = load_photo_and_fit(p, f, quiet=True)
-        face = self._faces[key] = Face(img, ft, True, time.perf_counter() - t0)
+        face = self._faces[key] = Face(img, ft, hit=True, seconds=time.perf_counter() - t0)
         return face
 
     def run(self, job: Job, output: str | os.PathLike, *, fitted=None, face: Face | None = None) -> dict:

@@ -126,7 +126,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def load_face(photo_path: str, fit_path: str | None, refit: bool = False, face: int = 0):
     """(photo BGR, Fit) from a photo and its fit.json, or a fit made now."""
-    from ..files import load_photo_and_fit
+    from ..face import load_photo_and_fit
 
     return load_photo_and_fit(photo_path, fit_path, refit=refit, face=face)
 
@@ -217,7 +217,8 @@ def _stdin_reader(session, stop: threading.Event, exit_on_eof: bool, stream=None
 
 def _cmd_kiosk(args) -> int:
     from ..live.audio_out import AudioOutput
-    from ..live.kiosk import Face, KioskConfig, KioskSession, Recorder, run_window
+    from ..face import Face
+    from ..live.kiosk import KioskConfig, KioskSession, Recorder, run_window
     from ..live.kiosk_http import check_bind, check_origin, check_token, make_server
     from ..rig.cache import cached_rig  # the stored rig of this face, or a new one
 

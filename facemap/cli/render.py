@@ -88,7 +88,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False, face: int = 0):
     """The photo (H, W, 3) uint8 BGR and a wireframe fitted to it (from ``fit_path`` or fitted now)."""
-    from facemap.files import load_photo_and_fit  # lazily: fitting loads the detectors
+    from facemap.face import load_photo_and_fit  # lazily: fitting loads the detectors
 
     photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit, face=face)
     return photo, fit.wireframe
@@ -179,7 +179,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_sheet(args: argparse.Namespace) -> int:
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.sheet import contact_sheet, expression_sheet
 
     ext = Path(args.output).suffix.lower()

@@ -118,7 +118,7 @@ def cues_path(text: str) -> str:
 
 def _face(args):
     """(photo BGR, Fit) for the command's PHOTO and --fit."""
-    from ..files import load_photo_and_fit
+    from ..face import load_photo_and_fit
 
     return load_photo_and_fit(args.photo, args.fit, refit=args.refit, face=args.face)
 

@@ -47,6 +47,7 @@ import numpy as np
 from .audio_out import TimeSource
 from ..rig.control import CONTROL_NAMES, clip, neutral
 from ..errors import FacemapError
+from ..face import Face
 
 __all__ = [
     "KioskConfig",
@@ -61,7 +62,6 @@ __all__ = [
     "Recorder",
     "run_headless",
     "run_window",
-    "Face",
     "STATES",
 ]
 
@@ -355,15 +355,6 @@ class FrameState:
     face: int = 0
     settling: bool = False
     idle_controls: np.ndarray | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Face:
-    """A photo and its rig (what the kiosk draws)."""
-
-    photo: np.ndarray  # (H, W, 3) uint8 BGR
-    fit: object  # facemap.store.fitfile.Fit
-    rig: object  # facemap.rig.Rig
 
 
 class KioskSession:
