@@ -92,7 +92,7 @@ def split(size) -> dict:
 def presets() -> dict:
     import numpy as np
 
-    from facemap.export import ffmpeg_exe
+    from facemap.video.export import ffmpeg_exe
     from render.frames import rgba_to_yuv420p
     from render.offscreen import OffscreenRenderer
 

@@ -34,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from facemap.export import decode_audio  # noqa: E402
+from facemap.video.export import decode_audio  # noqa: E402
 from facemap.mapping.fitting import fit  # noqa: E402
 from facemap.image import load_image  # noqa: E402
 from facemap.speech import control_track, synthesize  # noqa: E402

@@ -731,7 +731,7 @@ def _extra_check(row: Row, out: Path, err: str) -> None:
         assert f"Input #0, {arg}" in r.stderr, r.stderr[-500:]
         assert "h264" in r.stderr and "aac" in r.stderr
     elif kind == "video_size":
-        from facemap.export import probe
+        from facemap.video.export import probe
 
         v = probe(out / row.writes[0])["video"]
         assert f"{v['width']}x{v['height']}" == arg

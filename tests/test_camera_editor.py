@@ -35,7 +35,7 @@ def video(astronaut, tmp_path_factory):
     """A 6-frame MP4 of the astronaut (public domain), shifting 4 px right a frame."""
     import cv2
 
-    from facemap.export import write_mp4
+    from facemap.video.export import write_mp4
 
     photo, _ = astronaut
     rgb = cv2.cvtColor(photo, cv2.COLOR_BGR2RGB)
@@ -103,7 +103,7 @@ def test_live_face_fits_and_refits(video):
 
 
 def test_live_face_without_a_face_gives_a_clear_error(tmp_path):
-    from facemap.export import write_mp4
+    from facemap.video.export import write_mp4
 
     path = tmp_path / "blank.mp4"
     write_mp4(path, iter([np.full((128, 128, 3), 90, np.uint8)] * 3), fps=10, size=(128, 128), n_frames=3)

@@ -89,7 +89,7 @@ def test_dirty_rect_stays_near_the_face(gl, face):
 def test_queued_yuv_encoding_decodes_like_rgba(tmp_path, face, gl):
     """The encoder fed I420 frames through its queue writes the video an RGBA feed gives (to x264's
     rounding of the colour conversion), every frame in order."""
-    from facemap.export import write_mp4
+    from facemap.video.export import write_mp4
     from render.frames import rgba_to_yuv420p
     from render.offscreen import OffscreenRenderer
 
@@ -105,7 +105,7 @@ def test_queued_yuv_encoding_decodes_like_rgba(tmp_path, face, gl):
     assert stats["encoder_cpu_s"] > 0 and stats["wait_s"] >= 0
 
     def decode(p):
-        from facemap.export import ffmpeg_exe
+        from facemap.video.export import ffmpeg_exe
 
         raw = subprocess.run([ffmpeg_exe(), "-v", "error", "-i", str(p), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
                              capture_output=True, check=True).stdout

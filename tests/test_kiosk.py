@@ -413,7 +413,7 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
 
     import facemap.live.kiosk as kiosk
     from facemap.cli.main import main
-    from facemap.export import decode_audio, probe
+    from facemap.video.export import decode_audio, probe
     from facemap.speech import synthesize
 
     made = []

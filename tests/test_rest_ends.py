@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from facemap.rig.control import CONTROL_NAMES, neutral
-from facemap.export import frame_count, probe, write_mp4
+from facemap.video.export import frame_count, probe, write_mp4
 from facemap.speech import MouthShape, idle_motion, Phoneme, PhonemeTimeline, ShapeTimeline, synthesize
 from facemap.speech.rest import SETTLE_TOL, RestEnds, pad_audio, rest_ends, rest_frames
 from facemap.speech.visemes import MOUTH_INDEX

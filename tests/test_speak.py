@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from facemap.rig.control import CONTROL_NAMES
-from facemap.export import frame_count, probe
+from facemap.video.export import frame_count, probe
 from facemap.mapping.fitting import fit
 from facemap.rig import Rig
 from facemap.speech import Phoneme, control_track, synthesize, write_wav

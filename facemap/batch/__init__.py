@@ -17,7 +17,8 @@ from __future__ import annotations
 from .jobs import JOB_FIELDS, Job, JobError, JobListError, job_hash, load_jobs, parse_jobs
 from .make import make_video, say
 from .report import JobRecord, Summary
-from .runner import MAX_ATTEMPTS, BatchConfig, BatchResult, run_batch
+from .book import MAX_ATTEMPTS
+from .runner import BatchConfig, BatchResult, run_batch
 
 __all__ = ["Job", "JobError", "JobListError", "JOB_FIELDS", "load_jobs", "parse_jobs", "job_hash",
            "make_video", "say", "JobRecord", "Summary", "BatchConfig", "BatchResult", "run_batch",

@@ -35,7 +35,7 @@ from pathlib import Path
 from ..errors import FacemapError
 from ..files import write_atomic
 from .jobs import beside
-from .runner import MAX_ATTEMPTS, Book
+from .book import Book
 
 __all__ = ["run_cluster", "connect"]
 
@@ -226,7 +226,7 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
 
 
 def _fail_or_retry(book: Book, i: int, msg: str, transient: bool, tries: dict, resubmit) -> None:
-    if transient and tries.get(i, 0) < MAX_ATTEMPTS:
+    if book.may_retry(transient, tries.get(i, 0)):
         book.retry(i, msg)
         resubmit()
     else:

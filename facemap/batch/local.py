@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
 
-from .runner import MAX_ATTEMPTS, Book
+from .book import Book
 
 __all__ = ["run_local"]
 
@@ -134,7 +134,7 @@ def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None
         key = photo_keys.get(i)
         if key is not None and fits.get(key) == "fitting" and fit_owner.get(key) == i:
             fits[key] = None if transient else ("failed", msg)  # transient: the next job of the photo fits it
-        if transient and tries[i] < MAX_ATTEMPTS:
+        if book.may_retry(transient, tries[i]):
             book.retry(i, msg)
             queue.appendleft(i)
         else:

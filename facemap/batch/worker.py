@@ -51,7 +51,7 @@ def is_transient(e: BaseException) -> bool:
     """
     from render.errors import RenderError
 
-    from ..export import ExportError
+    from ..video.export import ExportError
 
     if isinstance(e, (ExportError, RenderError)):
         return True

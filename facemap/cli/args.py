@@ -88,7 +88,7 @@ def read_text_arg(arg: str | None) -> str | None:
 
 def video_path(text: str) -> str:
     """An output video path whose extension names a container for H.264 + AAC (argparse type)."""
-    from ..export import ExportError, check_video_path
+    from ..video.export import ExportError, check_video_path
 
     try:
         check_video_path(text)

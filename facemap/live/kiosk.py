@@ -26,7 +26,7 @@ smooth pursuit; with nobody there they idle.
 fixed rate, a few kB a frame rather than megabytes of pixels), idle included,
 in wall-clock time, and what was said (the samples played, placed at the
 session time they were heard) and, at the end, renders the frames offscreen
-and muxes them with the sound through ``facemap.export``; the recording
+and muxes them with the sound through ``facemap.video.export``; the recording
 starts and ends with the face at rest for at least two frames.
 ``run_headless`` is the window-less render loop.
 """
@@ -979,7 +979,7 @@ class Recorder:
         renderer_factory : callable (photo, wireframe, size) -> renderer, optional
             Default ``render.offscreen.OffscreenRenderer``.
         """
-        from ..export import write_mp4
+        from ..video.export import write_mp4
 
         if not self.frames:
             raise ValueError("nothing was recorded (no frames were drawn)")

@@ -380,7 +380,7 @@ def audio_payload(samples: np.ndarray, sample_rate: int) -> tuple[str, bytes]:
     try:
         import subprocess
 
-        from facemap.export import ffmpeg_exe
+        from facemap.video.export import ffmpeg_exe
 
         r = subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-f", "wav", "-i", "pipe:0",
                             "-c:a", "flac", "-compression_level", "8", "-f", "flac", "pipe:1"],

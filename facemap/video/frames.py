@@ -2,7 +2,7 @@
 
 Frame ``i`` shows the controls at ``t = round(i * 1000 / fps)`` ms (sampled from
 the control track), posed by the rig on the fitted wireframe and drawn by the
-offscreen renderer; ``facemap.export`` encodes the frames with the speech.
+offscreen renderer; ``facemap.video.export`` encodes the frames with the speech.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from .export import frame_count, write_mp4
-from .store.fitfile import Fit
+from ..store.fitfile import Fit
 
 
 @dataclass(frozen=True)
@@ -133,7 +133,7 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     from render.frames import DamagedFrames
     from render.offscreen import OffscreenRenderer
 
-    from .rig.cache import cached_rig
+    from ..rig.cache import cached_rig
 
     t_setup = time.perf_counter()
     size = output_size(fit, settings.size)
@@ -151,7 +151,7 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
         from render.context import rasterise_in_calling_thread
 
         rasterise_in_calling_thread()
-    from .mapping.iris import irises_for
+    from ..mapping.iris import irises_for
 
     with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context,
                            irises=irises_for(photo_bgr, fit.wireframe)) as r:

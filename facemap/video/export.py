@@ -24,7 +24,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .errors import FacemapError
+from ..errors import FacemapError
 
 
 class ExportError(FacemapError):
@@ -100,7 +100,7 @@ def write_mp4(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: flo
         raise ValueError(f"MP4 (yuv420p) needs an even width and height, got {w}x{h}")
     if fps <= 0 or n_frames < 1:
         raise ValueError("fps must be positive and n_frames at least 1")
-    from .files import check_output, temp_beside
+    from ..files import check_output, temp_beside
 
     muxer = check_video_path(path)
     path = check_output(path)
