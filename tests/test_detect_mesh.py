@@ -83,19 +83,19 @@ def nme(pred: np.ndarray, ref: np.ndarray, sel=slice(None)) -> float:
 
 def test_models_load_and_run_through_opencv_dnn():
     require_models()
-    det = dm._net("face_detection_short_range")
-    mesh = dm._net("face_landmark")
+    det = dm._nets._net("face_detection_short_range")
+    mesh = dm._nets._net("face_landmark")
     assert isinstance(det, cv2.dnn.Net) and isinstance(mesh, cv2.dnn.Net)
-    assert dm._net("face_landmark") is mesh  # loaded once, cached
+    assert dm._nets._net("face_landmark") is mesh  # loaded once, cached
     rng = np.random.default_rng(0)
-    outs = dm._run("face_detection_short_range", rng.uniform(-1, 1, (1, 3, 128, 128)).astype(np.float32))
+    outs = dm._nets._run("face_detection_short_range", rng.uniform(-1, 1, (1, 3, 128, 128)).astype(np.float32))
     assert sorted(o.shape for o in outs) == [(1, 896, 1), (1, 896, 16)]
-    outs = dm._run("face_landmark", rng.uniform(0, 1, (1, 3, 192, 192)).astype(np.float32))
+    outs = dm._nets._run("face_landmark", rng.uniform(0, 1, (1, 3, 192, 192)).astype(np.float32))
     assert sorted(o.size for o in outs) == [1, 468 * 3]
 
 
 def test_anchor_grid_matches_the_896_outputs():
-    a = dm._ANCHORS
+    a = dm.blazeface._ANCHORS
     assert a.shape == (896, 2)
     # 16x16 cells x 2 anchors at stride 8, then 8x8 cells x 6 anchors at stride 16
     assert np.allclose(a[0], [0.5 / 16, 0.5 / 16]) and np.allclose(a[1], a[0])
@@ -105,7 +105,7 @@ def test_anchor_grid_matches_the_896_outputs():
 
 def test_missing_models_raise_with_how_to_fetch(monkeypatch, tmp_path):
     monkeypatch.setenv("FACEMAP_MODELS", str(tmp_path))
-    monkeypatch.setattr(dm, "_NETS", {})  # force a fresh load from the empty folder
+    monkeypatch.setattr(dm._nets, "_NETS", {})  # force a fresh load from the empty folder
     with pytest.raises(ModelsMissing) as info:
         model_path("face_landmark")
     msg = str(info.value)

@@ -309,8 +309,9 @@ def test_portrait_takes_the_whole_image_pass_only(monkeypatch):
     import skimage.data
 
     calls = []
-    real = dm._detect_window
-    monkeypatch.setattr(dm, "_detect_window", lambda *a: calls.append(a[1:5]) or real(*a))
+    real = dm.blazeface._detect_window
+    monkeypatch.setattr(dm.blazeface, "_detect_window", lambda *a: calls.append(a[1:5]) or real(*a))
+    monkeypatch.setattr(dm.facemesh, "_detect_window", lambda *a: calls.append(a[1:5]) or real(*a))  # turned search
     dm.detect_mesh(cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR))
     assert len(calls) <= 2, calls
     assert calls[0] == (0, 0, 512, 512)
@@ -318,12 +319,12 @@ def test_portrait_takes_the_whole_image_pass_only(monkeypatch):
 
 def test_window_grid_covers_the_photo_at_each_scale():
     h, w = 817, 1024
-    sides = dm._window_sides(h, w, 40.0)
+    sides = dm.blazeface._window_sides(h, w, 40.0)
     assert sides == sorted(sides, reverse=True)
     assert sides[0] >= max(h, w) / 2 and 40.0 * 128 / sides[-1] >= 14 - 1e-6
     assert all(a / b <= 2 + 1e-9 for a, b in zip(sides, sides[1:]))
     for side in sides:
-        wins = dm._tiles(h, w, side)
+        wins = dm.blazeface._tiles(h, w, side)
         cover = np.zeros((h, w), bool)
         for x0, y0, x1, y1 in wins:
             cover[y0:y1, x0:x1] = True
@@ -334,7 +335,7 @@ def test_window_grid_covers_the_photo_at_each_scale():
             q = side // 2
             x, y = rng.integers(0, w - q), rng.integers(0, h - q)
             assert any(x0 <= x and y0 <= y and x + q <= x1 and y + q <= y1 for x0, y0, x1, y1 in wins)
-    assert dm._window_sides(300, 200, 40.0) == []  # the whole-image pass sees such faces already
+    assert dm.blazeface._window_sides(300, 200, 40.0) == []  # the whole-image pass sees such faces already
 
 
 def test_min_eye_distance_must_be_positive():

@@ -164,7 +164,7 @@ def test_detector_finds_the_upside_down_face_on_a_turned_copy():
     img = corpus_still("audrey_crop.jpg")
     down = np.ascontiguousarray(img[::-1, ::-1])
     weak = dm.detect_faces(down)
-    assert all(f.score < dm._SURE_UPRIGHT for f in weak), [f.score for f in weak]
+    assert all(f.score < dm.facemesh._SURE_UPRIGHT for f in weak), [f.score for f in weak]
     r = dm.detect_mesh(down)
     assert r.turn == 2 and r.detector_score > 0.85, (r.turn, r.detector_score)
     check_face_geometry(features_from_ibug68(r.ibug68), max_roll=None)
@@ -176,15 +176,15 @@ def test_portrait_costs_no_turned_search(monkeypatch):
     from facemap.mapping import detect_mesh as dm
 
     calls = []
-    real = dm._turned_near
-    monkeypatch.setattr(dm, "_turned_near", lambda *a: calls.append(a[2]) or real(*a))
+    real = dm.facemesh._turned_near
+    monkeypatch.setattr(dm.facemesh, "_turned_near", lambda *a: calls.append(a[2]) or real(*a))
     for name in FIVE[:4]:  # not the Mona Lisa: BlazeFace scores the painting 0.83, which is checked
         dm.detect_mesh(corpus_still(name))
     assert calls == []
 
 
 def test_turned_points_round_trip():
-    from facemap.mapping.detect_mesh import _turned_points
+    from facemap.mapping.detect_mesh.facemesh import _turned_points
 
     rng = np.random.default_rng(3)
     img = rng.integers(0, 256, (13, 21), dtype=np.uint8)

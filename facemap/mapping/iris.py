@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .detect_mesh import _corner_to_cv
+from .detect_mesh.facemesh import _corner_to_cv
 from .models import ModelsMissing, model_path
 
 __all__ = [
