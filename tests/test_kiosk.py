@@ -20,10 +20,10 @@ import pytest
 from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.rig.control import CONTROL_NAMES
 from facemap.store.fitfile import Fit, save_fit
+from facemap.face import Face
 from facemap.live.kiosk import (
     Ambient,
     BadRequest,
-    Face,
     KioskConfig,
     KioskSession,
     QueueFull,

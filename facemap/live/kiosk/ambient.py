@@ -1,0 +1,97 @@
+"""Ambient motion: the idle face between and during utterances, on the session's own time."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from ...rig.control import neutral
+
+
+# ------------------------------------------------------------------ ambient
+
+
+class Ambient:
+    """Idle controls (blinks, head sway) at any session time, in seconds.
+
+    The speech layer's passes run over a silent timeline in chunks of
+    ``chunk_s``: each chunk gets its own blink schedule (seed + chunk
+    number), and the sway is ``idle_motion`` evaluated at absolute session
+    time, so it is continuous across chunks and never repeats.
+
+    Parameters
+    ----------
+    seed : int
+    chunk_s : float
+        Chunk length, seconds.
+    step_ms : int
+        Sampling step of each chunk's track, ms.
+    enabled : bool
+        False: always the neutral controls.
+    motion : str or None
+        ``facemap.speech.motion`` level: scales the sway and adds idle gaze
+        (each chunk's gaze schedule starts and ends on the listener, so it
+        is continuous across chunks).  None: sway only, as before.
+    """
+
+    def __init__(self, *, seed: int = 0, chunk_s: float = 60.0, step_ms: int = 20, enabled: bool = True,
+                 motion: str | None = None) -> None:
+        if not (np.isfinite(chunk_s) and 1.0 <= chunk_s <= 3600.0):
+            raise ValueError(f"chunk_s must be 1-3600 seconds, got {chunk_s}")
+        from ...speech.motion import MotionConfig
+
+        self.motion = None if motion is None else MotionConfig(motion)
+        self.seed = int(seed)
+        self.chunk_ms = int(round(chunk_s * 1000))
+        self.step_ms = int(step_ms)
+        self.enabled = enabled
+        self._cache: dict[int, object] = {}
+        self._lock = threading.Lock()
+        self._neutral = neutral()
+
+    def _chunk(self, k: int):
+        with self._lock:
+            tr = self._cache.get(k)
+            if tr is not None:
+                return tr
+        from ...speech import Phoneme, PhonemeTimeline, control_track, idle_motion
+
+        tl = PhonemeTimeline.from_tuples([(0, self.chunk_ms, Phoneme.SIL)])
+        tr = control_track(tl, step=self.step_ms, blinks=True, idle=False, seed=self.seed + 7919 * k)
+        m = self.motion
+        scale = 1.0 if m is None else m.idle
+        if scale:
+            sway = idle_motion(tr.times + k * self.chunk_ms, seed=self.seed, scale=scale)
+            tr = tr.with_columns(**{name: tr.column(name) + v for name, v in sway.items()})
+        if m is not None and m.active:
+            from ...speech.gaze import GazeConfig, add_gaze, gaze_schedule
+
+            tr = add_gaze(tr, gaze_schedule(self.chunk_ms, seed=self.seed + 0x6A2E + 7919 * k,
+                                            config=GazeConfig(scale=m.gaze)))
+        with self._lock:
+            self._cache[k] = tr
+            for old in [c for c in self._cache if c < k - 1]:  # keep two chunks: memory stays flat
+                del self._cache[old]
+        return tr
+
+    def prepare(self, t: float) -> None:
+        """Compute the chunk after the one holding ``t`` ahead of time (off the render thread)."""
+        if self.enabled:
+            self._chunk(int(t * 1000) // self.chunk_ms + 1)
+
+    def needs_prepare(self, t: float) -> bool:
+        """Whether ``t`` is in the last 20 % of its chunk and the next one is not ready yet."""
+        if not self.enabled:
+            return False
+        ms = max(0.0, t * 1000.0)
+        k = int(ms // self.chunk_ms)
+        return ms - k * self.chunk_ms > 0.8 * self.chunk_ms and (k + 1) not in self._cache
+
+    def controls(self, t: float) -> np.ndarray:
+        """Control vector (C,) float32 at session time ``t`` seconds (>= 0)."""
+        if not self.enabled:
+            return self._neutral.copy()
+        ms = max(0.0, t * 1000.0)
+        k = int(ms // self.chunk_ms)
+        return self._chunk(k).sample(ms - k * self.chunk_ms)
