@@ -203,7 +203,7 @@ def bench_memory(face, *, utterances: int, warmup: int = 10, size=(320, 240)) ->
     """RSS before/after ``utterances`` short utterances, headless on a manual clock."""
     from render.offscreen import OffscreenRenderer
 
-    from facemap.live.audio_out import ManualClock, WallOutput
+    from facemap.live.clocks import ManualClock, WallOutput
     from facemap.live.kiosk import KioskConfig, KioskSession
 
     clock = ManualClock()

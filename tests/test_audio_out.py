@@ -24,16 +24,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from facemap.live.audio_out import (
-    AudioConfig,
-    AudioOutput,
-    Clock,
-    ManualClock,
-    WallClock,
-    WallOutput,
-    WallPlayback,
-    open_output,
-)
+from facemap.live.audio_out import AudioConfig, AudioOutput, open_output
+from facemap.live.clocks import Clock, ManualClock, WallClock, WallOutput, WallPlayback
 
 ROOT = Path(__file__).resolve().parents[1]
 

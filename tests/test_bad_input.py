@@ -810,7 +810,7 @@ REQS = [
 def kiosk_server(astronaut_face):
     """A kiosk session (wall clock, no sound, not ticking: what is queued stays queued) behind a real server."""
     from facemap.store.fitfile import Fit
-    from facemap.live.audio_out import WallOutput
+    from facemap.live.clocks import WallOutput
     from facemap.face import Face
     from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server

@@ -117,7 +117,7 @@ def test_live_face_without_a_face_gives_a_clear_error(tmp_path):
 def test_kiosk_window_refits_from_the_camera_on_f(xvfb_display, video):
     import glfw
 
-    from facemap.live.audio_out import WallOutput
+    from facemap.live.clocks import WallOutput
     from facemap.face import Face
     from facemap.live.kiosk import KioskConfig, KioskSession, run_window
     from facemap.rig import Rig

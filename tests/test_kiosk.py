@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facemap.live.audio_out import ManualClock, WallOutput
+from facemap.live.clocks import ManualClock, WallOutput
 from facemap.rig.control import CONTROL_NAMES
 from facemap.store.fitfile import Fit, save_fit
 from facemap.face import Face

@@ -19,7 +19,7 @@ import pytest
 
 from facemap.rig.control import CONTROL_NAMES
 from facemap.store.fitfile import Fit
-from facemap.live.audio_out import ManualClock, WallOutput
+from facemap.live.clocks import ManualClock, WallOutput
 from facemap.live.camera import Camera, LookConfig, VisitorTracker, gaze_toward
 from facemap.face import Face
 from facemap.live.kiosk import KioskConfig, KioskSession

@@ -12,7 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from facemap.live.audio_out import ManualClock, WallOutput
+from facemap.live.clocks import ManualClock, WallOutput
 from facemap.store.fitfile import Fit, save_fit
 from facemap.live.player import Player, Utterance, run_window, utterance_from_text
 from facemap.rig import Rig

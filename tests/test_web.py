@@ -349,7 +349,7 @@ def test_export_plays_to_the_end_from_file_url(browser, demo):
 @pytest.fixture(scope="module")
 def kiosk(astronaut_face):
     """A kiosk session (espeak-ng, wall clock, no idle motion) ticking at 60 fps behind a server with a token."""
-    from facemap.live.audio_out import WallOutput
+    from facemap.live.clocks import WallOutput
     from facemap.face import Face
     from facemap.live.kiosk import KioskConfig, KioskSession, run_headless
     from facemap.live.kiosk_http import make_server
@@ -440,7 +440,7 @@ def _req(url, method, path, body=None, headers=None):
 
 def test_remote_kiosk_needs_its_token(astronaut_face, capsys, monkeypatch):
     from facemap.cli.main import main
-    from facemap.live.audio_out import WallOutput
+    from facemap.live.clocks import WallOutput
     from facemap.face import Face
     from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import BindError, make_server
@@ -535,7 +535,7 @@ def test_operator_page_logs_in_and_says_and_the_page_follows_a_new_face(browser,
 
 def test_kiosk_page_idles_with_the_kiosks_own_blinks_and_motion(browser, astronaut_face):
     """With idle motion on, the page's face between utterances is the kiosk's Ambient at the page's time."""
-    from facemap.live.audio_out import WallOutput
+    from facemap.live.clocks import WallOutput
     from facemap.face import Face
     from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server

@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from .audio_out import Output, WallOutput, WallPlayback
+from .clocks import Output, WallOutput, WallPlayback
 from ..errors import FacemapError
 
 __all__ = [

@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..audio_out import TimeSource
+from ..clocks import TimeSource
 from .session import KioskSession
 from .utterance import FrameState
 

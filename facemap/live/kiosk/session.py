@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from ..audio_out import TimeSource
+from ..clocks import TimeSource
 from ...rig.control import clip, neutral
 from ...face import Face
 from .config import _VOICE_RE, BadRequest, TooLarge, QueueFull, Unavailable, KioskConfig
