@@ -1,8 +1,8 @@
 """The glue: a phoneme (or mouth-cue) timeline in, a control track out.
 
 ``control_track`` chains the passes: phonemes -> visemes -> coarticulation
--> bilabial closure -> blinks -> idle motion -> (with a ``MotionConfig``)
-idle gaze and speech-driven motion -> (with an ``ExpressionTrack``)
+-> bilabial closure -> the idle-motion pass (``facemap.speech.alive``: blinks, idle
+sway, with a ``MotionConfig`` idle gaze and speech-driven motion) -> (with an ``ExpressionTrack``)
 expressions.  Each pass is also usable alone.
 """
 
@@ -11,23 +11,16 @@ from __future__ import annotations
 
 from facemap.rig.control import CONTROL_NAMES
 
-from .blinks import add_blinks, blink_schedule
+from .alive import add_alive
 from .expression import DEFAULT_RAMP, ExpressionTrack, add_expressions
-from .gaze import GazeConfig, add_gaze, gaze_schedule
-from .motion import MotionConfig, accents, add_speech_motion, pauses, speaking_spans
+from .motion import MotionConfig
 from .closure import close_bilabials
 from .coarticulation import DEFAULT_PLATEAU, articulation_track
-from .idle import add_idle
 from .timeline import Timeline
 from .track import ControlTrack, frame_times
 
 __all__ = ["control_track"]
 
-# The idle motion and the blinks draw from differently seeded generators, so
-# turning one off does not change the other.
-_BLINK_SEED_OFFSET = 0x5EED
-_GAZE_SEED_OFFSET = 0x6A2E
-_MOTION_SEED_OFFSET = 0x3071
 
 
 def control_track(
@@ -100,22 +93,8 @@ def control_track(
     times = frame_times(stop, fps=fps, step=step)
     track = articulation_track(timeline, times, plateau=plateau)
     track = close_bilabials(track, timeline, frame_ms=1000.0 / fps if fps else None)
-    moving = motion is not None and motion.active
-    if motion is not None and not motion.active:
-        idle = False
-    if blinks:
-        gaps = [p.start for p in pauses(timeline)] if moving else ()
-        track = add_blinks(track, blink_schedule(int(times[-1]), rate=blink_rate, seed=seed + _BLINK_SEED_OFFSET,
-                                                 pauses=gaps, pause_prob=motion.pause_blink if moving else 0.0))
-    if idle:
-        track = add_idle(track, seed=seed, scale=idle_scale * (motion.idle if moving else 1.0))
-    if moving:
-        if idle:
-            track = add_gaze(track, gaze_schedule(int(times[-1]), speech=speaking_spans(timeline),
-                                                  seed=seed + _GAZE_SEED_OFFSET,
-                                                  config=GazeConfig(scale=motion.gaze)))
-        acc = accents(timeline) if accent is None else accent
-        track = add_speech_motion(track, timeline, acc, seed=seed + _MOTION_SEED_OFFSET, config=motion)
+    track = add_alive(track, timeline, end=int(times[-1]), blinks=blinks, idle=idle, seed=seed,
+                      blink_rate=blink_rate, idle_scale=idle_scale, motion=motion, accent=accent)
     if expressions:
         track = add_expressions(track, expressions, ramp=expression_ramp)
     return track

@@ -36,14 +36,11 @@ import numpy as np
 
 from facemap.rig.control import CONTROL_NAMES, CONTROLS, clip, neutral
 
-from .blinks import add_blinks, blink_schedule
 from .expression import DEFAULT_RAMP, ExpressionTrack, expression_curves
-from .gaze import GazeConfig, add_gaze, gaze_schedule
-from .motion import MotionConfig, accents, add_speech_motion, pauses, speaking_spans
+from .motion import MotionConfig, accents
 from .closure import close_bilabials
 from .coarticulation import DEFAULT_PLATEAU, articulation_track
-from .idle import add_idle
-from .pipeline import _BLINK_SEED_OFFSET, _GAZE_SEED_OFFSET, _MOTION_SEED_OFFSET
+from .alive import add_alive
 from .timeline import Timed, Timeline, ms_to_samples
 from .track import ControlTrack, frame_times
 from .visemes import MOUTH_INDEX, Viseme, VisemeTimeline, to_visemes
@@ -359,22 +356,10 @@ def rest_ends(
         fade = min(_ALIVE_FADE_MS, 0.5 * (t_pen - t1))
         alive0, alive1 = t1 + fade, t_pen - fade
         spoken = timeline.shifted(lead) if moving else None
-        if blinks and alive1 > alive0:
-            gaps = [p.start for p in pauses(spoken)] if moving else ()
-            sched = blink_schedule(int(alive1), start=int(math.ceil(alive0)), rate=blink_rate,
-                                   seed=seed + _BLINK_SEED_OFFSET, pauses=gaps,
-                                   pause_prob=motion.pause_blink if moving else 0.0)
-            track = add_blinks(track, sched)
-        if idle:
-            track = add_idle(track, seed=seed, scale=idle_scale * (motion.idle if moving else 1.0))
-        if moving:
-            if idle and alive1 > alive0:
-                track = add_gaze(track, gaze_schedule(int(alive1), start=int(math.ceil(alive0)),
-                                                      speech=speaking_spans(spoken), seed=seed + _GAZE_SEED_OFFSET,
-                                                      config=GazeConfig(scale=motion.gaze)))
-            acc = accents(timeline) if accent is None else accent
-            track = add_speech_motion(track, spoken, acc.shifted(lead), seed=seed + _MOTION_SEED_OFFSET,
-                                      config=motion)
+        acc = (accents(timeline) if accent is None else accent).shifted(lead) if moving else None
+        track = add_alive(track, spoken, end=int(alive1), start=int(math.ceil(alive0)), window=alive1 > alive0,
+                          blinks=blinks, idle=idle, seed=seed, blink_rate=blink_rate, idle_scale=idle_scale,
+                          motion=motion, accent=acc)
         alive = _envelope(track.times, t1, alive0, alive1, t_pen)[:, None]
     else:
         alive = np.zeros((len(track), 1))

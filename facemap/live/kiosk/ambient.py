@@ -65,9 +65,10 @@ class Ambient:
             sway = idle_motion(tr.times + k * self.chunk_ms, seed=self.seed, scale=scale)
             tr = tr.with_columns(**{name: tr.column(name) + v for name, v in sway.items()})
         if m is not None and m.active:
+            from ...speech.alive import GAZE_SEED_OFFSET
             from ...speech.gaze import GazeConfig, add_gaze, gaze_schedule
 
-            tr = add_gaze(tr, gaze_schedule(self.chunk_ms, seed=self.seed + 0x6A2E + 7919 * k,
+            tr = add_gaze(tr, gaze_schedule(self.chunk_ms, seed=self.seed + 7919 * k + GAZE_SEED_OFFSET,
                                             config=GazeConfig(scale=m.gaze)))
         with self._lock:
             self._cache[k] = tr
