@@ -38,8 +38,8 @@ TEXT = ("Hello, and welcome to the museum of computing. Today we will look at th
 def _poses():
     import numpy as np
 
-    from facemap.files import load_photo_and_fit
-    from facemap.rigcache import cached_rig
+    from facemap.face import load_photo_and_fit
+    from facemap.rig.cache import cached_rig
     from facemap.speech import synthesize
     from facemap.speech.rest import rested_clip
 
@@ -92,7 +92,7 @@ def split(size) -> dict:
 def presets() -> dict:
     import numpy as np
 
-    from facemap.export import ffmpeg_exe
+    from facemap.video.export import ffmpeg_exe
     from render.frames import rgba_to_yuv420p
     from render.offscreen import OffscreenRenderer
 
@@ -124,9 +124,9 @@ def presets() -> dict:
 def msaa() -> dict:
     import numpy as np
 
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.rig import POSES
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from render.offscreen import OffscreenRenderer
 
     photo, fit = load_photo_and_fit(PHOTO, quiet=True)

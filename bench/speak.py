@@ -34,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from facemap.export import decode_audio  # noqa: E402
+from facemap.video.export import decode_audio  # noqa: E402
 from facemap.mapping.fitting import fit  # noqa: E402
 from facemap.image import load_image  # noqa: E402
 from facemap.speech import control_track, synthesize  # noqa: E402
@@ -138,7 +138,7 @@ def _stages(checkout: Path, size, env: dict) -> dict:
     code = f"""
 import json, sys, time
 sys.path.insert(0, {str(checkout)!r})
-from facemap.files import load_photo_and_fit
+from facemap.face import load_photo_and_fit
 from facemap.speech import synthesize
 from facemap.speech.rest import RestEnds, pad_audio, rest_ends
 from facemap.video import RenderTimes, VideoSettings, render_video

@@ -495,7 +495,7 @@ def inputs(tmp_path_factory, astronaut_face, astronaut):
     import cv2
     from PIL import Image
 
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
     from facemap.speech import synthesize
     from facemap.speech.audio import resample
 
@@ -731,7 +731,7 @@ def _extra_check(row: Row, out: Path, err: str) -> None:
         assert f"Input #0, {arg}" in r.stderr, r.stderr[-500:]
         assert "h264" in r.stderr and "aac" in r.stderr
     elif kind == "video_size":
-        from facemap.export import probe
+        from facemap.video.export import probe
 
         v = probe(out / row.writes[0])["video"]
         assert f"{v['width']}x{v['height']}" == arg
@@ -809,9 +809,10 @@ REQS = [
 @pytest.fixture(scope="module")
 def kiosk_server(astronaut_face):
     """A kiosk session (wall clock, no sound, not ticking: what is queued stays queued) behind a real server."""
-    from facemap.fitfile import Fit
-    from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.store.fitfile import Fit
+    from facemap.live.clocks import WallOutput
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server
     from facemap.rig import Rig
 

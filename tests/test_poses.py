@@ -164,7 +164,7 @@ def test_detector_finds_the_upside_down_face_on_a_turned_copy():
     img = corpus_still("audrey_crop.jpg")
     down = np.ascontiguousarray(img[::-1, ::-1])
     weak = dm.detect_faces(down)
-    assert all(f.score < dm._SURE_UPRIGHT for f in weak), [f.score for f in weak]
+    assert all(f.score < dm.facemesh._SURE_UPRIGHT for f in weak), [f.score for f in weak]
     r = dm.detect_mesh(down)
     assert r.turn == 2 and r.detector_score > 0.85, (r.turn, r.detector_score)
     check_face_geometry(features_from_ibug68(r.ibug68), max_roll=None)
@@ -176,15 +176,15 @@ def test_portrait_costs_no_turned_search(monkeypatch):
     from facemap.mapping import detect_mesh as dm
 
     calls = []
-    real = dm._turned_near
-    monkeypatch.setattr(dm, "_turned_near", lambda *a: calls.append(a[2]) or real(*a))
+    real = dm.facemesh._turned_near
+    monkeypatch.setattr(dm.facemesh, "_turned_near", lambda *a: calls.append(a[2]) or real(*a))
     for name in FIVE[:4]:  # not the Mona Lisa: BlazeFace scores the painting 0.83, which is checked
         dm.detect_mesh(corpus_still(name))
     assert calls == []
 
 
 def test_turned_points_round_trip():
-    from facemap.mapping.detect_mesh import _turned_points
+    from facemap.mapping.detect_mesh.facemesh import _turned_points
 
     rng = np.random.default_rng(3)
     img = rng.integers(0, 256, (13, 21), dtype=np.uint8)
@@ -310,7 +310,7 @@ def test_rig_of_a_turned_fit_opens_the_jaw_not_the_nose(k):
     """What ``speak`` animates: on the fit of a photo lying on its side or upside down, jaw_open
     moves the chin away from the eyes (in the face's frame) as on the upright photo, and the nose not at all."""
     require_models()
-    from facemap.controls import CONTROL_NAMES, N_CONTROLS
+    from facemap.rig.control import CONTROL_NAMES, N_CONTROLS
     from facemap.mapping.fitting import fit
     from facemap.rig import Rig
 

@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, CONTROLS
-from facemap.fitfile import Fit, save_fit
+from facemap.rig.control import CONTROL_NAMES, CONTROLS
+from facemap.store.fitfile import Fit, save_fit
 from facemap.quality import mean_abs_diff, mouth_box_mask
 from facemap.rig import Rig
 
@@ -214,9 +214,9 @@ def test_export_of_the_bundled_face_is_under_1_5x_its_photo_and_sound(tmp_path, 
 def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, demo, face_files):
     """The page's own JavaScript on control vectors: each control alone at both ends, and seeded mixtures."""
     from render.fringe import build_fringe
-    from render.mouth import mouth_look
+    from facemap.look.mouth import mouth_look
 
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.web.bundle import resolve_controls
 
     photo, fit = load_photo_and_fit(face_files[0], face_files[1])  # the face as export-web read it
@@ -253,7 +253,7 @@ def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, 
     mo, fr, mesh = mouth_look(photo, wf), build_fringe(wf, (256, 256)), build_mesh(wf, (256, 256))
     looks = [mo]
     try:
-        from render.eyes import eye_look
+        from facemap.look.eyes import eye_look
     except ImportError:  # a renderer without its own eye layers draws the eyeballs with the photo
         pass
     else:
@@ -349,8 +349,9 @@ def test_export_plays_to_the_end_from_file_url(browser, demo):
 @pytest.fixture(scope="module")
 def kiosk(astronaut_face):
     """A kiosk session (espeak-ng, wall clock, no idle motion) ticking at 60 fps behind a server with a token."""
-    from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession, run_headless
+    from facemap.live.clocks import WallOutput
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession, run_headless
     from facemap.live.kiosk_http import make_server
 
     photo, wf = astronaut_face
@@ -439,8 +440,9 @@ def _req(url, method, path, body=None, headers=None):
 
 def test_remote_kiosk_needs_its_token(astronaut_face, capsys, monkeypatch):
     from facemap.cli.main import main
-    from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.live.clocks import WallOutput
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import BindError, make_server
 
     photo, wf = astronaut_face
@@ -533,8 +535,9 @@ def test_operator_page_logs_in_and_says_and_the_page_follows_a_new_face(browser,
 
 def test_kiosk_page_idles_with_the_kiosks_own_blinks_and_motion(browser, astronaut_face):
     """With idle motion on, the page's face between utterances is the kiosk's Ambient at the page's time."""
-    from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.live.clocks import WallOutput
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server
     from facemap.web.bundle import resolve_controls
 

@@ -5,7 +5,7 @@ GL context, the faces it has loaded (photo, fit and rig), the detector
 networks once used, and a speech fork server (``speechfork``: each job's
 speech is made as a fresh process makes it); all of them are reused for
 every job it runs.  A face's rig (``facemap.rig.Rig``, seconds to set
-up) comes from the rig cache (``facemap.rigcache``): the first job of a
+up) comes from the rig cache (``facemap.rig.cache``): the first job of a
 photo sets it up and stores it, before the photo's other jobs start, and
 every other worker on the machine loads it in milliseconds.
 :func:`state` gives the calling thread's
@@ -19,10 +19,10 @@ import hashlib
 import os
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import FacemapError
+from ..errors import REPORTED
+from ..face import Face, load_photo_and_fit
 from .jobs import Job
 from .make import StageTimes, make_video
 
@@ -51,19 +51,19 @@ def is_transient(e: BaseException) -> bool:
     """
     from render.errors import RenderError
 
-    from ..export import ExportError
+    from ..video.export import ExportError
 
     if isinstance(e, (ExportError, RenderError)):
         return True
-    return not isinstance(e, (FacemapError, ValueError))
+    return not isinstance(e, (*REPORTED, ValueError))
 
 
 def one_line(e: BaseException) -> str:
     """The error's message on one line (prefixed with its type unless it is facemap's own)."""
     msg = " ".join(str(e).split()) or type(e).__name__
-    if isinstance(e, OSError) and not isinstance(e, FacemapError) and e.strerror:
+    if isinstance(e, OSError) and not isinstance(e, REPORTED) and e.strerror:
         msg = f"{e.filename}: {e.strerror}" if e.filename else e.strerror
-    return msg if isinstance(e, (FacemapError, ValueError)) else f"{type(e).__name__}: {msg}"
+    return msg if isinstance(e, (*REPORTED, ValueError)) else f"{type(e).__name__}: {msg}"
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -73,33 +73,18 @@ def file_sha256(path: str | os.PathLike) -> str:
     return sha256_file(path)
 
 
-@dataclass(frozen=True)
-class Face:
-    """A loaded photo and its fit (``hit``: the fit came from the cache; None for a job's own fit.json).
-
-    ``path`` is the fit.json the fit was read from (``load_photo_and_fit``
-    may re-tile its border ring onto the photo after reading it).
-    """
-
-    photo: object
-    fit: object
-    hit: bool | None
-    seconds: float
-    path: Path | None = None
-
-
 class Worker:
     """One worker's reusable state: a GL context and the faces it has loaded.
 
     Parameters
     ----------
     cache_dir : path, optional
-        Fit cache directory (default: ``facemap.fitcache.cache_dir()``).
+        Fit cache directory (default: ``facemap.store.fitcache.cache_dir()``).
     """
 
     def __init__(self, cache_dir: str | os.PathLike | None = None) -> None:
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
-        # rigs beside the fits, as facemap.rigcache keeps them (None: its default, $FACEMAP_CACHE/rigs)
+        # rigs beside the fits, as facemap.rig.cache keeps them (None: its default, $FACEMAP_CACHE/rigs)
         self.rig_dir = None if cache_dir is None else Path(cache_dir).parent / "rigs"
         self._gl = None
         self._faces: dict[tuple, Face] = {}
@@ -136,43 +121,39 @@ class Worker:
         so every job of a photo renders the same face.  With ``remember``
         the face is kept for the worker's later jobs of the photo.
         """
-        from ..files import load_photo_and_fit
-
         key = (str(photo), None if fit is None else str(fit), None if self.cache_dir is None else str(self.cache_dir))
         if key in self._faces:
             f = self._faces[key]
-            return Face(f.photo, f.fit, True if f.hit is not None else None, 0.0, f.path)
+            return Face(f.photo, f.fit, hit=True if f.hit is not None else None, seconds=0.0, path=f.path)
         t0 = time.perf_counter()
         if fit is not None:
             img, ft = load_photo_and_fit(photo, fit, quiet=True)
             hit, path = None, Path(fit)
         else:
-            from ..fitcache import cached_fit
+            from ..store.fitcache import cached_fit
 
             c = cached_fit(photo, directory=self.cache_dir, quiet=True)
             hit, path = c.hit, c.path
             if path is None:
                 raise OSError(f"cannot store the fit of {photo} in the fit cache")
             img, ft = load_photo_and_fit(photo, path, quiet=True)
-        f = Face(img, ft, hit, time.perf_counter() - t0, path)
+        f = Face(img, ft, hit=hit, seconds=time.perf_counter() - t0, path=path)
         if remember:
             self._faces[key] = f
         return f
 
     def face_from_bytes(self, digest: str, name: str, photo: bytes, fit_json: str, tmpdir: Path) -> Face:
         """The face of a photo and fit.json sent as bytes (a Dask worker has no shared disk)."""
-        from ..files import load_photo_and_fit
-
         key = ("bytes", digest, hashlib.sha256(fit_json.encode()).hexdigest())
         if key in self._faces:
             f = self._faces[key]
-            return Face(f.photo, f.fit, True, 0.0)
+            return Face(f.photo, f.fit, hit=True, seconds=0.0)
         t0 = time.perf_counter()
         p, f = tmpdir / Path(name).name, tmpdir / "fit.json"
         p.write_bytes(photo)
         f.write_text(fit_json)
         img, ft = load_photo_and_fit(p, f, quiet=True)
-        face = self._faces[key] = Face(img, ft, True, time.perf_counter() - t0)
+        face = self._faces[key] = Face(img, ft, hit=True, seconds=time.perf_counter() - t0)
         return face
 
     def run(self, job: Job, output: str | os.PathLike, *, fitted=None, face: Face | None = None) -> dict:
@@ -217,7 +198,7 @@ class Worker:
 
     def rig(self, face: Face, times: StageTimes | None = None):
         """The ``facemap.rig.Rig`` of ``face``'s fit: kept by this worker, else from the rig cache (set up once)."""
-        from ..rigcache import cached_rig
+        from ..rig.cache import cached_rig
 
         key = id(face.fit)
         if key not in self._rigs or self._rigs[key][0] is not face.fit:
