@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 import cv2
 
-from facemap.export import decode_audio, ffmpeg_exe
+from facemap.video.export import decode_audio, ffmpeg_exe
 from facemap.track.tracker import read_video_frames
 
 

@@ -50,9 +50,9 @@ sys.path.insert(0, str(ROOT))
 from scipy.spatial import Delaunay
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
-from facemap.export import write_mp4
-from facemap.files import load_photo_and_fit
-from facemap.rigcache import cached_rig
+from facemap.video.export import write_mp4
+from facemap.face import load_photo_and_fit
+from facemap.rig.cache import cached_rig
 from facemap.track import Tracker, track_frames
 from facemap.track.puppet import drive, face_calibration
 from facemap.track.retarget import RetargetConfig, similarity
@@ -212,7 +212,7 @@ def main() -> None:
               + (f"  ({r['lost']} untracked)" if r["lost"] else ""))
     c = controls.values
     names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "gaze_x")
-    from facemap.controls import CONTROL_NAMES
+    from facemap.rig.control import CONTROL_NAMES
 
     print("controls (min/mean/max): " + ", ".join(
         f"{n} {c[:, CONTROL_NAMES.index(n)].min():.2f}/{c[:, CONTROL_NAMES.index(n)].mean():.2f}/"

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from facemap.rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from facemap.track import OneEuroConfig, OneEuroFilter, one_euro
 from facemap.track.trackfile import (
     ControlFrames,
@@ -69,7 +69,7 @@ def _true_track(n: int = 96) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def franck_face():
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
 
     return load_photo_and_fit(_corpus_file("franck_02159.jpg"), quiet=True)
 
@@ -77,7 +77,7 @@ def franck_face():
 # ------------------------------------------------------------------ known answer
 
 def test_recovers_a_rendered_performance(gl, tmp_path, franck_face):
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from facemap.track import track_video
     from facemap.track.puppet import drive, face_calibration
     from facemap.video import VideoSettings, render_video
@@ -227,7 +227,7 @@ def driver_video(tmp_path_factory, franck_face):
 
 
 def test_puppet_keeps_the_drivers_frames_fps_and_sound(tmp_path, driver_video):
-    from facemap.export import probe
+    from facemap.video.export import probe
 
     drv, face = driver_video
     out, track = tmp_path / "out.mp4", tmp_path / "track.json"
@@ -241,8 +241,8 @@ def test_puppet_keeps_the_drivers_frames_fps_and_sound(tmp_path, driver_video):
     assert len(t) == 30 and t.fps == 25.0
     assert t.values[:, I["jaw_open"]].max() > 0.3  # the driver talks
     # drawn as tracked (one pass), the track is the whole-video retarget's
-    from facemap.files import load_photo_and_fit
-    from facemap.rigcache import cached_rig
+    from facemap.face import load_photo_and_fit
+    from facemap.rig.cache import cached_rig
     from facemap.track import track_video
     from facemap.track.puppet import drive, face_calibration
 
@@ -296,7 +296,7 @@ def _one_line_error(r, *needles):
 
 
 def test_puppet_bad_drivers_are_one_line_errors_and_write_nothing(tmp_path, driver_video):
-    from facemap.export import write_mp4
+    from facemap.video.export import write_mp4
 
     _, face = driver_video
     out, track = tmp_path / "out.mp4", tmp_path / "t.json"
@@ -324,7 +324,7 @@ def test_animate_bad_track_is_a_one_line_error(tmp_path, driver_video):
 
 def test_live_puppet_matches_the_offline_track(driver_video, franck_face):
     # frame by frame (the camera's way) gives the same controls as the whole-video retarget
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from facemap.track import track_video
     from facemap.track.live import LivePuppet
     from facemap.track.puppet import drive
@@ -351,7 +351,7 @@ def test_puppet_camera_window_under_xvfb(xvfb_display, driver_video):
 
 def test_retarget_recovers_the_rigs_own_poses(franck_face):
     # the driver is the rig itself (no tracker): its iBUG nodes posed at known controls
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from facemap.track.retarget import RetargetConfig, Retargeter
 
     _, fit = franck_face
@@ -374,7 +374,7 @@ def test_retarget_recovers_the_rigs_own_poses(franck_face):
 
 
 def test_retarget_neutral_is_rest(franck_face):
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from facemap.track.retarget import RetargetConfig, Retargeter
 
     _, fit = franck_face
@@ -386,7 +386,7 @@ def test_retarget_neutral_is_rest(franck_face):
 
 
 def test_retarget_config_and_neutral_errors(franck_face):
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
     from facemap.track import DriverError, DriverTrack, RetargetConfig, retarget
 
     with pytest.raises(ValueError, match="neutral_frame"):

@@ -92,9 +92,9 @@ def _cmd_puppet(args) -> int:
 def _puppet_file(args, cfg) -> int:
     from render.context import rasterise_in_calling_thread
 
-    from ..export import ExportError, decode_audio
-    from ..files import load_photo_and_fit
-    from ..rigcache import cached_rig
+    from ..video.export import ExportError, decode_audio
+    from ..face import load_photo_and_fit
+    from ..rig.cache import cached_rig
     from ..track import Tracker, TrackerConfig, track_video
     from ..track.puppet import (
         TrackAhead,
@@ -169,7 +169,7 @@ def _puppet_file(args, cfg) -> int:
 
 def animate_controls(args) -> int:
     """``facemap animate PHOTO --controls TRACK.json``: replay a control track on a face."""
-    from ..files import load_photo_and_fit
+    from ..face import load_photo_and_fit
     from ..speech import read_audio
     from ..track.trackfile import read_track
     from ..video import VideoSettings, render_video

@@ -242,7 +242,7 @@ def _cmd_animate(args) -> int:
     from ..speech import read_audio, read_timeline, samples_to_ms
     from ..speech.formats import read_expressions_of
 
-    if args.controls:
+    if getattr(args, "controls", None):  # export-web borrows this command without the option
         from .puppet import animate_controls
 
         return animate_controls(args)

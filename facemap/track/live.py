@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from ..controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from .filters import OneEuroFilter
 from .retarget import Calibration, RetargetConfig, Retargeter
 from .tracker import Tracker
@@ -139,10 +139,10 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
     """The ``--camera`` mode of ``facemap puppet`` (see the module's notes)."""
     from render.window import FaceWindow
 
-    from ..files import load_photo_and_fit
+    from ..face import load_photo_and_fit
     from ..live.camera import parse_source
-    from ..rigcache import cached_rig
-    from .puppet import face_calibration
+    from ..rig.cache import cached_rig
+    from .retarget import face_calibration
 
     source = parse_source(args.camera)  # CameraError (one line) for a missing file
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)

@@ -11,31 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .retarget import Calibration, RetargetConfig, calibrate, retarget
+from .retarget import Calibration, RetargetConfig, face_calibration, retarget
 from .tracker import DriverTrack
 from .trackfile import ControlFrames
 
 __all__ = ["drive", "face_calibration"]
-
-
-def face_calibration(photo_bgr: np.ndarray, fit, rig, *, context=None) -> Calibration:
-    """How the tracker sees this face: :func:`facemap.track.retarget.calibrate` on its own renders.
-
-    Parameters
-    ----------
-    photo_bgr : ndarray of shape (H, W, 3), uint8
-    fit : facemap.fitfile.Fit
-    rig : facemap.rig.Rig
-        The rig of ``fit.wireframe``.
-    context : render.context.GLContext, optional
-        Draw with this context instead of making one.
-    """
-    import cv2
-
-    from render.offscreen import OffscreenRenderer
-
-    with OffscreenRenderer(photo_bgr, fit.wireframe, context=context) as r:
-        return calibrate(rig, lambda nodes: cv2.cvtColor(r.render(nodes), cv2.COLOR_RGBA2BGR))
 
 
 def drive(rig, driver: DriverTrack, *, config: RetargetConfig | None = None,
@@ -189,8 +169,9 @@ def render_driven(path, photo_bgr: np.ndarray, fit, rig, tracked: TrackAhead, *,
     from render.frames import DamagedFrames
     from render.offscreen import OffscreenRenderer
 
-    from ..export import write_mp4
-    from ..video import ENCODER_QUEUE, VideoSettings, output_size
+    from ..video.export import write_mp4
+    from ..video import VideoSettings, output_size
+    from ..video.frames import ENCODER_QUEUE
     from .live import LivePuppet
     from .tracker import DriverError
 

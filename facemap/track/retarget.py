@@ -48,12 +48,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from ..controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from ..rig import face_frame
 from .filters import OneEuroConfig, one_euro
 from .tracker import DriverError, DriverTrack
 
-__all__ = ["FIT_CONTROLS", "HEAD_CONTROLS", "Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate", "retarget"]
+__all__ = ["FIT_CONTROLS", "HEAD_CONTROLS", "Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate",
+           "face_calibration", "retarget"]
 
 #: Controls solved from the landmarks' non-rigid motion.
 #: The blends surprise, anger and disgust are left out: on landmarks they are sums of these
@@ -539,3 +540,23 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
     if cfg.filter is not None:
         raw = one_euro(raw, driver.fps, cfg.filter, scale=_HI - _LO)
     return np.clip(raw, _LO, _HI).astype(np.float32)
+
+
+def face_calibration(photo_bgr: np.ndarray, fit, rig, *, context=None) -> Calibration:
+    """How the tracker sees this face: :func:`facemap.track.retarget.calibrate` on its own renders.
+
+    Parameters
+    ----------
+    photo_bgr : ndarray of shape (H, W, 3), uint8
+    fit : facemap.fitfile.Fit
+    rig : facemap.rig.Rig
+        The rig of ``fit.wireframe``.
+    context : render.context.GLContext, optional
+        Draw with this context instead of making one.
+    """
+    import cv2
+
+    from render.offscreen import OffscreenRenderer
+
+    with OffscreenRenderer(photo_bgr, fit.wireframe, context=context) as r:
+        return calibrate(rig, lambda nodes: cv2.cvtColor(r.render(nodes), cv2.COLOR_RGBA2BGR))

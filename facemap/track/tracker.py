@@ -43,6 +43,8 @@ import numpy as np
 
 from ..errors import FacemapError
 from ..mapping import detect_mesh as _dm
+from ..mapping.detect_mesh import blazeface as _bf
+from ..mapping.detect_mesh import facemesh as _fm
 from ..mapping.mesh_ibug import ibug68_from_mesh
 
 __all__ = ["DriverError", "TrackedFrame", "Tracker", "TrackerConfig", "eye_aspect_ratio", "eye_gaze"]
@@ -273,14 +275,14 @@ class Tracker:
         # detect_mesh's search of turned copies is not needed)
         hit = None
         for face in faces[:3]:
-            xy, _, score = _dm._mesh_once(image, _dm._roi_from_detection(face))
+            xy, _, score = _fm._mesh_once(image, _fm._roi_from_detection(face))
             if score >= self.config.min_presence:
                 hit = xy, score
                 break
         if hit is None:
             return None
         xy, score = hit
-        xy2, _, score2 = _dm._mesh_once(image, _dm._roi_from_mesh(xy))
+        xy2, _, score2 = _fm._mesh_once(image, _fm._roi_from_mesh(xy))
         return (xy2, score2) if score2 >= self.config.min_presence else (xy, score)
 
     def step(self, frame_bgr: np.ndarray) -> TrackedFrame | None:
@@ -296,11 +298,11 @@ class Tracker:
         TrackedFrame or None
             None when no face is found (the next frame detects again).
         """
-        image = _dm._check_image(frame_bgr)
+        image = _bf._check_image(frame_bgr)
         detected = False
         res = None
         if self._last is not None:
-            xy, _, score = _dm._mesh_once(image, _dm._roi_from_mesh(self._last))
+            xy, _, score = _fm._mesh_once(image, _fm._roi_from_mesh(self._last))
             if score >= self.config.min_presence:
                 res = (xy, score)
         if res is None:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controls import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from ..errors import FacemapError
 
 __all__ = ["ControlFrames", "TrackFileError", "format_track", "parse_track", "read_track", "write_track"]
