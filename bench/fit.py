@@ -136,7 +136,13 @@ def _worker(tree: str) -> None:
 
 def _corpus_photos():
     """[(name, BGR, truth (68, 2) or None)]: :data:`PORTRAITS`, then the six development faces (with truth)."""
-    from facemap._paths import corpus_dir
+    try:
+        from facemap._paths import corpus_dir
+    except ImportError:  # a tree from before the corpus was fetched: its default place
+        import os
+
+        def corpus_dir() -> Path:
+            return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "facemap" / "corpus"
 
     out = []
     for n in PORTRAITS:
