@@ -68,6 +68,14 @@ def main(argv: list[str] | None = None) -> int:
     except (FacemapError, ValueError, OSError) as e:
         print(f"facemap: error: {_one_line(e)}", file=sys.stderr)
         return 1
+    except ModuleNotFoundError as e:  # an optional package (an extra) that is not installed
+        from ..extras import missing_extra
+
+        missing = missing_extra(e)
+        if missing is None:
+            raise
+        print(f"facemap: error: {missing}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("facemap: interrupted", file=sys.stderr)
         return 130

@@ -462,6 +462,8 @@ class AudioOutput:
         try:
             if sd is None:
                 import sounddevice as sd
+        except ModuleNotFoundError:
+            raise AudioUnavailable("sounddevice is not installed: pip install 'facemap[live]'") from None
         except (OSError, ImportError) as e:  # sounddevice raises OSError when libportaudio is missing
             raise AudioUnavailable(f"PortAudio is not available ({e})") from None
         self._sd = sd

@@ -1,4 +1,5 @@
-"""The kiosk's HTTP API as an ASGI app (Starlette): routes, token auth, limits, CORS, the event stream.
+"""The kiosk's HTTP API as an ASGI app (Starlette): routes, token auth, limits, CORS, the event stream;
+and the HTTP protocol uvicorn serves it with (h11, with its parse errors in the API's JSON).
 
 The routes, answers and limits are those ``facemap.live.kiosk_http``
 documents; this module builds the app, and the server there runs it on
@@ -12,8 +13,10 @@ once.
 from __future__ import annotations
 
 import json
+import logging
 import queue
 import re
+import sys
 import threading
 import urllib.parse
 from collections.abc import Awaitable, Callable, MutableMapping
@@ -22,6 +25,7 @@ from typing import Any
 
 import anyio
 import anyio.to_thread
+import h11
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
@@ -29,11 +33,12 @@ from starlette.middleware import Middleware
 from starlette.requests import Request
 from starlette.responses import Response, StreamingResponse
 from starlette.routing import Route
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .kiosk import KioskError
 from .kiosk_guard import MAX_BODY, TOKEN_COOKIE, PerClient, authorized, same_token
 
-__all__ = ["build_app", "WebSide", "AUTH_FAILURES_PER_MIN", "CHUNKS_PER_MIN", "HEARTBEAT_S"]
+__all__ = ["build_app", "WebSide", "KioskProtocol", "LOG", "AUTH_FAILURES_PER_MIN", "CHUNKS_PER_MIN", "HEARTBEAT_S"]
 
 #: Failed logins (bad or missing token on a protected path) allowed per client address per minute.
 AUTH_FAILURES_PER_MIN = 30
@@ -42,6 +47,11 @@ AUTH_FAILURES_PER_MIN = 30
 CHUNKS_PER_MIN = 6
 #: An idle ``/events`` stream gets a comment this often, so proxies and the page see it alive, seconds.
 HEARTBEAT_S = 15.0
+#: The server's news (a refused request, an error in a handler, the access log with ``verbose``); quiet
+#: unless a handler is added: the kiosk's stderr is for its own news.
+LOG = logging.getLogger("facemap.kiosk.http")
+LOG.addHandler(logging.NullHandler())
+LOG.setLevel(logging.INFO)
 _HTML = "text/html; charset=utf-8"
 _JS = "text/javascript; charset=utf-8"
 _CLOSE = {"Connection": "close"}
@@ -399,6 +409,31 @@ class _Api:
 
     async def failed(self, request: Request, exc: Exception) -> Response:
         return _error(HTTPStatus.INTERNAL_SERVER_ERROR, f"the kiosk failed to answer ({type(exc).__name__})", _CLOSE)
+
+
+class KioskProtocol(H11Protocol):
+    """uvicorn's h11 protocol, with our logger and a JSON 400 for what the HTTP parser refuses."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.logger = LOG
+        self.access_logger = LOG
+        self.access_log = bool(kwargs["config"].access_log)
+
+    def send_400_response(self, msg: str) -> None:
+        # Called from the handler of the parser's error, which says what was wrong ("bad Content-Length").
+        exc = sys.exc_info()[1]
+        why = str(exc) if isinstance(exc, h11.RemoteProtocolError) and str(exc) else msg.rstrip(".")
+        body = json.dumps({"error": f"malformed HTTP request ({why})"}).encode()
+        headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                   (b"cache-control", b"no-store"), (b"connection", b"close")]
+        try:
+            self.transport.write(self.conn.send(h11.Response(status_code=400, headers=headers, reason=b"Bad Request")))
+            self.transport.write(self.conn.send(h11.Data(data=body)))
+            self.transport.write(self.conn.send(h11.EndOfMessage()))
+        except h11.LocalProtocolError:  # too broken to answer in HTTP at all
+            pass
+        self.transport.close()
 
 
 def build_app(session: Any, *, token: str | None = None, cors: str | None = None,

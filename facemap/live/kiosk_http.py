@@ -45,19 +45,13 @@ it and stops it cleanly.
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
 import socket
 import sys
 import threading
-from typing import Any
+from typing import TYPE_CHECKING
 
-import h11
-import uvicorn
-from uvicorn.protocols.http.h11_impl import H11Protocol
-
-from .kiosk import KioskSession
-from .kiosk_app import WebSide, build_app
+from ..extras import require
 from .kiosk_guard import (
     MAX_BODY,
     MIN_TOKEN,
@@ -69,43 +63,16 @@ from .kiosk_guard import (
     is_loopback,
 )
 
+if TYPE_CHECKING:
+    from .kiosk import KioskSession
+
 __all__ = ["KioskServer", "BindError", "make_server", "check_bind", "check_token", "check_origin", "is_loopback",
            "MAX_BODY", "TOKEN_COOKIE", "MIN_TOKEN"]
 
-# The server's news (a refused request, an error in a handler, the access log with ``verbose``); quiet
-# unless a handler is added: the kiosk's stderr is for its own news.
-_LOG = logging.getLogger("facemap.kiosk.http")
-_LOG.addHandler(logging.NullHandler())
-_LOG.setLevel(logging.INFO)
 # A client that opens a connection and sends nothing must not hold it forever, seconds.
 _IDLE_S = 10
 # How long close() lets the open answers finish before it cuts them, seconds.
 _GRACE_S = 2
-
-
-class _Protocol(H11Protocol):
-    """uvicorn's h11 protocol, with our logger and a JSON 400 for what the HTTP parser refuses."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.logger = _LOG
-        self.access_logger = _LOG
-        self.access_log = bool(kwargs["config"].access_log)
-
-    def send_400_response(self, msg: str) -> None:
-        # Called from the handler of the parser's error, which says what was wrong ("bad Content-Length").
-        exc = sys.exc_info()[1]
-        why = str(exc) if isinstance(exc, h11.RemoteProtocolError) and str(exc) else msg.rstrip(".")
-        body = json.dumps({"error": f"malformed HTTP request ({why})"}).encode()
-        headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                   (b"cache-control", b"no-store"), (b"connection", b"close")]
-        try:
-            self.transport.write(self.conn.send(h11.Response(status_code=400, headers=headers, reason=b"Bad Request")))
-            self.transport.write(self.conn.send(h11.Data(data=body)))
-            self.transport.write(self.conn.send(h11.EndOfMessage()))
-        except h11.LocalProtocolError:  # too broken to answer in HTTP at all
-            pass
-        self.transport.close()
 
 
 class KioskServer:
@@ -138,6 +105,12 @@ class KioskServer:
         check_origin(cors)
         self.token = token
         self.cors = cors
+        # the server's parts are the 'web' extra: without it the address checks above still work
+        uvicorn = require("uvicorn")
+        require("starlette")
+        from . import kiosk_app
+
+        self._log = kiosk_app.LOG
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
         sock = socket.socket(family, socket.SOCK_STREAM)
         try:
@@ -151,9 +124,9 @@ class KioskServer:
         self.server_address = sock.getsockname()
         h, p = self.server_address[:2]
         self.url = f"http://[{h}]:{p}" if ":" in h else f"http://{h}:{p}"
-        self.web = WebSide(session) if web else None
-        self.app = build_app(session, token=token, cors=cors, web=self.web)
-        config = uvicorn.Config(self.app, http=_Protocol, ws="none", lifespan="off", loop="asyncio",
+        self.web = kiosk_app.WebSide(session) if web else None
+        self.app = kiosk_app.build_app(session, token=token, cors=cors, web=self.web)
+        config = uvicorn.Config(self.app, http=kiosk_app.KioskProtocol, ws="none", lifespan="off", loop="asyncio",
                                 interface="asgi3", log_config=None, access_log=verbose, server_header=False,
                                 headers=[("server", "facemap-kiosk/1")], timeout_keep_alive=_IDLE_S,
                                 timeout_graceful_shutdown=_GRACE_S)
@@ -167,7 +140,7 @@ class KioskServer:
             return self
         if self.verbose:
             self._log_handler = logging.StreamHandler(sys.stderr)
-            _LOG.addHandler(self._log_handler)
+            self._log.addHandler(self._log_handler)
         self._thread = threading.Thread(target=self._serve, name="kiosk-http", daemon=True)
         self._thread.start()
         return self
@@ -187,7 +160,7 @@ class KioskServer:
                 self._thread.join(timeout=2.0)
             self._thread = None
         if self._log_handler is not None:
-            _LOG.removeHandler(self._log_handler)
+            self._log.removeHandler(self._log_handler)
             self._log_handler = None
         self._sock.close()
 

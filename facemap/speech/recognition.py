@@ -59,7 +59,10 @@ def _decoder(kind: str):
     results would depend on call history.  Fresh decoders are also
     thread-safe without a lock.
     """
-    from pocketsphinx import Decoder, get_model_path
+    from ..extras import require
+
+    ps = require("pocketsphinx")
+    Decoder, get_model_path = ps.Decoder, ps.get_model_path
 
     if kind == "align":
         return Decoder(samprate=MODEL_RATE, lm=None, loglevel="FATAL")
