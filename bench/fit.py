@@ -124,7 +124,7 @@ def main() -> None:
 
     # Whole fit on a 512x512 photo (the target is per 512x512 photo).
     sq = []
-    for name, img, _ in faces:
+    for _name, img, _ in faces:
         h, w = img.shape[:2]
         s = args.size / max(h, w)
         small = cv2.resize(img, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)

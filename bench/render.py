@@ -147,7 +147,7 @@ def bench_size(gl, size, seconds: float, rounds: int = 6) -> dict:
              "ceiling": ceiling}
     try:
         best = dict.fromkeys(modes, 0.0)
-        for name, f in modes.items():  # warm up: shader variants, first touch of buffers
+        for f in modes.values():  # warm up: shader variants, first touch of buffers
             for _ in range(5):
                 f()
         for _ in range(rounds):
@@ -227,9 +227,9 @@ def bench_window(seconds: float, rounds: int = 4) -> dict:
             nodes = pose_sequence(Rig(wf))
             k = [0]
             wins = {name: FaceWindow(photo, wf, size=size, vsync=False, dirty=(name == "dirty"),
-                                     frame_source=lambda t: nodes[k[0] % len(nodes)]) for name in ("dirty", "whole")}
+                                     frame_source=lambda t, nodes=nodes, k=k: nodes[k[0] % len(nodes)]) for name in ("dirty", "whole")}
             try:
-                def frame(win):
+                def frame(win, k=k):
                     def f():
                         win.step()
                         win._gl.ctx.finish()
@@ -237,7 +237,7 @@ def bench_window(seconds: float, rounds: int = 4) -> dict:
                     return f
 
                 best = dict.fromkeys(wins, 0.0)
-                for name, win in wins.items():
+                for win in wins.values():
                     for _ in range(5):
                         frame(win)()
                 for _ in range(rounds):

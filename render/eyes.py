@@ -253,7 +253,6 @@ def _eye_layers(photo: np.ndarray, opening: np.ndarray, iris: Iris, found: bool)
     d = np.hypot(xx - iris.centre[0], yy - iris.centre[1])
     disc = d <= iris.radius + 1.0
     # the whites: median of the bright visible pixels away from the iris, linear light
-    lum = rgb.astype(np.float64) @ np.array([0.299, 0.587, 0.114])
     away = opening & ~(d <= 1.4 * iris.radius) if found else opening
     pool = rgb[away] if away.sum() > 3 else rgb[opening] if opening.any() else rgb.reshape(-1, 3)
     pl = pool.astype(np.float64) @ np.array([0.299, 0.587, 0.114])

@@ -123,6 +123,8 @@ class OffscreenRenderer:
     @property
     def rest(self) -> np.ndarray:
         """Rest-pose node positions (N, 2), photo pixels."""
+        if self.renderer is None:
+            raise RenderError("OffscreenRenderer is closed")
         return self.renderer.mesh.rest
 
     def draw(self, nodes: np.ndarray | None = None, *, overlay: bool | None = None,
@@ -135,7 +137,7 @@ class OffscreenRenderer:
         whole frame, so the pixels inside are those of a full draw); the
         target keeps its old pixels outside it.
         """
-        if self._closed:
+        if self._closed or self.renderer is None:
             raise RenderError("OffscreenRenderer is closed")
         self._gl.make_current()
         ctx = self.ctx

@@ -24,7 +24,6 @@ import json
 import os
 import socket
 import struct
-import threading
 import wave
 import zlib
 from dataclasses import dataclass, field

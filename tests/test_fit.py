@@ -46,7 +46,7 @@ def test_default_fit_nme_on_six_faces(faces):
 def test_patent_path_classic_affine_registration(faces):
     cfg = FitConfig(detector="classic", init="affine", register=True)
     errs, unregistered = [], []
-    for name, img, truth in faces:
+    for _name, img, truth in faces:
         f = fit(img, config=cfg)
         assert f.detector == "classic" and f.init == "affine"
         assert f.residual_after < f.residual_before
@@ -63,7 +63,7 @@ def test_registration_improves_affine_placement(faces):
     composite, 0.067 -> 0.051 with leave-person-out composites.
     """
     before, after = [], []
-    for name, img, truth in faces:
+    for _name, img, truth in faces:
         before.append(nme(fit(img, detector="mesh", init="affine", register=False).ibug68, truth, slice(17, 68)))
         after.append(nme(fit(img, detector="mesh", init="affine", register=True).ibug68, truth, slice(17, 68)))
     assert np.mean(after) < np.mean(before) - 0.003, (before, after)

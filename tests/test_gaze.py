@@ -104,7 +104,7 @@ def test_the_iris_moves_the_way_the_gaze_says(eye_frames):
 def test_the_upper_lid_rides_with_a_vertical_look(eye_frames):
     for name, (wf, rig, _, _) in eye_frames.items():
         lid = wf.group("eye_l_upper_lid")[1:-1]
-        dv = lambda c: ((rig.pose(controls(**c))[lid] - rig.rest[lid]) @ rig.frame.v).mean()  # noqa: E731
+        dv = lambda c, rig=rig, lid=lid: ((rig.pose(controls(**c))[lid] - rig.rest[lid]) @ rig.frame.v).mean()  # noqa: E731
         full = rig.config.gaze_lid_follow * rig.config.gaze_travel_y * rig.frame.scale  # at the lid's middle
         assert dv(dict(gaze_y=-1)) < -0.4 * full, name  # looking up lifts it (the mean of a 1 - s^2 profile)
         assert dv(dict(gaze_y=1)) > 0.4 * full, name  # looking down lowers it

@@ -449,7 +449,7 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
     ends = [s0 + a.size / rec.sample_rate for s0, (_, a) in zip(starts, rec.segments)]
     assert 2 / fps - 0.01 <= starts[0] and ends[0] <= starts[1] and ends[1] <= (n - 1) / fps + 0.01, (starts, ends, n)
     audio = rec.audio()
-    for (t, a), s0 in zip(rec.segments, starts):
+    for (_, a), s0 in zip(rec.segments, starts):
         k = int(round(s0 * rec.sample_rate))
         np.testing.assert_array_equal(audio[k:k + a.size], a)
     pcm, sr = decode_audio(out)

@@ -104,7 +104,6 @@ def test_kiosk_eyes_pursue_the_visitor_smoothly(videos, face):
                 gaze.append(s.tick().controls[[GX, GY]])
                 clock.advance(1 / 30)
     g = np.array(gaze)
-    xs = np.concatenate([_xs(), _xs()]) + SIDE / 2
     target = np.array([v.gaze[0] if v is not None else np.nan for v in seen])
     # after the hand-over (0.3 s), the eyes never move faster than the pursuit's limit
     speed = np.abs(np.diff(g[15:, 0])) * 30

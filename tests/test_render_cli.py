@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 import cv2
 import numpy as np
 import pytest
@@ -80,7 +82,7 @@ def test_parse_size_and_atomic_write(tmp_path):
     assert parse_size("1280x720") == (1280, 720)
     assert parse_size("64X48") == (64, 48)
     for bad in ("0x10", "10", "axb", "99999x10"):
-        with pytest.raises(Exception):
+        with pytest.raises(argparse.ArgumentTypeError, match="size"):
             parse_size(bad)
     p = write_image(tmp_path / "x.png", np.full((4, 6, 4), 200, np.uint8))
     assert read_rgb(p).shape == (4, 6, 3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from facemap.controls import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls, neutral
-from facemap.rig import POSES, Rig, RigConfig, _corner_controls, face_frame
+from facemap.rig import POSES, Rig, RigConfig, face_frame
 from facemap.types import Wireframe, signed_areas
 from facemap.wireframe import default_wireframe
 

@@ -195,7 +195,7 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
                     write_atomic(book.outdir / job.output, video, mkdir=True)
                 except Exception as e:  # noqa: BLE001 - a result that cannot be fetched or written
                     _fail_or_retry(book, i, f"{type(e).__name__}: {' '.join(str(e).split())}", True, tries,
-                                   lambda: ac.add(submit(i)))
+                                   lambda i=i: ac.add(submit(i)))
                 else:
                     if job.fit is not None:
                         fit = "file"
@@ -213,7 +213,7 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
                     msg, transient = f"{type(e).__name__}: {' '.join(str(e).split())}", True
                 if not book.records[i].attempts:
                     book.records[i].attempts = 1
-                _fail_or_retry(book, i, msg, transient, tries, lambda: ac.add(submit(i)))
+                _fail_or_retry(book, i, msg, transient, tries, lambda i=i: ac.add(submit(i)))
             if book.records[i].status in ("done", "failed"):
                 inputs_of.pop(i, None)  # the job's audio and timeline bytes are no longer needed here
             fut.release()

@@ -143,7 +143,7 @@ def run_local(book: Book, tmp_root: Path, *, workers: int, cache_dir: str | None
         """
         others = set().union(*(q.faces for q in procs if q is not p))
         best = None
-        for k, i in enumerate(list(queue)):
+        for i in list(queue):
             key = photo_keys.get(i)
             st = fits.get(key) if key is not None else "ready"
             if isinstance(st, tuple):  # the photo's fit failed for good: so does this job

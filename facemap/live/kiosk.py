@@ -448,8 +448,6 @@ class KioskSession:
         return self._src() - self._t0
 
     def _work(self) -> None:
-        from ..speech.pipeline import control_track
-
         while True:
             item = self._jobs.get()
             if item is None:

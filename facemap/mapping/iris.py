@@ -361,7 +361,7 @@ def find_irises(image_bgr: np.ndarray, ibug68: np.ndarray, *, refine: int = 2) -
             m = _to_crop(a + shift, b + shift, flip=k == 1)
             eye, iris = _run_eye(image, m)
         inv = cv2.invertAffineTransform(m)
-        to_photo = lambda q: q @ inv[:, :2].T + inv[:, 2]  # noqa: E731
+        to_photo = lambda q, inv=inv: q @ inv[:, :2].T + inv[:, 2]  # noqa: E731
         lids_crop = np.r_[eye[0:9], eye[15:8:-1]]
         lids = to_photo(lids_crop)
         ip = to_photo(iris)

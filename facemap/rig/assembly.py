@@ -113,7 +113,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         # the blinks, so a lid that lifts (surprise, an upward look) never uncovers the fan's edge.
         self.eyeballs = eyeball_parts(wf)
         not_blink = np.array([k for k in range(N_CONTROLS) if k not in (_I["blink_l"], _I["blink_r"])])
-        for side, (centre, upper_ring, _) in self.eyeballs.items():
+        for side, (_centre, upper_ring, _) in self.eyeballs.items():
             lid = g.lids[side][0]
             nearest = lid[np.argmin(np.linalg.norm(p0[upper_ring, None] - p0[None, lid], axis=2), axis=1)]
             img[np.ix_(not_blink, upper_ring)] = img[np.ix_(not_blink, nearest)]

@@ -119,7 +119,7 @@ class _LidFields:
         node, so the travel is the iris's travel.  Both eyes turn together
         (conjugate gaze).
         """
-        cfg, g, f0 = self.config, self._groups, self._f0
+        cfg, f0 = self.config, self._f0
         gx = np.zeros((self._n, 2))
         for side, (centre, _, _) in eyeball_parts(self.wireframe).items():
             opening = self.wireframe.group(f"eye_{side}_opening")
@@ -127,7 +127,7 @@ class _LidFields:
             gx[centre] = (cfg.gaze_travel_x * half_w, 0.0)
         # looking down the lids lower with the cornea, looking up they lift: one linear field
         gy = self._lid_field(-cfg.gaze_lid_follow * cfg.gaze_travel_y, 0.0)
-        for side, (centre, _, _) in eyeball_parts(self.wireframe).items():
+        for centre, _, _ in eyeball_parts(self.wireframe).values():
             gy[centre] = (0.0, cfg.gaze_travel_y)
         return gx, gy
 

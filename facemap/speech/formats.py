@@ -547,7 +547,7 @@ def _parse_pgo(text: str, source: str, *, voice: int = 0, **_) -> AnyTimeline:
 
         fill, cls = Phoneme.SIL, PhonemeTimeline
     rows = []
-    for phs, w_end, wn in words:
+    for phs, w_end, _wn in words:
         for k, (frame, lab, pn) in enumerate(phs):
             stop = phs[k + 1][0] if k + 1 < len(phs) else w_end + 1  # end frame is inclusive
             try:

@@ -9,7 +9,7 @@ expressions.  Each pass is also usable alone.
 from __future__ import annotations
 
 
-from facemap.controls import CONTROL_NAMES
+from facemap.controls import CONTROL_NAMES  # noqa: F401 - the doctests use it
 
 from .blinks import add_blinks, blink_schedule
 from .expression import DEFAULT_RAMP, ExpressionTrack, add_expressions
