@@ -247,3 +247,48 @@ def astronaut_face(astronaut):
     crop = np.ascontiguousarray(bgr[y0:y0 + 256, x0:x0 + 256])
     moved = wf.with_nodes(wf.nodes - np.array([x0, y0], np.float32))
     return crop, retile_surround(moved, 256, 256)
+
+
+@pytest.fixture(scope="session")
+def pulse_env(tmp_path_factory):
+    """Environment (dict) for subprocesses whose default sound output is a private PulseAudio null sink."""
+    from _audio import alsa_pulse_plugin, keep_sink_awake
+
+    exe = shutil.which("pulseaudio")
+    if exe is None:
+        pytest.skip("pulseaudio not installed (apt install pulseaudio)")
+    if not alsa_pulse_plugin():
+        pytest.skip("ALSA's pulse plugin is missing (apt install libasound2-plugins)")
+    d = tmp_path_factory.mktemp("pulse")
+    run = d / "run"
+    run.mkdir()
+    sock = run / "native"
+    # The server gets its own HOME and runtime dir; clients only need PULSE_SERVER.
+    client_env = dict(os.environ, PULSE_SERVER=f"unix:{sock}")
+    env = dict(client_env, HOME=str(d), XDG_RUNTIME_DIR=str(run))
+    # -n: no default.pa (no hardware probing); the null sink paces playback in real time.
+    proc = subprocess.Popen(
+        [exe, "--daemonize=no", "--exit-idle-time=-1", "-n", "--use-pid-file=no", "--disable-shm=yes",
+         "--log-target=stderr", "--load=module-null-sink sink_name=facemap_null rate=44100",
+         f"--load=module-native-protocol-unix socket={sock} auth-anonymous=1"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 10
+    while not sock.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            err = proc.stderr.read().decode(errors="replace")[-400:]
+            pytest.skip(f"pulseaudio did not start: {err}")
+        time.sleep(0.05)
+    keeper = keep_sink_awake(client_env)
+    try:
+        yield client_env
+    finally:
+        for p in (keeper, proc):
+            if p is None:
+                continue
+            p.terminate()
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()

@@ -1,24 +1,16 @@
 """Sound out and clocks: wall clock, the audio clock's arithmetic, the no-device fallback,
 and the real audio path through a PulseAudio null sink (paced in real time).
 
-``pulse_env`` (session) starts a private PulseAudio server with a null sink
-and gives the environment a subprocess needs to reach it (PortAudio -> ALSA's
-pulse plugin -> the server).  PortAudio lists its devices once, when
-``sounddevice`` is imported, so every real-device check runs in a fresh
-interpreter with that environment.
+``pulse_env`` (session, tests/conftest.py) starts a private PulseAudio server
+with a null sink and gives the environment a subprocess needs to reach it
+(PortAudio -> ALSA's pulse plugin -> the server).  PortAudio lists its devices
+once, when ``sounddevice`` is imported, so every real-device check runs in a
+fresh interpreter with that environment (``_audio.run_python``).
 """
 
 from __future__ import annotations
 
-import glob
-import json
 import os
-import shutil
-import subprocess
-import sys
-import textwrap
-import time
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -35,95 +27,7 @@ from facemap.live.audio_out import (
     open_output,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-# ------------------------------------------------------------ PulseAudio
-
-
-def _alsa_pulse_plugin() -> bool:
-    return bool(glob.glob("/usr/lib/*/alsa-lib/libasound_module_pcm_pulse.so")
-                or glob.glob("/usr/lib/alsa-lib/libasound_module_pcm_pulse.so"))
-
-
-_PULSE: dict = {}  # the one server of the session, whichever module's fixture started it
-
-
-@pytest.fixture(scope="session")
-def pulse_env(tmp_path_factory):
-    """Environment (dict) for subprocesses whose default sound output is a PulseAudio null sink."""
-    if "env" in _PULSE:  # another test module imported this fixture and started the server
-        yield _PULSE["env"]
-        return
-    exe = shutil.which("pulseaudio")
-    if exe is None:
-        pytest.skip("pulseaudio not installed (apt install pulseaudio)")
-    if not _alsa_pulse_plugin():
-        pytest.skip("ALSA's pulse plugin is missing (apt install libasound2-plugins)")
-    d = tmp_path_factory.mktemp("pulse")
-    run = d / "run"
-    run.mkdir()
-    sock = run / "native"
-    # The server gets its own HOME and runtime dir; clients only need PULSE_SERVER.
-    client_env = dict(os.environ, PULSE_SERVER=f"unix:{sock}")
-    env = dict(client_env, HOME=str(d), XDG_RUNTIME_DIR=str(run))
-    # -n: no default.pa (no hardware probing); the null sink paces playback in real time.
-    proc = subprocess.Popen(
-        [exe, "--daemonize=no", "--exit-idle-time=-1", "-n", "--use-pid-file=no", "--disable-shm=yes",
-         "--log-target=stderr", "--load=module-null-sink sink_name=facemap_null rate=44100",
-         f"--load=module-native-protocol-unix socket={sock} auth-anonymous=1"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 10
-    while not sock.exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            err = proc.stderr.read().decode(errors="replace")[-400:]
-            pytest.skip(f"pulseaudio did not start: {err}")
-        time.sleep(0.05)
-    keeper = _keep_sink_awake(client_env)
-    _PULSE["env"] = client_env
-    try:
-        yield client_env
-    finally:
-        _PULSE.clear()
-        for p in (keeper, proc):
-            if p is None:
-                continue
-            p.terminate()
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-
-
-def _keep_sink_awake(env: dict) -> subprocess.Popen | None:
-    """Play silence into the null sink at low latency for as long as the server runs.
-
-    A null sink with no stream falls back to 2 s processing blocks, so every
-    stream that (re)connects -- a new one, or one recovering from an underrun
-    -- waits up to 2 s before it plays.  A real sink does not; a low-latency
-    stream kept connected makes the null sink behave like one.
-    """
-    exe = shutil.which("pacat")
-    if exe is None or not os.path.exists("/dev/zero"):
-        return None
-    with open("/dev/zero", "rb") as zeros:
-        return subprocess.Popen([exe, "-p", "--latency-msec=20", "--raw", "--format=s16le", "--rate=22050",
-                                 "--channels=1"], stdin=zeros, env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
-def run_python(code: str, env: dict, timeout: float = 60) -> dict:
-    """Run ``code`` in a fresh interpreter (repo on sys.path); it prints one JSON line last."""
-    env = dict(env, PYTHONPATH=str(ROOT) + os.pathsep + env.get("PYTHONPATH", ""))
-    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], env=env, capture_output=True, text=True,
-                       timeout=timeout, cwd=ROOT)
-    assert r.returncode == 0, f"subprocess failed ({r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
-    out = json.loads(r.stdout.strip().splitlines()[-1])
-    out["_stderr"] = r.stderr
-    return out
-
+from _audio import run_python
 
 # ------------------------------------------------------------ wall clock
 

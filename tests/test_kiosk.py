@@ -35,7 +35,7 @@ from facemap.live.kiosk_http import MAX_BODY, BindError, check_bind, is_loopback
 from facemap.rig import Rig
 from facemap.speech.visemes import MOUTH_INDEX
 
-from test_audio_out import pulse_env, run_python  # noqa: F401 - a fixture, shared
+from _audio import run_python
 
 ROOT = Path(__file__).resolve().parents[1]
 _I = {n: i for i, n in enumerate(CONTROL_NAMES)}

@@ -17,7 +17,7 @@ from facemap.fitfile import Fit, save_fit
 from facemap.live.player import Player, Utterance, run_window, utterance_from_text
 from facemap.rig import Rig
 
-from test_audio_out import pulse_env, run_python  # noqa: F401 - a fixture, shared
+from _audio import run_python
 
 pytestmark = pytest.mark.window
 
