@@ -124,6 +124,10 @@ for name, msg in BAD_IMAGES.items():
 bad("image-composite-second-of-three-faceless",
     ["composite", "{in}/face.png", "{in}/noface.png", "{in}/face.jpg", "-o", "{out}/ref", "--no-mirror"],
     "{in}/noface.png: no face found")
+# the other commands that read a photo: a missing one is the same one line
+for _cmd, _rest in (("sheet", ["-o", "{out}/s.png"]), ("faces", []), ("view", []), ("play", ["Hi."]),
+                    ("edit", ["-o", "{out}/e.json"]), ("export-web", ["Hi.", "-o", "{out}/web"])):
+    bad(f"image-{_cmd}-missing.png", [_cmd, "{in}/missing.png", *_rest], ("{in}/missing.png", "no such file"))
 for name, size in GOOD_IMAGES.items():
     good(f"image-fit-{name}", ["fit", "{in}/" + name, "-o", "{out}/fit.json", "--no-register"], ["fit.json"],
          check=f"fit_size:{size[0]}x{size[1]}")
@@ -739,12 +743,38 @@ def test_outputs_get_the_mode_a_normal_write_gives(inputs, tmp_path, capfd, umas
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fit.json", "hi.mp4", "hi.tsv", "overlay.png", "ref"]
 
 
-def test_table_size():
-    n = len(ROWS) + len(REQS)
-    print(f"\nbad-input table: {len(ROWS)} command-line rows + {len(REQS)} HTTP rows = {n} cases")
-    assert n >= 200
+# Commands with no row of their own, and where their bad input is checked instead.
+_NOT_IN_TABLE = {
+    "batch": "a job list's problems are all reported at once (tests/test_batch.py)",
+}
+
+
+def test_table_covers_every_command_and_route(astronaut_face):
+    """Every command of the CLI, and every route of the kiosk's API, has rows here (or says where instead)."""
+    from facemap.cli.main import build_parser
+    from facemap.fitfile import Fit
+    from facemap.live.audio_out import WallOutput
+    from facemap.live.kiosk import Face, KioskSession
+    from facemap.live.kiosk_app import build_app
+    from facemap.rig import Rig
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    commands = set(sub.choices)
+    in_table = {r.argv[0] for r in ROWS}
+    assert in_table <= commands, in_table - commands
+    assert not in_table & set(_NOT_IN_TABLE), "a command with rows is still listed as having none"
+    assert commands - in_table == set(_NOT_IN_TABLE), f"commands without rows: {commands - in_table - set(_NOT_IN_TABLE)}"
+    # the API's routes (the page's own files and feed are read-only GETs, tested in test_web.py)
+    photo, wf = astronaut_face
+    fit = Fit(wireframe=wf, width=256, height=256, features=np.zeros((5, 2), np.float32))
+    with KioskSession(Face(photo, fit, Rig(wf)), WallOutput()) as s:
+        api = {r.path.split("{")[0].rstrip("/") or "/" for r in build_app(s).routes}
+    hit = {"/" + q.path.split("/")[1] for q in REQS}
+    assert api - {"/login"} <= hit, api - hit  # /login is a form for people (test_web.py)
+    # each row once, both kinds of row, and every area the table covers
     assert len({r.id for r in ROWS}) == len(ROWS) and len({r.id for r in REQS}) == len(REQS)
-    # Both kinds of row are there, and every area the table covers.
     for area in ("image-", "text-", "timeline-", "audio-", "fit-", "out-"):
         assert any(r.id.startswith(area) and r.expect is not None for r in ROWS), area
     assert any(r.expect is None for r in ROWS) and any(q.status < 400 for q in REQS)
+    print(f"\nbad-input table: {len(ROWS)} command-line rows + {len(REQS)} HTTP rows, "
+          f"{len(in_table)} of {len(commands)} commands")

@@ -18,11 +18,13 @@ import numpy as np
 import pytest
 
 from facemap.controls import CONTROL_NAMES
+from facemap.export import decode_audio, probe
 from facemap.fitfile import Fit
 from facemap.live.audio_out import ManualClock, WallOutput
 from facemap.live.camera import Camera, LookConfig, VisitorTracker, gaze_toward
 from facemap.live.kiosk import Face, KioskConfig, KioskSession
 from facemap.rig import Rig
+from facemap.speech import synthesize
 from facemap.speech.gaze import PursuitConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -154,7 +156,39 @@ def test_cli_kiosk_photo_with_a_camera_looks_and_says_tagged_text(videos, tmp_pa
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert "unknown tag [smlie]" in r.stderr  # the bad line is refused, the kiosk goes on
-    assert out.is_file() and out.stat().st_size > 1000
+    # The recording is the face as shown, with the sound heard: 64x64 at 10 fps, as long as its sound.
+    info = probe(out)
+    v = info["video"]
+    assert (v["width"], v["height"], v["fps"]) == (64, 64, 10.0)
+    assert info["audio"]["duration"] == pytest.approx(v["frames"] / 10, abs=0.15)
+    # What was heard is "Hello there!" once: the tag is not read out, and the refused line is not said.
+    pcm, sr = decode_audio(out)
+    sp = synthesize("Hello there!")
+    heard, want = _voiced_s(pcm, sr), _voiced_s(sp.audio, sp.sample_rate)
+    assert heard == pytest.approx(want, rel=0.15), (heard, want)
+    # The face moved while it was shown (speech, the look toward the visitor, idle motion), frame to frame.
+    frames = np.stack([f for f, _ in zip(_frames(out), range(v["frames"]))])
+    assert frames.shape[0] == v["frames"] and np.abs(np.diff(frames.astype(np.int16), axis=0)).max() > 20
+
+
+def _voiced_s(audio: np.ndarray, sample_rate: int) -> float:
+    """Seconds of ``audio`` in 20 ms windows louder than a tenth of its loudest window (RMS)."""
+    w = sample_rate // 50
+    x = audio[: audio.size // w * w].astype(np.float64).reshape(-1, w)
+    rms = np.sqrt((x ** 2).mean(axis=1))
+    return float((rms > 0.1 * rms.max()).sum() * 0.02)
+
+
+def _frames(path: Path):
+    cap = cv2.VideoCapture(str(path))
+    try:
+        while True:
+            ok, f = cap.read()
+            if not ok:
+                return
+            yield f
+    finally:
+        cap.release()
 
 
 # ------------------------------------------------------------------ tags through the kiosk

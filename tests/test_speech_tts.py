@@ -130,19 +130,25 @@ def test_bad_rate_is_an_error():
 
 
 def test_concurrent_calls_are_serialised():
+    """Four threads synthesising at once each get what one call alone gets: espeak-ng's state is not shared."""
+    texts = ["One two three.", "Four five six seven."]
+    alone = [synthesize(t) for t in texts]
     results: dict[int, Speech] = {}
 
     def speak(i):
-        results[i] = synthesize(["One two three.", "Four five six seven."][i % 2])
+        results[i] = synthesize(texts[i % 2])
 
     threads = [threading.Thread(target=speak, args=(i,)) for i in range(4)]
     for th in threads:
         th.start()
     for th in threads:
         th.join()
+    assert sorted(results) == [0, 1, 2, 3]
     for i, sp in results.items():
-        n = len(sp.timeline.without_silence())
-        assert n == len(results[i % 2].timeline.without_silence())
+        ref = alone[i % 2]
+        assert [t.value for t in sp.timeline.without_silence()] == [t.value for t in ref.timeline.without_silence()]
+        # the length of its own text (espeak-ng's varies by a few per cent a call; the other text's is 75 % longer)
+        assert sp.audio.size == pytest.approx(ref.audio.size, rel=0.05)
         assert abs(sp.timeline.end - sp.duration) <= 2
 
 
