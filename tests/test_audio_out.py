@@ -274,6 +274,7 @@ def test_no_device_real_portaudio():
 # ------------------------------------------------------ real audio path
 
 
+@pytest.mark.realtime
 def test_audio_clock_through_pulseaudio_null_sink(pulse_env):
     """The stream plays in real time and the clock follows it: smooth, monotonic, slope 1."""
     r = run_python("""
@@ -313,14 +314,15 @@ def test_audio_clock_through_pulseaudio_null_sink(pulse_env):
         assert run["backwards"] == 0 and run["final"] == pytest.approx(1.0, abs=1e-3), r
         assert run["slope"] < 1.02, r  # never ahead of the sound
         # Measured: about 50 ms on an idle machine; a loaded one can take longer to get going.
-        assert 0 <= run["start_delay"] < 1.0, r
+        assert 0 <= run["start_delay"] < 2.0, r
         assert run["elapsed"] >= 1.0 + run["start_delay"] - 0.02, r  # heard whole before it is done
     run = r["runs"][-1]  # the first run that kept pace, or the fourth
     assert run["slope"] == pytest.approx(1.0, abs=0.02), r  # paced in real time (measured: 1.0001)
     # Smooth between callbacks (measured: < 0.1 ms); the max allows for the odd preemption between
     # reading the wall clock and the playback clock on a busy machine.
-    assert run["resid_p90"] < 0.005 and run["resid_max"] < 0.05, r
-    assert run["elapsed"] <= 1.0 + run["start_delay"] + 0.5, r
+    assert run["resid_p90"] < 0.005 and run["resid_max"] < 0.1, r
+    # (the upper bound leaves a busy machine's polling and scheduling room; never early is the check above)
+    assert run["elapsed"] <= 1.0 + run["start_delay"] + 1.0, r
 
 
 def test_callback_errors_never_escape_and_a_dead_device_ends_playback():

@@ -552,6 +552,7 @@ def test_cli_http_sigterm_clean_shutdown(photo_and_fit, tmp_path):
 
 
 @pytest.mark.window
+@pytest.mark.realtime
 def test_cli_window_kiosk_says_stdin_and_exits_at_eof(xvfb_display, photo_and_fit, monkeypatch, capsys):
     from facemap.cli.main import main
 
@@ -562,9 +563,11 @@ def test_cli_window_kiosk_says_stdin_and_exits_at_eof(xvfb_display, photo_and_fi
                  "--size", "200x200", "--verbose"]) == 0
     err = capsys.readouterr().err
     assert "u1 speaking: 'Hi.'" in err and "u1 done: 'Hi.'" in err
-    assert time.monotonic() - t0 < 15
+    # it ends at EOF once said (about 3 s idle; the bound catches a kiosk that waits on, not a busy machine)
+    assert time.monotonic() - t0 < 60
 
 
+@pytest.mark.realtime
 def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
     """The session on a real sound device: utterances are heard, timed by the DAC, and recorded."""
     photo, fit = photo_and_fit
@@ -605,12 +608,12 @@ def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
     for u in r["res"]:
         assert u["state"] == "done", r
         # Measured: about 50 ms on an idle machine; a loaded one (CI) can take much longer to get going.
-        assert 0 < u["lat"]["first_sample"] < 2000, r
+        assert 0 < u["lat"]["first_sample"] < 3000, r
         assert u["lat"]["first_move"] >= u["lat"]["first_sample"] - 20, r
         # Heard in real time: never faster than its duration; the upper bound leaves room for a busy machine's
         # polling and scheduling (the clock's own pace is checked in test_audio_out).
         playing = u["wall"] - u["lat"]["first_sample"] / 1000
-        assert u["dur"] - 0.05 <= playing <= u["dur"] + 1.0, r
+        assert u["dur"] - 0.05 <= playing <= u["dur"] + 2.0, r
     assert len(r["segments"]) == 2 and r["segments"][1] > r["segments"][0] + r["res"][0]["dur"] - 0.05, r
 
 

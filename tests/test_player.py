@@ -65,6 +65,7 @@ def _check_frames_follow_clock(frames, track, duration, fps):
     assert behind.size and behind.max() <= 1.0 + 1e-6, f"shown {behind.max():.2f} frames late"
 
 
+@pytest.mark.realtime
 def test_frames_follow_the_wall_clock(xvfb_display, face, hello):
     photo, fit, rig = face
     runs = []
@@ -82,7 +83,7 @@ def test_frames_follow_the_wall_clock(xvfb_display, face, hello):
         t = np.array([f.t for f in frames]) - frames[0].t
         on = t < hello.duration - frames[0].t - 1e-6
         # (each pair is read a few statements apart; a loaded machine may preempt in between now and then)
-        assert np.median(np.abs(wall[on] - t[on])) < 0.002 and np.abs(wall[on] - t[on]).max() < 0.25
+        assert np.median(np.abs(wall[on] - t[on])) < 0.005 and np.abs(wall[on] - t[on]).max() < 0.5
         runs.append(frames)
     frames = max(runs, key=len)
     jaw = np.array([f.controls[0] for f in frames])

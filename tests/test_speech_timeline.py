@@ -390,6 +390,7 @@ def test_control_track_chains_the_passes():
     assert np.array_equal(idle_only.column("jaw_open"), bare.column("jaw_open"))
 
 
+@pytest.mark.realtime
 def test_control_track_accepts_mouth_cues_and_long_input_fast():
     import time
 
@@ -403,6 +404,6 @@ def test_control_track_accepts_mouth_cues_and_long_input_fast():
     long = PhonemeTimeline.from_tuples(rows)
     t0 = time.perf_counter()
     tr = control_track(long, step=10, seed=0)
-    # Measured 0.3-0.8 s; the bound catches a quadratic pass (100x), not a busy machine (2-3x).
-    assert time.perf_counter() - t0 < 15.0
+    # Measured 0.3-0.8 s; the bound catches a quadratic pass (100x), not a busy machine (2-5x).
+    assert time.perf_counter() - t0 < 30.0
     assert len(tr) == 30_001

@@ -325,6 +325,7 @@ def test_frame_at_a_time_equals_the_python_renderer_in_the_mouth_box(browser, de
             assert float(np.abs(got.astype(np.int16) - photo[..., ::-1]).mean()) > 1.0
 
 
+@pytest.mark.realtime
 def test_export_plays_to_the_end_from_file_url(browser, demo):
     clip = _clip(demo)
     browser.get((demo / "index.html").as_uri())
@@ -368,6 +369,7 @@ def kiosk(astronaut_face):
     s.close()
 
 
+@pytest.mark.realtime
 def test_kiosk_page_mouth_moves_within_300_ms_of_say_on_the_audio_clock(browser, kiosk):
     s, srv = kiosk
     browser.get(srv.url + "/?size=256x256")
