@@ -1,3 +1,4 @@
+// @ts-check
 // facemap's browser player: the face of render/renderer.py in WebGL2, posed by facemap/rig.py's
 // fields, on the Web Audio clock.  Plain script, no build step; data formats in
 // facemap/web/bundle.py, shaders generated from shaders/*.glsl (facemap/web/shaders_es.py).
@@ -541,7 +542,7 @@
     // Mean |difference| (0-255) of the mouth box's pixels against `ref` (a previous readMouth), and the pixels.
     readMouth() {
       const gl = this.gl, face = this.face, W = this.canvas.width, H = this.canvas.height;
-      const [x, yTop, w, h] = letterbox(face.width, face.height, W, H);
+      const [x, yTop, w] = letterbox(face.width, face.height, W, H);
       const [bx, by, bw, bh] = face.data.mouth.box, s = w / face.width;
       const x0 = Math.max(0, Math.floor(x + bx * s)), x1 = Math.min(W, Math.ceil(x + (bx + bw) * s));
       const y0 = Math.max(0, Math.floor(yTop + by * s)), y1 = Math.min(H, Math.ceil(yTop + (by + bh) * s));
@@ -689,6 +690,26 @@
   // The kiosk's face on any screen: the host streams each utterance (Server-Sent Events) as it
   // starts saying it; idle motion and blinks come from the host's own ambient chunks, on the
   // page's clock; the mouth follows the utterance's sound on the page's audio clock.
+  /**
+   * One utterance as the kiosk's page follows it: the host's id and text, then what the page made of it.
+   * @typedef {object} PageUtterance
+   * @property {string} id
+   * @property {string} text
+   * @property {number} t_event  performance.now() when its event came
+   * @property {string} state  'loading', 'speaking', 'done', 'stopped' or 'failed'
+   * @property {string} [error]  why it failed
+   * @property {Track} [track]  its controls
+   * @property {AudioBufferSourceNode} [source]  its sound, playing
+   * @property {number} [startAt]  when its sound starts, on the audio clock (s)
+   * @property {number} [durationMs]
+   * @property {number} [t_start]  performance.now() when its sound was started
+   * @property {Uint8Array} [mouthRef]  the mouth box's pixels at its start (Renderer.readMouth)
+   * @property {Array<Array<number>>} [frames]  [performance.now(), utterance ms] of its latest frames
+   * @property {number} [t_first_move]  performance.now() of the first frame whose mouth moved
+   * @property {number} [first_move_ms]  that frame's time in the utterance
+   * @property {number} [first_move_diff]  how much its mouth box changed (0-255)
+   */
+
   class Kiosk {
     constructor(canvas, face, opts) {
       this.face = face;
@@ -696,7 +717,9 @@
       this.base = (opts && opts.base) || '';
       this.ambientMs = 0;
       this.ambient = new Map();   // chunk index -> Track (or a pending promise)
+      /** @type {Object<string, PageUtterance>} */
       this.utterances = {};       // id -> {t_event, t_start, t_first_move, state, ...}
+      /** @type {PageUtterance | null} */
       this.current = null;
       this.frames = [];
       this.lastFrame = null;      // {session_ms, utterance, utterance_ms, perf}
@@ -759,7 +782,8 @@
     }
 
     async _speaking(msg) {
-      const u = this.utterances[msg.id] = { id: msg.id, text: msg.text, t_event: performance.now(), state: 'loading' };
+      const u = this.utterances[msg.id] = /** @type {PageUtterance} */ ({ id: msg.id, text: msg.text,
+                                                                           t_event: performance.now(), state: 'loading' });
       const [track, audio] = await Promise.all([
         decodeTree(msg.track).then(d => new Track(d)),
         (msg.audio ? Promise.resolve(base64Bytes(msg.audio.base64).buffer)
