@@ -367,6 +367,48 @@ def test_http_keep_alive(served):
     c.close()
 
 
+def _open_events(srv):
+    """A raw ``GET /events``: the socket, and its first event (``hello``)."""
+    import socket
+
+    host, port = srv.server_address[:2]
+    sock = socket.create_connection((host, port), timeout=10)
+    sock.sendall(b"GET /events HTTP/1.1\r\nHost: x\r\n\r\n")
+    got = b""
+    while b"event: hello" not in got:
+        chunk = sock.recv(4096)
+        assert chunk, got
+        got += chunk
+    assert got.startswith(b"HTTP/1.1 200") and b"text/event-stream" in got
+    return sock
+
+
+def test_http_event_stream_is_let_go_when_its_page_goes(served):
+    _, srv = served
+    sock = _open_events(srv)
+    _wait(lambda: srv.web.hub.n_streams == 1, what="the stream to subscribe")
+    sock.close()  # the page goes away without a word: the server notices it at once, not at the next event
+    _wait(lambda: srv.web.hub.n_streams == 0, what="the stream to be let go")
+
+
+def test_http_close_ends_open_event_streams_and_frees_the_port(face):
+    s = KioskSession(face, WallOutput(), config=KioskConfig(idle=False))
+    srv = make_server(s, "127.0.0.1", 0).start()
+    sock = _open_events(srv)
+    srv.close()  # returns once uvicorn has stopped: the open stream ended first
+    rest = b""
+    while True:
+        chunk = sock.recv(4096)
+        if not chunk:
+            break
+        rest += chunk
+    sock.close()
+    assert rest.endswith(b"0\r\n\r\n")  # the stream's last chunk: it ended, it was not cut
+    again = make_server(s, "127.0.0.1", srv.server_address[1])  # the port is free again
+    again.close()
+    s.close()
+
+
 def test_bind_address_checks():
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0") and not is_loopback("8.8.8.8")
