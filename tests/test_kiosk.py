@@ -367,6 +367,20 @@ def test_http_keep_alive(served):
     c.close()
 
 
+def test_http_a_fault_of_the_kiosk_is_a_json_500_and_one_line_on_stderr(served, capfd, monkeypatch):
+    s, srv = served
+
+    def broken():
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(s, "health", broken)
+    st, body, ctype = _req(srv, "GET", "/health")
+    assert st == 500 and ctype == "application/json" and "ZeroDivisionError" in body["error"], body
+    err = capfd.readouterr().err
+    assert "error answering GET /health: ZeroDivisionError: division by zero" in err and "Traceback" not in err
+    assert _req(srv, "GET", "/status")[0] == 200  # and it goes on answering
+
+
 def _open_events(srv):
     """A raw ``GET /events``: the socket, and its first event (``hello``)."""
     import socket

@@ -267,9 +267,9 @@ class _Api:
         if not self._authorized(request):
             return self._refuse(request)
         body = await self._json_body(request, required=True)
-        if not isinstance(body, dict):
-            return body if isinstance(body, Response) else _error(HTTPStatus.BAD_REQUEST, "the body must be a JSON "
-                                                                                          "object")
+        if isinstance(body, Response):
+            return body
+        body = body or {}  # (required: an empty body was answered above)
         if "text" not in body:
             return _error(HTTPStatus.BAD_REQUEST, "missing 'text': send {\"text\": \"what to say\"}")
 
@@ -408,6 +408,9 @@ class _Api:
         return _error(HTTPStatus.METHOD_NOT_ALLOWED, "use GET or POST")
 
     async def failed(self, request: Request, exc: Exception) -> Response:
+        # a fault of the kiosk's, not of the request: said on stderr (the kiosk's own news), one line
+        print(f"facemap kiosk: error answering {request.method} {request.url.path}: {type(exc).__name__}: "
+              f"{' '.join(str(exc).split())}", file=sys.stderr, flush=True)
         return _error(HTTPStatus.INTERNAL_SERVER_ERROR, f"the kiosk failed to answer ({type(exc).__name__})", _CLOSE)
 
 
