@@ -24,13 +24,14 @@ from typing import Mapping
 
 import numpy as np
 
+from .errors import FacemapError
 from .types import FEATURE_NAMES, Landmarks, Wireframe
 
 FORMAT = "facemap-fit"
 VERSION = 1
 
 
-class FitFileError(ValueError):
+class FitFileError(FacemapError, ValueError):
     """A fit.json that cannot be read; the message names the file and the problem."""
 
 
@@ -134,8 +135,12 @@ def load_fit(path: str | os.PathLike) -> Fit:
         raise FitFileError(f"{path}: no such fit file") from None
     except OSError as e:
         raise FitFileError(f"{path}: cannot read the fit file ({e.strerror or e})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise FitFileError(f"{path}: not a JSON fit file ({e})") from None
+    except UnicodeDecodeError:
+        raise FitFileError(f"{path}: not a JSON fit file (not UTF-8 text: a photo or another binary file?)") from None
+    except RecursionError:
+        raise FitFileError(f"{path}: not a JSON fit file (nested too deeply)") from None
+    except json.JSONDecodeError as e:
+        raise FitFileError(f"{path}: not a JSON fit file (line {e.lineno}, column {e.colno}: {e.msg})") from None
     return fit_from_json(d, path)
 
 

@@ -157,8 +157,12 @@ def test_batch_video_is_the_speak_video(local_run, inputs, tmp_path):
     assert ref.read_bytes() == (out / "cues.mp4").read_bytes()
 
 
-def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs):
-    result, out, _ = local_run
+def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs, tmp_path):
+    import shutil
+
+    result, made, _ = local_run
+    out = tmp_path / "resumed"  # a copy: the other tests read the shared run's folder, in any order
+    shutil.copytree(made, out)
     jobs = load_jobs(inputs / "jobs.jsonl")
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in out.glob("*.mp4")}
     again = run_batch(jobs, out, BatchConfig(workers=2, resume=True))
@@ -185,7 +189,7 @@ def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs):
 def test_dask_local_cluster_same_videos_bad_jobs_isolated_killed_worker(local_run, inputs, tmp_path):
     distributed = pytest.importorskip("distributed", reason="pip install 'facemap[cluster]'")
     _, local_out, _ = local_run
-    # hello.mp4 was compared with speak above (and is compared again below); morning.mp4 was redone by resume
+    # hello.mp4 was compared with speak above (and is compared again below)
     local_videos = {n: (local_out / n).read_bytes() for n in ("hopper.mp4", "cues.mp4")}
     jobs = load_jobs(inputs / "jobs.jsonl")
     out = tmp_path / "dask"
@@ -296,6 +300,19 @@ def test_command_line_exit_status_summary_and_report(inputs, local_run, tmp_path
     assert (out / "given-fit.mp4").read_bytes() == hello == (out / "sub" / "one.mp4").read_bytes()
     r = _facemap("batch", jobs, "-o", out, "--resume", "--workers", "1")
     assert r.stdout.strip().splitlines()[-1].startswith("batch: 3 jobs: 0 done, 2 skipped (already made), 1 failed")
+    # the report of the resumed run covers the whole job list: the made ones as skipped
+    report = [json.loads(x) for x in (out / "report.jsonl").read_text().splitlines()]
+    assert [(x["output"], x["status"]) for x in report] == [
+        ("sub/one.mp4", "skipped"), ("grey.mp4", "failed"), ("given-fit.mp4", "skipped")]
+
+
+def test_summary_plurals():
+    from facemap.batch.report import Summary
+
+    one = Summary(jobs=1, done=1, skipped=0, failed=0, seconds=2.0, fits_made=1, fit_hits=0).line("out")
+    assert one.startswith("batch: 1 job: 1 done, 0 failed in 2.0 s (30.0 jobs/min); fit: 1 made, 0 from the cache")
+    two = Summary(jobs=2, done=0, skipped=2, failed=0, seconds=1.0, fits_made=0, fit_hits=0).line("out")
+    assert two.startswith("batch: 2 jobs: 0 done, 2 skipped (already made), 0 failed in 1.0 s; fits: 0 made")
 
 
 def _umask() -> int:
