@@ -29,7 +29,8 @@ requests get no CORS headers unless ``cors=ORIGIN`` names their origin.
 
 Errors are JSON ``{"error": message}``: 400 bad JSON / missing, empty or
 non-string text / unknown voice / bad rate, 404 unknown path, 405 wrong
-method, 411 no Content-Length, 413 body or text too large, 429 queue full, 503 shutting down.
+method, 411 no Content-Length, 413 body or text too large, 429 queue full, 503 shutting down, 500 a
+fault of the kiosk's own (also one line on stderr).
 
 The server binds to loopback unless ``allow_remote`` is given, and then only
 with a token: exposing the kiosk is a decision to make on purpose.  A request
@@ -39,7 +40,10 @@ gets a 400 in the same JSON shape.
 The app (routes, auth, limits, CORS, the event stream) is
 ``facemap.live.kiosk_app``; the address, token and rate checks are
 ``facemap.live.kiosk_guard``.  This module binds the socket, runs uvicorn on
-it and stops it cleanly.
+it and stops it cleanly: ``close()`` ends the event streams, tells uvicorn
+to exit (``should_exit``) and waits for its thread.  Without the ``web`` extra
+(Starlette, uvicorn) this module still imports and its checks still work;
+``make_server`` is then a one-line ``MissingExtra`` error naming it.
 """
 
 from __future__ import annotations
