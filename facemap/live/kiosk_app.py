@@ -3,11 +3,14 @@ and the HTTP protocol uvicorn serves it with (h11, with its parse errors in the 
 
 The routes, answers and limits are those ``facemap.live.kiosk_http``
 documents; this module builds the app, and the server there runs it on
-uvicorn.  The session's methods take its lock (and ``/say`` may ask
-espeak-ng about a voice), so each runs on the thread pool, never on the
-event loop.  ``/events`` waits for its stream's next message on a thread of
-its own (a bounded number of them), so a page that goes away is let go at
-once.
+uvicorn.  The session's own calls (``say``, ``stop``, ``status``, ``health``)
+take its lock for a moment and are made on the event loop: a hop to the
+thread pool and back costs more than they do, and ``/say`` is the path the
+mouth waits on (a voice ``/say`` has not seen before is tried once with
+espeak-ng, a few milliseconds).  What takes longer (the face's bundle, an
+idle chunk, a WAV) runs on the thread pool.  ``/events`` waits for its
+stream's next message on a thread of its own (a bounded number of them), so
+a page that goes away is let go at once.
 """
 
 from __future__ import annotations
@@ -248,19 +251,19 @@ class _Api:
     # ----------------------------------------------------------------- the API
 
     async def health(self, request: Request) -> Response:
-        h = await run_in_threadpool(self.session.health)
+        h = self.session.health()
         return _json(HTTPStatus.OK if h["ok"] else HTTPStatus.SERVICE_UNAVAILABLE, h)
 
     async def status(self, request: Request) -> Response:
         if not self._authorized(request):
             return self._refuse(request)
-        return _json(HTTPStatus.OK, await run_in_threadpool(self.session.status))
+        return _json(HTTPStatus.OK, self.session.status())
 
     async def utterance(self, request: Request) -> Response:
         if not self._authorized(request):
             return self._refuse(request)
         uid = request.path_params["uid"]
-        d = await run_in_threadpool(self.session.utterance, uid)
+        d = self.session.utterance(uid)
         return _error(HTTPStatus.NOT_FOUND, f"no utterance {uid!r}") if d is None else _json(HTTPStatus.OK, d)
 
     async def say(self, request: Request) -> Response:
@@ -273,12 +276,12 @@ class _Api:
         if "text" not in body:
             return _error(HTTPStatus.BAD_REQUEST, "missing 'text': send {\"text\": \"what to say\"}")
 
-        def say() -> dict[str, Any]:
+        def say() -> dict[str, Any]:  # (on the loop: see the module's docstring)
             uid = self.session.say(body["text"], voice=body.get("voice"), rate=body.get("rate"), source="http")
             return {"id": uid, "queue": self.session.status()["queue"]}
 
         try:
-            return _json(HTTPStatus.ACCEPTED, await run_in_threadpool(say))
+            return _json(HTTPStatus.ACCEPTED, say())
         except KioskError as e:
             return _error(e.status, str(e))
 
@@ -292,7 +295,7 @@ class _Api:
         if not isinstance(clear, bool):
             return _error(HTTPStatus.BAD_REQUEST, f"'clear' must be true or false, got {clear!r}")
         try:
-            return _json(HTTPStatus.OK, await run_in_threadpool(lambda: self.session.stop(clear=clear)))
+            return _json(HTTPStatus.OK, self.session.stop(clear=clear))
         except KioskError as e:
             return _error(e.status, str(e))
 
