@@ -128,6 +128,10 @@ bad("image-composite-second-of-three-faceless",
 for _cmd, _rest in (("sheet", ["-o", "{out}/s.png"]), ("faces", []), ("view", []), ("play", ["Hi."]),
                     ("edit", ["-o", "{out}/e.json"]), ("export-web", ["Hi.", "-o", "{out}/web"])):
     bad(f"image-{_cmd}-missing.png", [_cmd, "{in}/missing.png", *_rest], ("{in}/missing.png", "no such file"))
+# puppet: a missing driver video, or none
+bad("puppet-missing-driver", ["puppet", "{photo}", "{in}/missing.mp4", "-o", "{out}/p.mp4"],
+    ("{in}/missing.mp4", "no such driver video"))
+bad("puppet-no-driver", ["puppet", "{photo}", "-o", "{out}/p.mp4"], "give a DRIVER video")
 for name, size in GOOD_IMAGES.items():
     good(f"image-fit-{name}", ["fit", "{in}/" + name, "-o", "{out}/fit.json", "--no-register"], ["fit.json"],
          check=f"fit_size:{size[0]}x{size[1]}")
