@@ -16,16 +16,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from facemap.live.audio_out import (
-    AudioConfig,
-    AudioOutput,
-    Clock,
-    ManualClock,
-    WallClock,
-    WallOutput,
-    WallPlayback,
-    open_output,
-)
+from facemap.live.audio_out import AudioConfig, AudioOutput, open_output
+from facemap.live.clocks import Clock, ManualClock, WallClock, WallOutput, WallPlayback
 
 from _audio import run_python
 

@@ -502,7 +502,7 @@ def inputs(tmp_path_factory, astronaut_face, astronaut):
     import cv2
     from PIL import Image
 
-    from facemap.fitfile import Fit, save_fit
+    from facemap.store.fitfile import Fit, save_fit
     from facemap.speech import synthesize
     from facemap.speech.audio import resample
 
@@ -738,7 +738,7 @@ def _extra_check(row: Row, out: Path, err: str) -> None:
         assert f"Input #0, {arg}" in r.stderr, r.stderr[-500:]
         assert "h264" in r.stderr and "aac" in r.stderr
     elif kind == "video_size":
-        from facemap.export import probe
+        from facemap.video.export import probe
 
         v = probe(out / row.writes[0])["video"]
         assert f"{v['width']}x{v['height']}" == arg
@@ -816,9 +816,10 @@ REQS = [
 @pytest.fixture(scope="module")
 def kiosk_server(astronaut_face):
     """A kiosk session (wall clock, no sound, not ticking: what is queued stays queued) behind a real server."""
-    from facemap.fitfile import Fit
-    from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskConfig, KioskSession
+    from facemap.store.fitfile import Fit
+    from facemap.live.clocks import WallOutput
+    from facemap.face import Face
+    from facemap.live.kiosk import KioskConfig, KioskSession
     from facemap.live.kiosk_http import make_server
     from facemap.rig import Rig
 
@@ -900,10 +901,11 @@ _NOT_IN_TABLE: dict[str, str] = {}
 def test_table_covers_every_command_and_route(astronaut_face):
     """Every command of the CLI, and every route of the kiosk's API, has rows here (or says where instead)."""
     from facemap.cli.main import build_parser
-    from facemap.fitfile import Fit
-    from facemap.live.audio_out import WallOutput
-    from facemap.live.kiosk import Face, KioskSession
+    from facemap.face import Face
+    from facemap.live.clocks import WallOutput
+    from facemap.live.kiosk import KioskSession
     from facemap.live.kiosk_app import build_app
+    from facemap.store.fitfile import Fit
     from facemap.rig import Rig
 
     sub = next(a for a in build_parser()._actions if a.dest == "command")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from _faces import fitted_shared_faces, shared_faces
-from facemap.controls import controls
+from facemap.rig.control import controls
 from facemap.mapping import iris as iris_mod
 from facemap.mapping.iris import MIN_OPENNESS, find_irises, irises_for
 from facemap.mapping.models import ModelsMissing, model_path
@@ -206,7 +206,7 @@ def test_no_iris_keeps_the_eyes_still(gl_context, fitted):
 
 
 def test_bad_input_is_refused(faces, fitted):
-    from render.eyes import eye_look
+    from facemap.look.eyes import eye_look
 
     name, img, ib = faces[0]
     with pytest.raises(ValueError, match="68 finite"):

@@ -17,12 +17,13 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.controls import CONTROL_NAMES
-from facemap.export import decode_audio, probe
-from facemap.fitfile import Fit
-from facemap.live.audio_out import ManualClock, WallOutput
+from facemap.rig.control import CONTROL_NAMES
+from facemap.store.fitfile import Fit
+from facemap.video.export import decode_audio, probe
+from facemap.live.clocks import ManualClock, WallOutput
 from facemap.live.camera import Camera, LookConfig, VisitorTracker, gaze_toward
-from facemap.live.kiosk import Face, KioskConfig, KioskSession
+from facemap.face import Face
+from facemap.live.kiosk import KioskConfig, KioskSession
 from facemap.rig import Rig
 from facemap.speech import synthesize
 from facemap.speech.gaze import PursuitConfig

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from facemap.cli.main import main
-from facemap.fitfile import Fit, save_fit
+from facemap.store.fitfile import Fit, save_fit
 from facemap.cli.render import parse_size, write_image
 
 pytestmark = pytest.mark.gl
@@ -89,7 +89,7 @@ def test_parse_size_and_atomic_write(tmp_path):
 
 
 def test_render_controls_override_the_pose(files, tmp_path, capsys):
-    from facemap.controls import controls
+    from facemap.rig.control import controls
     from facemap.rig import Rig
     from render.offscreen import OffscreenRenderer
 
@@ -105,7 +105,7 @@ def test_render_controls_override_the_pose(files, tmp_path, capsys):
     assert "jaw_open=0.3 lip_close=1" in capsys.readouterr().out
     assert np.abs(out["jaw"] - out["rest"]).mean() > 0.3
     # --pose gives the base vector, --controls overrides entries: smile with smile=0 is its lip_width alone
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
 
     wf = load_photo_and_fit(photo_path, fit)[1].wireframe  # as the command loads it (surround near the face)
     with OffscreenRenderer(photo, wf, msaa=0) as r:

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from facemap.controls import CONTROLS
+from facemap.rig.control import CONTROLS
 from facemap.rig import Rig, RigConfig
-from facemap.rigcache import cached_rig, rig_key
+from facemap.rig.cache import cached_rig, rig_key
 from facemap.wireframe import default_wireframe
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +40,7 @@ def test_key_follows_the_wireframe_and_config(astronaut):
     # key names a file on disk, so it must not hang on object identity or Python's hash seed)
     assert rig_key(wf.with_nodes(wf.nodes.copy())) == rig_key(wf)
     assert rig_key(wf, RigConfig(jaw_drop=0.3)) == rig_key(wf, RigConfig(jaw_drop=0.3))
-    code = ("from facemap.wireframe import default_wireframe; from facemap.rigcache import rig_key; "
+    code = ("from facemap.wireframe import default_wireframe; from facemap.rig.cache import rig_key; "
             "print(rig_key(default_wireframe()))")
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED="12345")
     other = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120, check=True)

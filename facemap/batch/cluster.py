@@ -5,7 +5,7 @@ workers share no disk with it.  The task graph is
 
 * one **fit task** per distinct photo (and fit.json): it loads the fit from
   the worker machine's fit cache or fits the photo and stores it there,
-  sets up the face's rig in that machine's rig cache (``facemap.rigcache``:
+  sets up the face's rig in that machine's rig cache (``facemap.rig.cache``:
   the other workers on the machine load it), and returns the photo's bytes
   with its fit.json; the scheduler moves that
   result to whichever workers need it, so each photo is fitted once per
@@ -35,7 +35,7 @@ from pathlib import Path
 from ..errors import FacemapError
 from ..files import write_atomic
 from .jobs import beside
-from .runner import MAX_ATTEMPTS, Book
+from .book import Book
 
 __all__ = ["run_cluster", "connect"]
 
@@ -226,7 +226,7 @@ def run_cluster(book: Book, address: str, *, cache_dir: str | None) -> None:
 
 
 def _fail_or_retry(book: Book, i: int, msg: str, transient: bool, tries: dict, resubmit) -> None:
-    if transient and tries.get(i, 0) < MAX_ATTEMPTS:
+    if book.may_retry(transient, tries.get(i, 0)):
         book.retry(i, msg)
         resubmit()
     else:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from facemap.cli.args import SIZE_HELP, add_fit_options, parse_size
-from facemap.controls import CONTROL_NAMES, CONTROLS
+from facemap.rig.control import CONTROL_NAMES, CONTROLS
 from facemap.errors import FacemapError
 
 from render.errors import RenderError
@@ -88,7 +88,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool = False, face: int = 0):
     """The photo (H, W, 3) uint8 BGR and a wireframe fitted to it (from ``fit_path`` or fitted now)."""
-    from facemap.files import load_photo_and_fit  # lazily: fitting loads the detectors
+    from facemap.face import load_photo_and_fit  # lazily: fitting loads the detectors
 
     photo, fit = load_photo_and_fit(photo_path, fit_path, refit=refit, face=face)
     return photo, fit.wireframe
@@ -97,7 +97,7 @@ def load_photo_and_wireframe(photo_path: str, fit_path: str | None, refit: bool 
 def parse_controls(text: str) -> dict[str, float]:
     """``"jaw_open=0.3,lip_close=1"`` -> ``{"jaw_open": 0.3, "lip_close": 1.0}``, checked.
 
-    Names are those of ``facemap.controls.CONTROLS``; each value must be a
+    Names are those of ``facemap.rig.control.CONTROLS``; each value must be a
     finite number inside the control's range.  Any other input raises
     ``FacemapError`` with a one-line message naming the control and its range.
     """
@@ -151,7 +151,7 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: i
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from facemap.rig import POSES
-    from facemap.rigcache import cached_rig
+    from facemap.rig.cache import cached_rig
 
     from render.offscreen import OffscreenRenderer
 
@@ -179,7 +179,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_sheet(args: argparse.Namespace) -> int:
-    from facemap.files import load_photo_and_fit
+    from facemap.face import load_photo_and_fit
     from facemap.sheet import contact_sheet, expression_sheet
 
     ext = Path(args.output).suffix.lower()

@@ -120,7 +120,7 @@ def cues_path(text: str) -> str:
 
 def _face(args):
     """(photo BGR, Fit) for the command's PHOTO and --fit."""
-    from ..files import load_photo_and_fit
+    from ..face import load_photo_and_fit
 
     return load_photo_and_fit(args.photo, args.fit, refit=args.refit, face=args.face)
 
@@ -242,7 +242,7 @@ def _cmd_animate(args) -> int:
     from ..speech import read_audio, read_timeline, samples_to_ms
     from ..speech.formats import read_expressions_of
 
-    if args.controls:
+    if getattr(args, "controls", None):  # export-web borrows this command without the option
         from .puppet import animate_controls
 
         return animate_controls(args)
