@@ -33,7 +33,7 @@ FACEMAP="$WORK/venv/bin/facemap"
 "$FACEMAP" speak face.jpg "Hello, I am speaking from a plain install." -o hello.mp4
 "$FACEMAP" render face.jpg -o still.png
 "$WORK/venv/bin/python" - <<'PY'
-from facemap.export import probe
+from facemap.video.export import probe
 info = probe("hello.mp4")
 v, a = info["video"], info["audio"]
 assert v["frames"] > 25 and a["duration"] > 1.0, info
