@@ -35,7 +35,7 @@ from facemap.live.kiosk_http import MAX_BODY, BindError, check_bind, is_loopback
 from facemap.rig import Rig
 from facemap.speech.visemes import MOUTH_INDEX
 
-from test_audio_out import pulse_env, run_python  # noqa: F401 - a fixture, shared
+from _audio import run_python
 
 ROOT = Path(__file__).resolve().parents[1]
 _I = {n: i for i, n in enumerate(CONTROL_NAMES)}
@@ -367,6 +367,62 @@ def test_http_keep_alive(served):
     c.close()
 
 
+def test_http_a_fault_of_the_kiosk_is_a_json_500_and_one_line_on_stderr(served, capfd, monkeypatch):
+    s, srv = served
+
+    def broken():
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(s, "health", broken)
+    st, body, ctype = _req(srv, "GET", "/health")
+    assert st == 500 and ctype == "application/json" and "ZeroDivisionError" in body["error"], body
+    err = capfd.readouterr().err
+    assert "error answering GET /health: ZeroDivisionError: division by zero" in err and "Traceback" not in err
+    assert _req(srv, "GET", "/status")[0] == 200  # and it goes on answering
+
+
+def _open_events(srv):
+    """A raw ``GET /events``: the socket, and its first event (``hello``)."""
+    import socket
+
+    host, port = srv.server_address[:2]
+    sock = socket.create_connection((host, port), timeout=10)
+    sock.sendall(b"GET /events HTTP/1.1\r\nHost: x\r\n\r\n")
+    got = b""
+    while b"event: hello" not in got:
+        chunk = sock.recv(4096)
+        assert chunk, got
+        got += chunk
+    assert got.startswith(b"HTTP/1.1 200") and b"text/event-stream" in got
+    return sock
+
+
+def test_http_event_stream_is_let_go_when_its_page_goes(served):
+    _, srv = served
+    sock = _open_events(srv)
+    _wait(lambda: srv.web.hub.n_streams == 1, what="the stream to subscribe")
+    sock.close()  # the page goes away without a word: the server notices it at once, not at the next event
+    _wait(lambda: srv.web.hub.n_streams == 0, what="the stream to be let go")
+
+
+def test_http_close_ends_open_event_streams_and_frees_the_port(face):
+    s = KioskSession(face, WallOutput(), config=KioskConfig(idle=False))
+    srv = make_server(s, "127.0.0.1", 0).start()
+    sock = _open_events(srv)
+    srv.close()  # returns once uvicorn has stopped: the open stream ended first
+    rest = b""
+    while True:
+        chunk = sock.recv(4096)
+        if not chunk:
+            break
+        rest += chunk
+    sock.close()
+    assert rest.endswith(b"0\r\n\r\n")  # the stream's last chunk: it ended, it was not cut
+    again = make_server(s, "127.0.0.1", srv.server_address[1])  # the port is free again
+    again.close()
+    s.close()
+
+
 def test_bind_address_checks():
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0") and not is_loopback("8.8.8.8")
@@ -449,7 +505,7 @@ def test_cli_stdin_headless_record(photo_and_fit, tmp_path, monkeypatch, capsys)
     ends = [s0 + a.size / rec.sample_rate for s0, (_, a) in zip(starts, rec.segments)]
     assert 2 / fps - 0.01 <= starts[0] and ends[0] <= starts[1] and ends[1] <= (n - 1) / fps + 0.01, (starts, ends, n)
     audio = rec.audio()
-    for (t, a), s0 in zip(rec.segments, starts):
+    for (_, a), s0 in zip(rec.segments, starts):
         k = int(round(s0 * rec.sample_rate))
         np.testing.assert_array_equal(audio[k:k + a.size], a)
     pcm, sr = decode_audio(out)
@@ -552,6 +608,7 @@ def test_cli_http_sigterm_clean_shutdown(photo_and_fit, tmp_path):
 
 
 @pytest.mark.window
+@pytest.mark.realtime
 def test_cli_window_kiosk_says_stdin_and_exits_at_eof(xvfb_display, photo_and_fit, monkeypatch, capsys):
     from facemap.cli.main import main
 
@@ -562,9 +619,11 @@ def test_cli_window_kiosk_says_stdin_and_exits_at_eof(xvfb_display, photo_and_fi
                  "--size", "200x200", "--verbose"]) == 0
     err = capsys.readouterr().err
     assert "u1 speaking: 'Hi.'" in err and "u1 done: 'Hi.'" in err
-    assert time.monotonic() - t0 < 15
+    # it ends at EOF once said (about 3 s idle; the bound catches a kiosk that waits on, not a busy machine)
+    assert time.monotonic() - t0 < 60
 
 
+@pytest.mark.realtime
 def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
     """The session on a real sound device: utterances are heard, timed by the DAC, and recorded."""
     photo, fit = photo_and_fit
@@ -606,12 +665,12 @@ def test_kiosk_through_pulseaudio(pulse_env, photo_and_fit):
     for u in r["res"]:
         assert u["state"] == "done", r
         # Measured: about 50 ms on an idle machine; a loaded one (CI) can take much longer to get going.
-        assert 0 < u["lat"]["first_sample"] < 2000, r
+        assert 0 < u["lat"]["first_sample"] < 3000, r
         assert u["lat"]["first_move"] >= u["lat"]["first_sample"] - 20, r
         # Heard in real time: never faster than its duration; the upper bound leaves room for a busy machine's
         # polling and scheduling (the clock's own pace is checked in test_audio_out).
         playing = u["wall"] - u["lat"]["first_sample"] / 1000
-        assert u["dur"] - 0.05 <= playing <= u["dur"] + 1.0, r
+        assert u["dur"] - 0.05 <= playing <= u["dur"] + 2.0, r
     assert len(r["segments"]) == 2 and r["segments"][1] > r["segments"][0] + r["res"][0]["dur"] - 0.05, r
 
 

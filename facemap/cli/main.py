@@ -103,10 +103,23 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("facemap: interrupted", file=sys.stderr)
             return 128 + signal.SIGINT
+        except ModuleNotFoundError as e:  # an optional package (an extra) that is not installed
+            from ..extras import missing_extra
+
+            missing = missing_extra(e)
+            if missing is None:
+                return _internal_error(e, argv)
+            print(f"facemap: error: {missing}", file=sys.stderr)
+            return 1
         except Exception as e:  # noqa: BLE001 - a bug: say so, keep the traceback
-            print(f"facemap: internal error ({type(e).__name__}: {_one_line(e)}); this is a bug in facemap, "
-                  f"not a problem with the input; traceback in {_write_traceback(e, argv)}", file=sys.stderr)
-            return 3
+            return _internal_error(e, argv)
+
+
+def _internal_error(e: BaseException, argv: list[str] | None) -> int:
+    """Say that ``e`` is a bug in one line, with the path of the file its traceback went to; exit status 3."""
+    print(f"facemap: internal error ({type(e).__name__}: {_one_line(e)}); this is a bug in facemap, "
+          f"not a problem with the input; traceback in {_write_traceback(e, argv)}", file=sys.stderr)
+    return 3
 
 
 def _parse(ap: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:

@@ -9,7 +9,7 @@ expressions.  Each pass is also usable alone.
 from __future__ import annotations
 
 
-from facemap.rig.control import CONTROL_NAMES
+from facemap.rig.control import CONTROL_NAMES  # noqa: F401 - the doctests use it
 
 from .alive import add_alive
 from .expression import DEFAULT_RAMP, ExpressionTrack, add_expressions
