@@ -63,3 +63,25 @@ def corpus_stills() -> list[Path]:
 def corpus_video() -> Path:
     """``franck.mp4``: 200 s of one person talking, 360 x 288 at 24 frames/s (H.264, no sound); skips when absent."""
     return _require([VIDEO]) / VIDEO
+
+
+def corpus_still(name: str):
+    """The corpus still called ``name`` as a BGR image; skips as missing test data when it is absent."""
+    import cv2
+
+    p = corpus_dir() / name
+    img = cv2.imread(str(p)) if p.is_file() else None
+    if img is None:
+        skip_data_missing(f"corpus still {p} not found; {_FETCH}")
+    return img
+
+
+def require_models() -> None:
+    """Skip as missing test data unless BlazeFace and Face Mesh are fetched (scripts/fetch_models.py)."""
+    from facemap.mapping.models import ModelsMissing, model_path
+
+    try:
+        model_path("face_detection_short_range")
+        model_path("face_landmark")
+    except ModelsMissing as e:
+        skip_data_missing(str(e))

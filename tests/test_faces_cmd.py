@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from _corpus import corpus_stills
+from _corpus import corpus_still, require_models
 
 from facemap.cli.main import main
 from facemap.mapping.features import nme
@@ -21,24 +21,6 @@ from facemap.mapping.features import nme
 # (still, height in the group photo); 0 is the largest
 PASTES = (("audrey_crop.jpg", 360), ("kim1_crop.jpg", 260), ("obama4_crop.jpg", 190))
 
-
-def corpus_still(name: str) -> np.ndarray:
-    """The corpus still called `name`, BGR; skips when the corpus does not have it."""
-    p = next((p for p in corpus_stills() if p.name == name), None)
-    img = cv2.imread(str(p)) if p is not None else None
-    if img is None:
-        pytest.skip(f"corpus still {name} not found")
-    return img
-
-
-def require_models():
-    from facemap.mapping.models import ModelsMissing, model_path
-
-    try:
-        model_path("face_detection_short_range")
-        model_path("face_landmark")
-    except ModelsMissing as e:
-        pytest.skip(str(e))
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from _corpus import corpus_stills
+from _corpus import corpus_still, require_models
 
 from facemap.errors import FeatureError
 from facemap.mapping.features import (
@@ -25,24 +25,6 @@ from facemap.types import signed_areas
 
 FIVE = ("audrey_crop.jpg", "kim1_crop.jpg", "obama4_crop.jpg", "franck_02045.jpg", "joconde_crop.jpg")
 
-
-def corpus_still(name: str) -> np.ndarray:
-    """The corpus still called `name`, BGR; skips when the corpus does not have it."""
-    p = next((p for p in corpus_stills() if p.name == name), None)
-    img = cv2.imread(str(p)) if p is not None else None
-    if img is None:
-        pytest.skip(f"corpus still {name} not found")
-    return img
-
-
-def require_models():
-    from facemap.mapping.models import ModelsMissing, model_path
-
-    try:
-        model_path("face_detection_short_range")
-        model_path("face_landmark")
-    except ModelsMissing as e:
-        pytest.skip(str(e))
 
 
 def turned(img: np.ndarray, degrees: float) -> tuple[np.ndarray, np.ndarray]:
