@@ -95,31 +95,23 @@ def _set_tree(tree: Path | None) -> Path:
     return Path(facemap.__file__).resolve().parents[1]
 
 
+def _dlib_module():
+    """bench/_dlib.py, loaded by its path (bench/ is off sys.path here: its render.py would shadow render)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_dlib", Path(__file__).resolve().parent / "_dlib.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _dlib():
     """(detector, shape predictor) or None, with the one-line how-to on stderr."""
-    try:
-        import dlib
-        import face_recognition_models
-    except ImportError:
+    models = _dlib_module().dlib_models()
+    if models is None:
         print("bench/corpus.py: dlib is not installed (pip install 'facemap[bench]', i.e. dlib-bin and "
               "face-recognition-models); the dlib and nme68 columns are left empty", file=sys.stderr)
-        return None
-    return dlib.get_frontal_face_detector(), dlib.shape_predictor(face_recognition_models.pose_predictor_model_location())
-
-
-def dlib_landmarks(models, bgr):
-    """dlib's 68 points (68, 2) float64, pixels, of the largest face dlib's HOG finds; None if none."""
-    import cv2
-    import numpy as np
-
-    det, pred = models
-    rgb = np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    faces = det(rgb, 1)
-    if len(faces) == 0:
-        return None
-    face = max(faces, key=lambda r: r.width() * r.height())
-    s = pred(rgb, face)
-    return np.array([(s.part(i).x, s.part(i).y) for i in range(68)], np.float64)
+    return models
 
 
 def faces(only: set[str] | None, workdir: Path):
@@ -280,7 +272,7 @@ def measure(name, path, img, *, tree, dlib_models, ctx, repeat, fast, workdir) -
         row.notes.append(f"detect: {_one_line(exc)}")
     truth = None
     if dlib_models is not None:
-        truth = dlib_landmarks(dlib_models, img)
+        truth = _dlib_module().dlib_landmarks(dlib_models, img)
         row.dlib = truth is not None
     f = None
     try:

@@ -154,23 +154,12 @@ def _corpus_photos():
 
 
 def _dlib_models():
-    try:
-        import dlib
-        import face_recognition_models
-    except ImportError:
-        raise SystemExit("bench/fit.py --corpus needs dlib (pip install 'facemap[bench]')") from None
-    return dlib.get_frontal_face_detector(), dlib.shape_predictor(face_recognition_models.pose_predictor_model_location())
+    from _dlib import dlib_models
 
-
-def _dlib_68(models, bgr):
-    det, pred = models
-    rgb = np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    faces = det(rgb, 1)
-    if len(faces) == 0:
-        return None
-    face = max(faces, key=lambda r: r.width() * r.height())
-    s = pred(rgb, face)
-    return np.array([(s.part(i).x, s.part(i).y) for i in range(68)], np.float64)
+    models = dlib_models()
+    if models is None:
+        raise SystemExit("bench/fit.py --corpus needs dlib (pip install 'facemap[bench]')")
+    return models
 
 
 def corpus_main(trees: list[str], repeat: int) -> None:
@@ -178,6 +167,8 @@ def corpus_main(trees: list[str], repeat: int) -> None:
     import subprocess
 
     photos = _corpus_photos()
+    from _dlib import dlib_landmarks
+
     models = _dlib_models()
     workers = []
     for tree in trees:
@@ -197,7 +188,7 @@ def corpus_main(trees: list[str], repeat: int) -> None:
         dl, dl_cpu = [], []
         for _ in range(repeat):  # take turns, one fit or one dlib call at a time
             t0, c0 = time.perf_counter(), time.process_time()
-            live = _dlib_68(models, img)
+            live = dlib_landmarks(models, img)
             dl.append((time.perf_counter() - t0) * 1000)
             dl_cpu.append((time.process_time() - c0) * 1000)
             for i, w in enumerate(workers):
