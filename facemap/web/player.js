@@ -685,6 +685,57 @@
     }
   }
 
+  // ---------------------------------------------------------- frame layers
+
+  // facemap/speech/layers.py, mirrored (tests/test_alive_browser.py runs both on the same inputs):
+  // the kiosk's frame from its layers.  Float32 arithmetic as numpy's (each sum and product
+  // through Math.fround), so the two agree to the bit but for Math.cos in fadeWeight.
+
+  /**
+   * ControlLayers.kiosk() for a face: which controls an utterance replaces and which it adds to.
+   * @typedef {object} ControlLayers
+   * @property {Float32Array} neutral  (C) rest values
+   * @property {ArrayLike<number>} lo  (C) lowest values
+   * @property {ArrayLike<number>} hi  (C) highest values
+   * @property {Int32Array} mouth  (M) indices set as the utterance has them
+   * @property {Int32Array} body  (B) indices the utterance adds its offset from neutral to
+   */
+
+  /** @returns {ControlLayers} the layers of `face` from the host's mouth and body control names */
+  function controlLayers(face, mouthNames, bodyNames) {
+    const idx = names => Int32Array.from(names.map(n => face.index[n]).filter(j => j !== undefined));
+    return { neutral: face.neutral, lo: face.rig.lo, hi: face.rig.hi, mouth: idx(mouthNames), body: idx(bodyNames) };
+  }
+
+  // fade_weight: 1 down to 0 by a cosine over fadeMs after the utterance ended
+  function fadeWeight(elapsedMs, fadeMs) {
+    const x = Math.min(1, Math.max(0, elapsedMs / fadeMs));
+    return 1 - (0.5 - 0.5 * Math.cos(Math.PI * x));
+  }
+
+  // fade_offsets: (B) what the utterance's controls (C) add to the idle face at its last frame
+  function fadeOffsets(utterance, L) {
+    const off = new Float32Array(L.body.length);
+    L.body.forEach((j, b) => { off[b] = utterance[j] - L.neutral[j]; });
+    return off;
+  }
+
+  // compose_controls: idle (C) -> out (C), with the utterance's (C, or null) mouth as it is and its
+  // body offsets added, or else the fade's (B, or null) offsets times w; clipped then, else idle as it is.
+  function composeControls(out, idle, utterance, fade, w, L) {
+    out.set(idle);
+    const f = Math.fround, body = L.body;
+    if (utterance) {
+      for (const m of L.mouth) out[m] = utterance[m];
+      for (const j of body) out[j] = f(out[j] + f(utterance[j] - L.neutral[j]));
+    } else if (fade && w > 0) {
+      const w32 = f(w);
+      body.forEach((j, b) => { out[j] = f(out[j] + f(w32 * fade[b])); });
+    } else return out;
+    for (let k = 0; k < out.length; ++k) out[k] = f(Math.min(L.hi[k], Math.max(L.lo[k], out[k])));
+    return out;
+  }
+
   // -------------------------------------------------------------- kiosk page
 
   // The kiosk's face on any screen: the host streams each utterance (Server-Sent Events) as it
@@ -725,6 +776,8 @@
       this.lastFrame = null;      // {session_ms, utterance, utterance_ms, perf}
       this._pos = new Float32Array(2 * face.nNodes);
       this._c = new Float32Array(face.nControls);
+      this._idle = new Float32Array(face.nControls);  // this frame's idle face and utterance controls
+      this._utt = new Float32Array(face.nControls);
       this.ctx = new AudioContext();
       this.t0 = null;
     }
@@ -732,10 +785,10 @@
     async start() {
       const info = await (await fetch(this.base + '/ambient')).json();
       this.ambientMs = info.chunk_ms;
-      this.mouthNames = new Set(info.mouth);
-      this.bodyNames = new Set(info.body);
+      this.layerNames = [info.mouth, info.body];
+      this.layers = controlLayers(this.face, info.mouth, info.body);
       this.fadeMs = info.fade_ms;
-      this.fade = null;  // {t, off: [[index, offset] ...]}: the last utterance's expressions ramping out
+      this.fade = null;  // {t, off: (B) fadeOffsets}: the last utterance's expressions ramping out
       // without a user gesture (and no autoplay permission) this waits for a click: the page asks
       if (this.ctx.state !== 'running') this.ctx.resume().catch(() => {});
       // the idle face's first chunk before the first frame: the sway starts where it starts, no jump
@@ -764,6 +817,9 @@
           this.renderer.setFace(face);
           this._pos = new Float32Array(2 * face.nNodes);
           this._c = new Float32Array(face.nControls);
+          this._idle = new Float32Array(face.nControls);
+          this._utt = new Float32Array(face.nControls);
+          if (this.layerNames) this.layers = controlLayers(face, ...this.layerNames);
         }).catch(e => { this.error = String(e); }).finally(() => { this._loading = null; });
       }
       return this._loading;
@@ -824,13 +880,9 @@
       if (this.current !== u) return;
       this.current = null;
       if (!u.track) return;
-      const s = u.track.sample(Math.max(0, this.utteranceMs(u))), off = [];
-      u.track.names.forEach((n, i) => {
-        const j = this.face.index[n];
-        const d = j === undefined ? 0 : s[i] - this.face.neutral[j];
-        if (this.bodyNames.has(n) && d !== 0) off.push([j, d]);
-      });
-      this.fade = off.length ? { t: this.sessionMs(), off } : null;
+      const off = fadeOffsets(this._controls(u.track, Math.max(0, this.utteranceMs(u)), new Float32Array(this._c.length)),
+                              this.layers);
+      this.fade = off.some(d => d !== 0) ? { t: this.sessionMs(), off } : null;
       // a kiosk's page runs for days: a finished utterance keeps its figures, not its sound and track,
       // and only the newest ones are remembered
       delete u.track; delete u.source; delete u.mouthRef;
@@ -839,9 +891,12 @@
       for (const id of ids.slice(0, Math.max(0, ids.length - 32))) delete this.utterances[id];
     }
 
-    _clip(c) {
-      const r = this.face.rig;
-      for (let k = 0; k < c.length; ++k) c[k] = Math.fround(Math.min(r.hi[k], Math.max(r.lo[k], c[k])));
+    // a track's controls at t (ms) as a control vector (C): its columns by name, the rest neutral
+    _controls(track, t, out) {
+      const s = track.sample(t);
+      out.set(this.face.neutral);
+      track.names.forEach((n, i) => { const j = this.face.index[n]; if (j !== undefined) out[j] = s[i]; });
+      return out;
     }
 
     utteranceMs(u) { return (heardTime(this.ctx) - u.startAt) * 1000; }
@@ -849,36 +904,26 @@
     _frame() {
       const now = this.sessionMs(), c = this._c;
       let idle = false;  // whether the idle chunk was there for this frame
-      c.set(this.face.neutral);
+      this._idle.set(this.face.neutral);
       if (this.ambientMs) {
         const k = Math.floor(now / this.ambientMs);
         const tr = this._chunk(k);
         idle = tr !== null;
         if (now - k * this.ambientMs > 0.8 * this.ambientMs) this._chunk(k + 1);  // ahead of time
-        if (tr) {
-          const s = tr.sample(now - k * this.ambientMs);
-          tr.names.forEach((n, i) => { const j = this.face.index[n]; if (j !== undefined) c[j] = s[i]; });
-        }
+        if (tr) this._controls(tr, now - k * this.ambientMs, this._idle);
       }
       const u = this.current;
-      let ut = null;
+      let ut = null, utt = null, w = 0;
       if (u && u.state === 'speaking') {
         // KioskSession.tick: the utterance's mouth, and its expressions and motion on the idle face
         this.fade = null;
         ut = this.utteranceMs(u);
-        const s = u.track.sample(Math.max(0, ut)), neutral = this.face.neutral;
-        u.track.names.forEach((n, i) => {
-          const j = this.face.index[n];
-          if (j === undefined) return;
-          if (this.mouthNames.has(n)) c[j] = s[i];
-          else if (this.bodyNames.has(n)) c[j] += s[i] - neutral[j];
-        });
-        this._clip(c);
+        utt = this._controls(u.track, Math.max(0, ut), this._utt);
       } else if (this.fade) {
-        const x = Math.min(1, (now - this.fade.t) / this.fadeMs), w = 1 - (0.5 - 0.5 * Math.cos(Math.PI * x));
+        w = fadeWeight(now - this.fade.t, this.fadeMs);
         if (w <= 0) this.fade = null;
-        else { for (const [j, off] of this.fade.off) c[j] += w * off; this._clip(c); }
       }
+      composeControls(c, this._idle, utt, this.fade && this.fade.off, w, this.layers);
       this.face.pose(c, this._pos);
       this.renderer.draw(this._pos);
       const perf = performance.now();
@@ -896,5 +941,6 @@
     }
   }
 
-  Object.assign(facemap, { Face, Renderer, Player, Kiosk, Track, decodeTree, letterbox, heardTime, meanAbsDiff });
+  Object.assign(facemap, { Face, Renderer, Player, Kiosk, Track, decodeTree, letterbox, heardTime, meanAbsDiff,
+                            controlLayers, composeControls, fadeOffsets, fadeWeight });
 })();

@@ -43,8 +43,8 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from ..clocks import TimeSource
-from ...rig.control import clip, neutral
 from ...face import Face
+from ...speech.layers import ControlLayers, compose_controls, fade_offsets, fade_weight
 from .config import _VOICE_RE, BadRequest, TooLarge, QueueFull, Unavailable, KioskConfig
 from .utterance import _PENDING, _LOOK_BLEND_S, _Utterance, FrameState
 from .ambient import Ambient
@@ -121,15 +121,11 @@ class KioskSession:
         self._ambient_asked = False
         self._idle = threading.Condition(self._lock)
         self.frames = 0
-        from ...speech.visemes import MOUTH_INDEX
-
-        self._mouth = MOUTH_INDEX
-        # What an utterance adds on top of the idle face besides the mouth: expressions, gaze
-        # tags, speech motion (blinks stay the ambient's).
-        body = np.ones(len(CONTROL_NAMES), bool)
-        body[MOUTH_INDEX] = False
-        body[[CONTROL_NAMES.index("blink_l"), CONTROL_NAMES.index("blink_r")]] = False
-        self._body = np.flatnonzero(body)
+        # An utterance's mouth replaces the idle face's; the rest of it (expressions, gaze tags,
+        # speech motion; blinks stay the ambient's) adds on top: facemap.speech.layers.
+        self._layers = ControlLayers.kiosk()
+        self._mouth, self._body = self._layers.mouth, self._layers.body
+        self._fade_ms = float(max(cfg.expression_ramp, 400))
         self._worker = threading.Thread(target=self._work, name="kiosk-tts", daemon=True)
         self._worker.start()
 
@@ -395,8 +391,7 @@ class KioskSession:
     def _finish(self, cur: _Utterance, now: float) -> None:
         pb = cur.playback
         if cur.track is not None and pb is not None:
-            u = cur.track.sample(pb.now() * 1000.0)
-            off = u[self._body] - neutral()[self._body]
+            off = fade_offsets(cur.track.sample(pb.now() * 1000.0), self._layers)
             if np.any(off):
                 self._fade = (now, off)
         if cur.state == "speaking":
@@ -440,25 +435,21 @@ class KioskSession:
             self._ambient_asked = False
         c = self.ambient.controls(now)
         self._look(c, now, speaking=track is not None)
-        base = c.copy()
-        uid = ut = None
+        base = c
+        uid = ut = u = fade = None
+        w = 0.0
         if track is None and self._fade is not None:
             # The last utterance's expressions and motion ramp out instead of jumping back.
-            t_end, off = self._fade
-            ramp = max(self.config.expression_ramp, 400) / 1000.0
-            w = 1.0 - (0.5 - 0.5 * np.cos(np.pi * min(1.0, (now - t_end) / ramp)))
+            t_end, fade = self._fade
+            w = fade_weight((now - t_end) * 1000.0, self._fade_ms)
             if w <= 0:
-                self._fade = None
-            else:
-                c[self._body] += w * off
-                c = clip(c)
+                self._fade = fade = None
         if track is not None:
             self._fade = None
             ut = pb.now()
             u = track.sample(ut * 1000.0)
-            c[self._mouth] = u[self._mouth]
-            c[self._body] += u[self._body] - neutral()[self._body]
-            c = clip(c)
+        c = compose_controls(base, self._layers, utterance=u, fade=fade, fade_w=w)
+        if track is not None:
             uid = cur.id
             if ut > 0 and cur.t_start is None:
                 cur.t_start = now - ut  # when its sample 0 was heard, on the session's time
