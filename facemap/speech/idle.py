@@ -56,7 +56,7 @@ def idle_motion(times: np.ndarray, *, seed: int = 0, scale: float = 1.0) -> dict
     return out
 
 
-def add_idle(track: ControlTrack, *, seed: int = 0, scale: float = 1.0) -> ControlTrack:
+def add_idle(track: ControlTrack, *, seed: int = 0, scale: float = 1.0, offset: int = 0) -> ControlTrack:
     """Add idle head motion to ``track``'s head_dx, head_dy and head_roll.
 
     Parameters
@@ -65,10 +65,13 @@ def add_idle(track: ControlTrack, *, seed: int = 0, scale: float = 1.0) -> Contr
     seed : int
     scale : float
         See ``idle_motion``.
+    offset : int
+        Milliseconds added to ``track``'s times before evaluating the motion
+        (a piece of a longer run: the kiosk's idle chunks).
 
     Returns
     -------
     ControlTrack
     """
-    motion = idle_motion(track.times, seed=seed, scale=scale)
+    motion = idle_motion(track.times + int(offset) if offset else track.times, seed=seed, scale=scale)
     return track.with_columns(**{k: track.column(k) + v for k, v in motion.items()})

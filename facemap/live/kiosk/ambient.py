@@ -15,10 +15,11 @@ from ...rig.control import neutral
 class Ambient:
     """Idle controls (blinks, head sway) at any session time, in seconds.
 
-    The speech layer's passes run over a silent timeline in chunks of
-    ``chunk_s``: each chunk gets its own blink schedule (seed + chunk
-    number), and the sway is ``idle_motion`` evaluated at absolute session
-    time, so it is continuous across chunks and never repeats.
+    ``facemap.speech.alive.add_alive`` runs over a silent track in chunks of
+    ``chunk_s``: each chunk gets its own blink and gaze schedules (seeded by
+    seed + 7919 x chunk number), and the sway is ``idle_motion`` evaluated at
+    absolute session time (``time_offset``), so it is continuous across
+    chunks and never repeats.
 
     Parameters
     ----------
@@ -55,21 +56,15 @@ class Ambient:
             tr = self._cache.get(k)
             if tr is not None:
                 return tr
-        from ...speech import Phoneme, PhonemeTimeline, control_track, idle_motion
+        from ...speech import Phoneme, PhonemeTimeline, control_track
+        from ...speech.alive import add_alive
 
+        # The mouth at rest over the chunk, then the one idle-motion pass with nobody speaking:
+        # blinks and gaze drawn afresh per chunk, the sway one curve on the session's time.
         tl = PhonemeTimeline.from_tuples([(0, self.chunk_ms, Phoneme.SIL)])
-        tr = control_track(tl, step=self.step_ms, blinks=True, idle=False, seed=self.seed + 7919 * k)
-        m = self.motion
-        scale = 1.0 if m is None else m.idle
-        if scale:
-            sway = idle_motion(tr.times + k * self.chunk_ms, seed=self.seed, scale=scale)
-            tr = tr.with_columns(**{name: tr.column(name) + v for name, v in sway.items()})
-        if m is not None and m.active:
-            from ...speech.alive import GAZE_SEED_OFFSET
-            from ...speech.gaze import GazeConfig, add_gaze, gaze_schedule
-
-            tr = add_gaze(tr, gaze_schedule(self.chunk_ms, seed=self.seed + 7919 * k + GAZE_SEED_OFFSET,
-                                            config=GazeConfig(scale=m.gaze)))
+        tr = control_track(tl, step=self.step_ms, blinks=False, idle=False)
+        tr = add_alive(tr, None, end=self.chunk_ms, seed=self.seed, schedule_seed=self.seed + 7919 * k,
+                       time_offset=k * self.chunk_ms, motion=self.motion)
         with self._lock:
             self._cache[k] = tr
             for old in [c for c in self._cache if c < k - 1]:  # keep two chunks: memory stays flat
