@@ -28,7 +28,12 @@ pasting it over the rest frame gives the full render pixel for pixel.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from .renderer import Renderer
 
 __all__ = ["Damage", "union"]
 
@@ -37,7 +42,7 @@ __all__ = ["Damage", "union"]
 PAD = 2
 
 
-def union(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | None):
+def union(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | None) -> tuple[int, int, int, int] | None:
     """Smallest rectangle (x, y, w, h) holding both (either may be None)."""
     if a is None:
         return b
@@ -66,7 +71,8 @@ class Damage:
         whose 2 x 2 blocks must not be split).
     """
 
-    def __init__(self, renderer, size: tuple[int, int], *, on_screen: bool = False, even: bool = False) -> None:
+    def __init__(self, renderer: Renderer, size: tuple[int, int], *, on_screen: bool = False,
+                 even: bool = False) -> None:
         m = renderer.mesh
         self._renderer = renderer
         self.size = (int(size[0]), int(size[1]))

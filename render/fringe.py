@@ -15,7 +15,7 @@ continuous function of the node positions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,6 +48,11 @@ class Fringe:
     triangles: np.ndarray
     rest: np.ndarray
     image_size: tuple[int, int]
+    # made once by __post_init__ for vertices(): the loops' nodes with their contour neighbours,
+    # those nodes at rest, and the (V, 3) buffer each call fills
+    _idx: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False)
+    _rest_at: np.ndarray = field(init=False, repr=False)
+    _out: np.ndarray = field(init=False, repr=False)
 
     @property
     def n_vertices(self) -> int:

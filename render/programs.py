@@ -161,7 +161,8 @@ def load_program(ctx: moderngl.Context, name: str | Path, *, defines: Mapping[st
     path = shader_path(name, directory)
     stages, files = stage_sources(path, defines=defines)
     try:
-        return ctx.program(**stages)
+        return ctx.program(vertex_shader=stages["vertex_shader"], fragment_shader=stages["fragment_shader"],
+                           geometry_shader=stages.get("geometry_shader"))
     except moderngl.Error as e:
         log = str(e).strip()
         what = "link" if "link" in log.lower()[:200] else "compile"

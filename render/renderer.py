@@ -283,15 +283,16 @@ class Renderer:
                 np.copyto(self._pos_scratch, pos, casting="same_kind")
                 pos = self._pos_scratch
         self._pos.write(pos)
-        size = (int(size[0]), int(size[1])) if size is not None else tuple(target.size)
-        vw = self._views.get((size, on_screen))
+        w, h = size if size is not None else target.size
+        wh = (int(w), int(h))
+        vw = self._views.get((wh, on_screen))
         if vw is None:
-            vw = self._views[(size, on_screen)] = self.view_for(size, on_screen=on_screen)
+            vw = self._views[(wh, on_screen)] = self.view_for(wh, on_screen=on_screen)
 
         target.use()
         if clear or (clear is None and not vw.covers_target):
-            ctx.viewport = (0, 0, size[0], size[1])
-            target.clear(0.0, 0.0, 0.0, 1.0, viewport=(0, 0, size[0], size[1]))
+            ctx.viewport = (0, 0, wh[0], wh[1])
+            target.clear(0.0, 0.0, 0.0, 1.0, viewport=(0, 0, wh[0], wh[1]))
         ctx.viewport = vw.viewport
         ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         if srgb_target:

@@ -162,7 +162,8 @@ class FaceWindow:
     @property
     def framebuffer_size(self) -> tuple[int, int]:
         """Current size of the window's framebuffer in pixels."""
-        return tuple(self._glfw.get_framebuffer_size(self.window))
+        w, h = self._glfw.get_framebuffer_size(self.window)
+        return int(w), int(h)
 
     def nodes_at(self, t: float) -> np.ndarray:
         """Node positions (N, 2) shown at time ``t``: the frame source's, else the eased pose."""
@@ -272,10 +273,11 @@ class FaceWindow:
 
             get = self._glfw.get_proc_address
             u, i, p = ctypes.c_uint, ctypes.c_int, ctypes.c_void_p
+            # cast: glfw hands the address back as an int (its stub says c_void_p); cast takes either
             self._read_fns = {
-                "glReadBuffer": ctypes.CFUNCTYPE(None, u)(get("glReadBuffer")),
-                "glPixelStorei": ctypes.CFUNCTYPE(None, u, i)(get("glPixelStorei")),
-                "glReadPixels": ctypes.CFUNCTYPE(None, i, i, i, i, u, u, p)(get("glReadPixels")),
+                "glReadBuffer": ctypes.cast(get("glReadBuffer"), ctypes.CFUNCTYPE(None, u)),
+                "glPixelStorei": ctypes.cast(get("glPixelStorei"), ctypes.CFUNCTYPE(None, u, i)),
+                "glReadPixels": ctypes.cast(get("glReadPixels"), ctypes.CFUNCTYPE(None, i, i, i, i, u, u, p)),
             }
         return self._read_fns
 

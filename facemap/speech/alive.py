@@ -74,22 +74,23 @@ def add_alive(track: ControlTrack, speech: Timeline | None, *, end: int, start: 
     -------
     ControlTrack
     """
-    moving = motion is not None and motion.active
+    live = motion if motion is not None and motion.active else None  # gaze, pause blinks, speech motion
     if motion is not None and not motion.active:
         idle = False
     sseed = seed if schedule_seed is None else int(schedule_seed)
     if blinks and window:
-        gaps = [p.start for p in pauses(speech)] if moving and speech is not None else ()
+        gaps: list[int] = [p.start for p in pauses(speech)] if live is not None and speech is not None else []
         track = add_blinks(track, blink_schedule(end, start=start, rate=blink_rate, seed=sseed + BLINK_SEED_OFFSET,
-                                                 pauses=gaps, pause_prob=motion.pause_blink if moving else 0.0))
+                                                 pauses=gaps, pause_prob=live.pause_blink if live is not None else 0.0))
     if idle:
-        track = add_idle(track, seed=seed, scale=idle_scale * (motion.idle if moving else 1.0), offset=time_offset)
-    if moving:
+        track = add_idle(track, seed=seed, scale=idle_scale * (live.idle if live is not None else 1.0),
+                         offset=time_offset)
+    if live is not None:
         if idle and window:
             spans = None if speech is None else speaking_spans(speech)
             track = add_gaze(track, gaze_schedule(end, start=start, speech=spans, seed=sseed + GAZE_SEED_OFFSET,
-                                                  config=GazeConfig(scale=motion.gaze)))
+                                                  config=GazeConfig(scale=live.gaze)))
         if speech is not None:
             acc = accents(speech) if accent is None else accent
-            track = add_speech_motion(track, speech, acc, seed=sseed + MOTION_SEED_OFFSET, config=motion)
+            track = add_speech_motion(track, speech, acc, seed=sseed + MOTION_SEED_OFFSET, config=live)
     return track

@@ -31,11 +31,15 @@ import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._paths import REFERENCE, WIREFRAME
 from ..errors import FacemapError
+
+if TYPE_CHECKING:
+    from .fitfile import Fit
 
 #: Bumped whenever a change to the fitting makes older cached fits wrong.
 CACHE_FORMAT = 3  # 3: fits are untangled (no folded skin triangle)
@@ -127,7 +131,7 @@ class CachedFit:
     """
 
     photo: np.ndarray
-    fit: object
+    fit: Fit
     hit: bool
     path: Path | None
     digest: str

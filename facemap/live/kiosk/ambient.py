@@ -7,6 +7,7 @@ import threading
 import numpy as np
 
 from ...rig.control import neutral
+from ...speech.track import ControlTrack
 
 
 # ------------------------------------------------------------------ ambient
@@ -47,11 +48,11 @@ class Ambient:
         self.chunk_ms = int(round(chunk_s * 1000))
         self.step_ms = int(step_ms)
         self.enabled = enabled
-        self._cache: dict[int, object] = {}
+        self._cache: dict[int, ControlTrack] = {}
         self._lock = threading.Lock()
         self._neutral = neutral()
 
-    def _chunk(self, k: int):
+    def _chunk(self, k: int) -> ControlTrack:
         with self._lock:
             tr = self._cache.get(k)
             if tr is not None:
