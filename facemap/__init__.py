@@ -42,13 +42,14 @@ class _Provider:
     """What the renderer (``render``, which imports nothing from facemap) asks the app for.
 
     Registered with :func:`render.scene.provide` on import: a photo's look
-    (:mod:`facemap.look`), the face's scale and the rig's poses (:mod:`facemap.rig`).
+    (:mod:`facemap.look`, stored by :mod:`facemap.store.lookcache`), the face's scale and the rig's poses (:mod:`facemap.rig`).
     """
 
     def look(self, photo_bgr, mesh, irises):
-        from .look import look_of
+        # stored per photo and wireframe: measuring it costs a still more than its drawing
+        from .store.lookcache import cached_look
 
-        return look_of(photo_bgr, mesh, irises)
+        return cached_look(photo_bgr, mesh, irises)
 
     def scale(self, mesh) -> float:
         from .rig import face_frame

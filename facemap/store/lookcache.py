@@ -1,0 +1,118 @@
+"""Looks kept by their photo and wireframe: a photo's mouth and eye layers are measured once.
+
+:func:`facemap.look.look_of` (the mouth interior's mask and colours, the eyes'
+sclera and iris layers) costs a still more than anything else it does after
+its imports (about 0.1-0.15 s on two cores).  It depends only on the photo's
+pixels, the fitted wireframe, the irises and the code that measures it, so it
+is stored under ``$FACEMAP_CACHE/looks/<key>.pickle`` (beside the fits and
+rigs) and loaded the next time.
+
+The key hashes the photo's array, the wireframe's arrays, the irises and the
+source of every module the look is measured with (``facemap/look/``,
+``facemap/rig/``, ``facemap/types.py``, ``render/scene.py``): an edited look
+never meets an old stored one.  As with the rigs (:mod:`facemap.rig.cache`),
+only files owned by this user are loaded, since a pickle runs code when loaded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .fitcache import cache_dir as _fit_dir
+
+__all__ = ["cached_look", "look_key"]
+
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    # what look_of runs: the look and rig packages (face frame, eyeballs), the types and render.scene's Look
+    files = [*sorted((_PACKAGE / "look").glob("*.py")), *sorted((_PACKAGE / "rig").glob("*.py")),
+             _PACKAGE / "types.py", _PACKAGE.parent / "render" / "scene.py"]
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f"{f.parent.name}/{f.name}".encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _update(h, a) -> None:
+    a = np.ascontiguousarray(a)
+    h.update(str((a.dtype.str, a.shape)).encode())
+    h.update(a.tobytes())
+
+
+def look_key(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = None) -> str:
+    """Hex key of the look of ``photo_bgr`` (H, W, 3) uint8 under ``wireframe`` and ``irises`` (2, 3) or None."""
+    h = hashlib.sha256(_code_digest().encode())
+    _update(h, photo_bgr)
+    for a in (wireframe.nodes, wireframe.triangles, wireframe.ibug68):
+        _update(h, a)
+    for table in (wireframe.layers, wireframe.groups):
+        for k in sorted(table):
+            h.update(k.encode())
+            _update(h, np.asarray(table[k], np.int64))
+    if irises is None:
+        h.update(b"no irises")
+    else:
+        _update(h, np.asarray(irises, np.float64))
+    return h.hexdigest()
+
+
+def _directory(directory) -> Path:
+    return Path(directory) if directory is not None else _fit_dir().parent / "looks"
+
+
+def cached_look(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = None, *,
+                directory: str | os.PathLike | None = None):
+    """The look of ``photo_bgr`` under ``wireframe``: loaded if stored, else measured and stored.
+
+    Parameters
+    ----------
+    photo_bgr : ndarray of shape (H, W, 3), uint8
+    wireframe : Wireframe
+        Fitted to the photo; its nodes are the rest pose.
+    irises : ndarray of shape (2, 3), optional
+        Per eye the iris centre (x, y) and radius, photo pixels.
+    directory : path, optional
+        Cache directory (default ``$FACEMAP_CACHE/looks``).
+
+    Returns
+    -------
+    render.scene.Look
+        Equal in every array and number to ``facemap.look.look_of(photo_bgr, wireframe, irises)``.
+    """
+    photo = np.asarray(photo_bgr)
+    key = look_key(photo, wireframe, irises)
+    path = _directory(directory) / f"{key}.pickle"
+    try:
+        st = path.stat()
+        if st.st_uid == os.getuid():
+            with open(path, "rb") as f:
+                state = pickle.load(f)
+            if isinstance(state, dict) and state.get("key") == key:
+                return state["look"]
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError,
+            KeyError):
+        pass  # missing, unreadable or stale: measure it again
+    from ..look import look_of
+
+    look = look_of(photo, wireframe, irises)
+    try:
+        from ..files import write_atomic
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, pickle.dumps({"key": key, "look": look}, protocol=pickle.HIGHEST_PROTOCOL))
+    except (OSError, pickle.PicklingError, TypeError, AttributeError) as e:
+        print(f"facemap: note: cannot store the look in {path.parent} ({e})", file=sys.stderr)
+    except Exception as e:  # noqa: BLE001 - a cache must never fail the command
+        print(f"facemap: note: cannot store the look ({type(e).__name__}: {e})", file=sys.stderr)
+    return look
