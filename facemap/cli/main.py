@@ -18,6 +18,17 @@ from ..errors import REPORTED, Interrupted, UsageError
 _COMMAND_MODULES = ("facemap.cli.mapping", "facemap.cli.render", "facemap.cli.speech", "facemap.cli.live",
                    "facemap.cli.batch", "facemap.cli.web", "facemap.cli.puppet")
 
+# Which module owns each command, so that running one imports only its module (a still does not pay for
+# the speech, kiosk and batch imports); tests/test_cli_lazy.py checks it against what the modules register.
+_COMMAND_OWNERS = {
+    "fit": "facemap.cli.mapping", "faces": "facemap.cli.mapping", "composite": "facemap.cli.mapping",
+    "render": "facemap.cli.render", "sheet": "facemap.cli.render", "view": "facemap.cli.render",
+    "speak": "facemap.cli.speech", "lipsync": "facemap.cli.speech", "animate": "facemap.cli.speech",
+    "phonemes": "facemap.cli.speech", "voices": "facemap.cli.speech",
+    "play": "facemap.cli.live", "kiosk": "facemap.cli.live", "edit": "facemap.cli.live",
+    "batch": "facemap.cli.batch", "export-web": "facemap.cli.web", "puppet": "facemap.cli.puppet",
+}
+
 
 # Options (argparse dests) that name a file a command writes; ``composite -o`` names a directory.
 _OUTPUTS = ("output", "overlay", "cues", "record")
@@ -31,11 +42,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``facemap`` parser: every command's, or with ``command`` (a known command's name) that module's only.
+
+    The commands of the other modules are then missing from it, which only a
+    run of ``command`` itself may use (its options and errors are the same).
+    """
     ap = _Parser(prog="facemap", description="Map a face photo onto an animation wireframe "
                  "and make it talk.")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    for name in _COMMAND_MODULES:
+    owner = _COMMAND_OWNERS.get(command) if command is not None else None
+    for name in (owner,) if owner is not None else _COMMAND_MODULES:
         try:
             mod = importlib.import_module(name)
         except ModuleNotFoundError as e:
@@ -80,7 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     a file whose path it names.  128 + N: stopped by signal N (SIGINT,
     SIGTERM, SIGHUP), with the temporary files removed.
     """
-    ap = build_parser()
+    words = sys.argv[1:] if argv is None else argv
+    # the command is the first word (facemap itself has no options but --help)
+    ap = build_parser(words[0] if words else None)
     args = _parse(ap, argv)
     with _signals_interrupt():
         try:
