@@ -1,0 +1,103 @@
+"""Still benchmark: ``facemap render PHOTO --fit fit.json`` beside a bare EGL start, in fresh processes.
+
+Each run times, in this order, a bare ``import numpy, cv2, moderngl`` plus
+``moderngl.create_standalone_context(backend="egl")`` process, then ``facemap
+render PHOTO --fit fit.json -o out.png`` of this checkout (and, with
+``--baseline DIR``, of that checkout: alternately, so both see the same
+machine load), for each photo (the bundled face and, when cached, the
+corpus's ``audrey.jpg``).  One warm-up first fits each photo, compiles the
+modules' bytecode (into a temporary ``PYTHONPYCACHEPREFIX``, so that a
+read-only baseline tree gets bytecode too, as a user's install has) and
+stores the rig.  The stills of both checkouts are compared byte for byte.
+
+Run: ``python bench/still.py [--runs 15] [--baseline /work/base]``.  Prints
+the medians per checkout and photo, as a multiple of the bare start, and
+one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+BARE = "import numpy, cv2, moderngl; moderngl.create_standalone_context(backend='egl')"
+
+
+def _photos() -> dict[str, Path]:
+    photos = {"astronaut": ROOT / "assets" / "faces" / "astronaut.jpg"}
+    audrey = Path(os.environ.get("FACEMAP_CORPUS", Path.home() / ".cache" / "facemap" / "corpus")) / "audrey.jpg"
+    if audrey.exists():
+        photos["audrey"] = audrey
+    return photos
+
+
+def _timed(cmd: list[str], cwd: Path, env: dict) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd[:5])}... failed: {r.stderr.strip()[-500:]}")
+    return dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=15)
+    ap.add_argument("--baseline", type=Path, help="another checkout to time alternately with this one")
+    a = ap.parse_args()
+    checkouts = {"this": ROOT}
+    if a.baseline is not None:
+        checkouts["baseline"] = a.baseline.resolve()
+    photos = _photos()
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        env = dict(os.environ)
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(d / "pycache")
+        env["FACEMAP_CACHE"] = str(d / "cache")
+        fits: dict = {}
+        for name, co in checkouts.items():
+            cenv = dict(env, PYTHONPATH=str(co))
+            for p, photo in photos.items():
+                fits[name, p] = d / f"fit-{name}-{p}.json"
+                _timed([sys.executable, "-m", "facemap", "fit", str(photo), "-o", str(fits[name, p])], co, cenv)
+                for _ in range(2):  # warm-up: bytecode, the stored rig, the OS caches
+                    _timed([sys.executable, "-m", "facemap", "render", str(photo), "--fit", str(fits[name, p]),
+                            "-o", str(d / f"{name}-{p}.png")], co, cenv)
+        same = {p: (d / f"this-{p}.png").read_bytes() == (d / f"baseline-{p}.png").read_bytes()
+                for p in photos} if "baseline" in checkouts else {}
+        bare: list[float] = []
+        times: dict = {(n, p): [] for n in checkouts for p in photos}
+        for _ in range(a.runs):
+            bare.append(_timed([sys.executable, "-c", BARE], d, env))
+            for p, photo in photos.items():
+                for name, co in checkouts.items():
+                    times[name, p].append(_timed(
+                        [sys.executable, "-m", "facemap", "render", str(photo), "--fit", str(fits[name, p]),
+                         "-o", str(d / "o.png")], co, dict(env, PYTHONPATH=str(co))))
+    bare_s = float(np.median(bare))
+    out: dict = {"bare_s": round(bare_s, 3), "runs": a.runs, "load": os.getloadavg()[0]}
+    print(f"bare EGL start {bare_s:.3f} s (median of {a.runs}); load {os.getloadavg()[0]:.2f}")
+    for name in checkouts:
+        out[name] = {}
+        for p in photos:
+            m = float(np.median(times[name, p]))
+            out[name][p] = round(m, 3)
+            print(f"{name:8s} {p:10s} still {m:.3f} s = {m / bare_s:.2f}x the bare start")
+    if same:
+        out["byte_identical"] = same
+        print("stills byte-identical to the baseline's: " + ", ".join(f"{p} {s}" for p, s in same.items()))
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
