@@ -37,6 +37,7 @@ population", J. Curr. Ophthalmol. 27:21-24.
 from __future__ import annotations
 
 import functools
+import hashlib
 import threading
 import warnings
 from dataclasses import dataclass
@@ -402,11 +403,34 @@ def irises_for(photo_bgr: np.ndarray, wireframe) -> np.ndarray | None:
         installed (a ``RuntimeWarning`` says how to fetch it; the renderer then
         looks for the darkest disc in each eye itself).
     """
+    points = np.ascontiguousarray(wireframe.ibug_points())
+    photo = np.ascontiguousarray(photo_bgr)
     try:
-        found = find_irises(photo_bgr, wireframe.ibug_points())
+        model = str(model_path("iris_landmark"))
+        # A batch worker, the kiosk and the editor ask again for every video or face reload of the same
+        # photo: the net's six runs cost a job more than its speech and its set-up together.
+        key = hashlib.sha256(str((model, photo.dtype.str, photo.shape, points.dtype.str)).encode()
+                             + photo.tobytes() + points.tobytes()).digest()
+        with _MEMO_LOCK:
+            kept = _MEMO.pop(key, None)
+            if kept is not None:
+                _MEMO[key] = kept  # the most recent last
+        if kept is None:
+            found = find_irises(photo_bgr, points)
+            kept = (found.as_array(), found.notes)
+            with _MEMO_LOCK:
+                _MEMO[key] = kept
+                while len(_MEMO) > _MEMO_SIZE:
+                    del _MEMO[next(iter(_MEMO))]
     except ModelsMissing as exc:
         warnings.warn(f"{exc}\nFalling back to the darkest disc in each eye.", RuntimeWarning, stacklevel=2)
         return None
-    for note in found.notes:
+    for note in kept[1]:
         warnings.warn(note, UserWarning, stacklevel=2)
-    return found.as_array()
+    return kept[0].copy()
+
+
+# irises_for's last answers, by the photo's pixels and the iBUG points (oldest first)
+_MEMO: dict[bytes, tuple[np.ndarray, tuple[str, ...]]] = {}
+_MEMO_SIZE = 8
+_MEMO_LOCK = threading.Lock()
