@@ -2,9 +2,10 @@
 
     python bench/batch.py [--jobs 20] [--size 256x256] [--fps 25]
 
-Each configuration starts from empty fit and rig caches (so each fits the
+Each configuration starts from empty fit, rig and look caches (so each fits the
 two photos and sets up their rigs once, and loads them from the caches for
-the other 18 jobs) and an empty output folder.  The local runs' times include starting the worker
+the other 18 jobs; ``$FACEMAP_CACHE`` is set to the configuration's own) and an
+empty output folder.  The local runs' times include starting the worker
 processes (as ``facemap batch`` does); the cluster is started first and its
 start-up is reported apart (on a real cluster it is already running).
 Prints one JSON line: jobs per minute of each configuration, the fit
@@ -61,6 +62,7 @@ def _run(label: str, jobs, work: Path, config) -> dict:
 
     out = work / f"out-{label}"
     out.mkdir()
+    _fresh_cache(work, label)
     c0 = _child_cpu()
     t0 = time.perf_counter()
     result = run_batch(jobs, out, replace(config, cache_dir=str(work / f"cache-{label}" / "fits")))
@@ -75,6 +77,12 @@ def _run(label: str, jobs, work: Path, config) -> dict:
         res["worker_cpu_s"] = round(cpu, 2)
         res["cores_busy"] = round(cpu / seconds, 2)
     return res
+
+
+def _fresh_cache(work: Path, label: str) -> None:
+    # every cache of the configuration's own (the fits and rigs are passed as cache_dir; the looks, which
+    # facemap.store.lookcache keeps under $FACEMAP_CACHE, follow the environment the workers inherit)
+    os.environ["FACEMAP_CACHE"] = str(work / f"cache-{label}")
 
 
 def _child_cpu() -> float:
@@ -106,6 +114,7 @@ def main(argv=None) -> None:
                "loadavg_before": [round(x, 2) for x in os.getloadavg()]}
         res["local_1"] = _run("local1", jobs, work, BatchConfig(workers=1))
         res["local_2"] = _run("local2", jobs, work, BatchConfig(workers=2))
+        _fresh_cache(work, "dask2")  # before its workers start: they inherit the environment
         t0 = time.perf_counter()
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None, silence_logs=40) as cluster:
