@@ -348,17 +348,23 @@ def _resolve(image: np.ndarray, face: FaceBox, turn: int = 0) -> _Hit | None:
     hits = [_Hit(face, xy, z, s, turn)] if s >= _MESH_MIN_SCORE else []
     if hits and face.score >= _SURE_UPRIGHT and abs(_roll_deg(xy)) <= _SIDEWAYS and _sane(xy):
         return hits[0]
-    for k in (1, 2, 3):
-        f = _turned_near(image, face, k)
-        if f is None:
-            continue
-        xy, z, s = _mesh_once(image, _roi_from_detection(f))
-        if s >= _MESH_MIN_SCORE:
-            hits.append(_Hit(f, xy, z, s, k))  # the photo itself was turned
-    if not hits:
-        return None
-    good = [hit for hit in hits if _sane(hit.xy)]
-    return max(good or hits, key=lambda hit: hit.face.score)
+    turned = [(f, k) for k in (1, 2, 3) if (f := _turned_near(image, face, k)) is not None]
+    # The best-scoring detection of those the mesh net confirms as a face in its own frame wins (the
+    # first in this order on a tie, as max() keeps it): meshed best first, the first such one is the
+    # winner and the lower-scoring ones need no mesh.  Only when none is a face are all meshed.
+    candidates = sorted([(face, turn), *turned] if hits else turned, key=lambda c: -c[0].score)
+    for f, k in candidates:
+        if hits and f is face:
+            hit = hits[0]
+        else:
+            xy, z, s = _mesh_once(image, _roi_from_detection(f))
+            if s < _MESH_MIN_SCORE:
+                continue
+            hit = _Hit(f, xy, z, s, k)  # k != turn: the photo itself was turned
+            hits.append(hit)
+        if _sane(hit.xy):
+            return hit
+    return max(hits, key=lambda hit: hit.face.score) if hits else None
 
 
 def _hits(image: np.ndarray, min_eye_distance: float, upto: int | None):
