@@ -42,3 +42,12 @@ def test_a_still_imports_no_speech_kiosk_or_batch_code():
     for pkg in ("facemap.speech", "facemap.live", "facemap.batch", "facemap.web", "facemap.mapping.fitting",
                 "facemap.cli.speech", "facemap.cli.live", "scipy", "starlette", "triangle"):
         assert not [m for m in loaded if m == pkg or m.startswith(pkg + ".")], pkg
+
+
+def test_a_command_whose_module_is_missing_gets_the_full_list():
+    code = ("import sys; sys.modules['facemap.cli.puppet'] = None\n"
+            "from facemap.cli.main import main\nsys.exit(main(['puppet']))")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "invalid choice: 'puppet'" in r.stderr and "'export-web'" in r.stderr

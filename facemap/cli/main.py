@@ -60,6 +60,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                 raise
             continue
         mod.add_commands(sub)
+    if owner is not None and command not in sub.choices:  # its module is not installed: the full list
+        return build_parser()
     for p in sub.choices.values():
         if any(a.dest in _OUTPUTS for a in p._actions) and not any(a.dest == "mkdir" for a in p._actions):
             p.add_argument("--mkdir", action="store_true",
