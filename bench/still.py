@@ -13,6 +13,10 @@ stores the rig.  The stills of both checkouts are compared byte for byte.
 Run: ``python bench/still.py [--runs 15] [--baseline /work/base]``.  Prints
 the medians per checkout and photo, as a multiple of the bare start, and
 one JSON line.
+
+Measured 2026-12-19 (load average 8.4 on the 2 cores, 11 runs), issue 22's start before against
+after (the stored look, one CLI module per command): bare start 0.626 s; astronaut 1.133 -> 0.926 s
+(1.81x -> 1.48x the bare start), audrey 1.414 -> 0.980 s (2.26x -> 1.57x); stills byte-identical.
 """
 
 from __future__ import annotations
