@@ -446,6 +446,11 @@ bad("new-kiosk-cors-star", ["kiosk", "{photo}", "--fit", "{fit}", "--cors", "*",
 bad("new-kiosk-short-token", ["kiosk", "{photo}", "--fit", "{fit}", "--token", "short", "--allow-remote", "--host",
                               "0.0.0.0", "--headless", "--no-sound"], "at least 12 printable characters")
 bad("new-kiosk-fit-without-photo", ["kiosk", "--fit", "{fit}"], "give a PHOTO")
+# kiosk --mirror: a camera video that is not there, or not a video
+_MIRROR = ["kiosk", "{photo}", "--fit", "{fit}", "--headless", "--no-http", "--no-sound", "--mirror", "--camera"]
+bad("h19-kiosk-mirror-missing-camera-video", [*_MIRROR, "{in}/missing.mp4"], ("{in}/missing.mp4", "no such video"))
+bad("h19-kiosk-mirror-unreadable-camera-video", [*_MIRROR, "{in}/not_a_video.mp4"],
+    ("cannot open video file", "{in}/not_a_video.mp4"))
 bad("new-batch-photo-as-job-list", ["batch", "{in}/face.jpg", "-o", "{out}"], "not UTF-8 text")
 good("new-text-after-the-options", ["phonemes", "-o", "{out}/c.tsv", "Hello there."], ["c.tsv"])
 bad("new-two-texts", ["phonemes", "-o", "{out}/c.tsv", "Hello", "there"], "unrecognized arguments: there", rc=2)
@@ -540,6 +545,7 @@ def inputs(tmp_path_factory, astronaut_face, astronaut):
     cv2.imwrite(str(d / "noise.png"), np.random.default_rng(0).integers(0, 256, (256, 256, 3), dtype=np.uint8))
     (d / "empty.png").write_bytes(b"")
     (d / "text.jpg").write_text("this is not a photo\n")
+    (d / "not_a_video.mp4").write_text("this is not a video\n")
     (d / "html.png").write_text("<html><body>404 not found</body></html>\n")
     (d / "soi_garbage.jpg").write_bytes(b"\xff\xd8\xff" + bytes(range(256)) * 8)
     jpg = (d / "face.jpg").read_bytes()

@@ -2,10 +2,11 @@
 
 ``facemap play PHOTO (TEXT | --audio WAV [--text T] | --timeline FILE [--audio WAV]) [--fit fit.json] [--size WxH]``
     One utterance in a window with sound; R replay, Space pause, W wireframe, Q/Esc quit.
-``facemap kiosk [PHOTO] [--port 8765] [--host 127.0.0.1] [--allow-remote] [--headless] [--record out.mp4] [--camera N|PATH]``
+``facemap kiosk [PHOTO] [--port 8765] [--host 127.0.0.1] [--allow-remote] [--headless] [--record out.mp4] [--camera N|PATH] [--mirror]``
     A long-running talking head: says each line of standard input and each
     ``POST /say`` (see ``facemap.live.kiosk_http``), in order; inline tags
-    (``[smile] Welcome!``) set expressions; with ``--camera`` it looks at the visitor.
+    (``[smile] Welcome!``) set expressions; with ``--camera`` it looks at the visitor,
+    with ``--mirror`` it mirrors them while it has nothing to say.
 ``facemap edit PHOTO [--fit fit.json] -o fixed.json``
     Drag wireframe nodes to correct a fit; S saves, U undoes.
 """
@@ -74,6 +75,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     k.add_argument("--camera", help="camera N, or a video file: the face looks at the visitor it shows; "
                                     "without a PHOTO the face itself is taken from it too (F refits)")
     k.add_argument("--no-look", action="store_true", help="with --camera: do not follow the visitor")
+    k.add_argument("--mirror", action="store_true",
+                   help="with nothing to say, the face mirrors the visitor the camera shows (--camera, "
+                        "default camera 0); a /say takes over and hands back")
     k.add_argument("--camera-mirror", action="store_true", help="the camera mirrors its frames (selfie view)")
     k.add_argument("--motion", choices=("none", "subtle", "lively"), default="subtle",
                    help="idle gaze and speech-driven head and brow motion (default subtle)")
@@ -222,6 +226,8 @@ def _cmd_kiosk(args) -> int:
     from ..live.kiosk_http import check_bind, check_origin, check_token, make_server
     from ..rig.cache import cached_rig  # the stored rig of this face, or a new one
 
+    if args.mirror and args.camera is None:
+        args.camera = "0"
     if args.photo is None and args.camera is None:
         raise FacemapError("give a PHOTO, --camera N|VIDEO, or both (the face from the photo, looking at the "
                            "camera's visitor)")
@@ -248,8 +254,12 @@ def _cmd_kiosk(args) -> int:
     if args.camera is not None:
         from ..live.camera import Camera, LiveFace, LookConfig, VisitorTracker
 
+        # FFmpeg's own complaint about an unreadable file would be a second line before CameraError's
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         camera = Camera(args.camera)
-        if not args.no_look:
+        if args.mirror:
+            camera.grab()  # a video that opens but has no frame fails now, in one line
+        elif not args.no_look:
             looker = VisitorTracker(camera, config=LookConfig(mirror=args.camera_mirror))
     if args.photo is None:
         live = LiveFace(camera)
@@ -257,6 +267,17 @@ def _cmd_kiosk(args) -> int:
     else:
         photo, fit = load_face(args.photo, args.fit, args.refit, args.face)
     face = Face(photo, fit, cached_rig(fit.wireframe))
+    mirror = None
+    if args.mirror:
+        from ..live.kiosk.mirror import Mirror, MirrorConfig
+        from ..track.retarget import face_calibration
+
+        # how the tracker sees this face (a few seconds, once): the mirrored mouth then opens as far
+        mirror = Mirror(camera, face.rig, config=MirrorConfig(flip=not args.camera_mirror),
+                        calibration=face_calibration(photo, fit, face.rig),
+                        look=LookConfig(mirror=args.camera_mirror))
+        if not args.no_look:
+            looker = mirror  # the eyes pursue the visitor it tracks while the face speaks
 
     from ..video import output_size
 
@@ -268,8 +289,10 @@ def _cmd_kiosk(args) -> int:
     recorder = Recorder(args.record_fps, out.sample_rate) if args.record else None
     log = (lambda name, info: print(f"facemap kiosk: {info['id']} {name}: {info['text']!r}", file=sys.stderr,
                                     flush=True)) if args.verbose else None
-    session = KioskSession(face, out, config=cfg, recorder=recorder, on_event=log, looker=looker)
-    if looker is not None:
+    session = KioskSession(face, out, config=cfg, recorder=recorder, on_event=log, looker=looker, mirror=mirror)
+    if mirror is not None:
+        mirror.start()
+    elif looker is not None:
         looker.start()
     stop = threading.Event()
     stopped_by: list[int] = []
@@ -323,7 +346,9 @@ def _cmd_kiosk(args) -> int:
             server.close()
         session.close()
         out.close()
-        if looker is not None:
+        if mirror is not None:
+            mirror.close()
+        elif looker is not None:
             looker.close()
         if live is not None:
             live.close()

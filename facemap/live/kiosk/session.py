@@ -79,12 +79,15 @@ class KioskSession:
         Where the visitor is (``facemap.live.camera.VisitorTracker``); the
         eyes pursue it (``facemap.speech.gaze.Pursuit``) while it is there.
     pursuit : PursuitConfig, optional
+    mirror : facemap.live.kiosk.mirror.Mirror, optional
+        The visitor's tracked face (``--mirror``): mixed over the idle face
+        while nothing is said (``Mirror.blend``).
     """
 
     def __init__(self, face: Face, output, *, config: KioskConfig | None = None,
                  time_source: TimeSource = time.monotonic, synthesize: Callable | None = None,
                  recorder: "Recorder | None" = None, on_event: Callable[[str, dict], None] | None = None,
-                 looker=None, pursuit=None) -> None:
+                 looker=None, pursuit=None, mirror=None) -> None:
         from ...rig.control import CONTROL_NAMES
         from ...speech.gaze import Pursuit, PursuitConfig
 
@@ -98,6 +101,7 @@ class KioskSession:
             from ...speech import synthesize
         self._synthesize = synthesize
         self.looker = looker
+        self.mirror = mirror
         self._pursuit = Pursuit(pursuit or PursuitConfig())
         self._look_w = 0.0  # 0: idle gaze, 1: on the visitor (blended over _LOOK_BLEND_S)
         self._talk_w = 0.0  # 0: idle, 1: speaking (the idle gaze stays nearer the listener)
@@ -441,6 +445,8 @@ class KioskSession:
         c = self.ambient.controls(now)
         self._look(c, now, speaking=track is not None)
         base = c.copy()
+        if self.mirror is not None:  # the visitor's face over the idle one (--mirror), ramped
+            c = self.mirror.blend(c, now, speaking=track is not None)
         uid = ut = None
         if track is None and self._fade is not None:
             # The last utterance's expressions and motion ramp out instead of jumping back.
