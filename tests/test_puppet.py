@@ -415,3 +415,47 @@ def test_blink_from_ear_ends_and_dead_zone():
     np.testing.assert_allclose(blink_from_ear(open_ * 0.95, open_, ratio), 0.0)  # 0.125 of the way: dead zone
     np.testing.assert_allclose(blink_from_ear(open_ * 0.2, open_, ratio), 1.0)  # clipped
     np.testing.assert_allclose(blink_from_ear(open_ * 0.76, open_, ratio), 0.25)  # half way, squared
+
+
+# ------------------------------------------------------------------ look-down vs blink
+
+def _look_down_track() -> tuple[np.ndarray, slice, slice]:
+    """(F, C): rest, a look-down (gaze_y 1 with the upper lids half down, as they follow the iris), rest,
+    a blink, rest; and the frames of the look-down's hold and of the blink."""
+    c = np.zeros((60, N_CONTROLS), np.float32)
+    ramp = np.array([0.33, 0.67])
+    down = np.concatenate([ramp, np.ones(16), ramp[::-1]])  # frames 8-27
+    c[8:28, I["gaze_y"]] = down
+    c[8:28, I["blink_l"]] = c[8:28, I["blink_r"]] = 0.5 * down
+    for k, v in zip(range(41, 44), (0.6, 1.0, 0.6)):
+        c[k, I["blink_l"]] = c[k, I["blink_r"]] = v
+    return c, slice(12, 24), slice(41, 44)
+
+
+def test_a_look_down_is_not_a_blink(gl, tmp_path, franck_face):
+    from facemap.rig.cache import cached_rig
+    from facemap.track import track_video
+    from facemap.track.puppet import drive, face_calibration
+    from facemap.video import VideoSettings, render_video
+
+    photo, fit = franck_face
+    truth, held, blink = _look_down_track()
+    frames = ControlFrames(fps=FPS, values=truth)
+    video = tmp_path / "look.mp4"
+    render_video(video, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
+                 settings=VideoSettings(fps=FPS), context=gl)
+    rig = cached_rig(fit.wireframe)
+    driver = track_video(video)
+    assert driver.found.all() and driver.iris is not None
+    cal = face_calibration(photo, fit, rig, context=gl)
+    got = drive(rig, driver, calibration=cal).values
+    lids = got[:, [I["blink_l"], I["blink_r"]]]
+    assert lids[held].max() < 0.5, f"the look-down taken for a blink: {lids[held].max(1).round(2)}"
+    assert lids[blink].max() > 0.5, f"the blink not found: {lids[blink].round(2)}"
+    away = np.ones(len(got), bool)
+    away[blink.start - 2:blink.stop + 2] = False
+    assert lids[away].max() < 0.5, f"a false blink at frame {int(np.flatnonzero(away)[np.argmax(lids[away].max(1))])}"
+    gy = got[:, I["gaze_y"]]
+    assert gy[held].mean() > 0.3, f"the look-down's gaze not recovered (down is +): {gy[held].round(2)}"
+    rest = np.r_[0:6, 32:38, 50:60]
+    assert np.abs(gy[rest]).max() < 0.25, f"gaze at rest: {gy[rest].round(2)}"

@@ -63,6 +63,7 @@ class LivePuppet:
         self._filter = OneEuroFilter(fps, self.config.filter, scale=_SCALE) if self.config.filter else None
         self._rt: Retargeter | None = None
         self._neutral_ear = None
+        self._neutral_iris = None
         self._seen = 0
         self._lost = 0
         self._gaze_hold = np.zeros(2)
@@ -90,11 +91,12 @@ class LivePuppet:
                 self._rt = Retargeter(self.rig, t.ibug68, self.config, neutral_gaze=t.gaze,
                                       calibration=self.calibration)
                 self._neutral_ear = t.ear
+                self._neutral_iris = t.iris
             self._seen += 1
             if self._rt is None:
                 target = np.zeros(N_CONTROLS)
             else:
-                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear)
+                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear, t.iris, self._neutral_iris)
                 g = target[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
                 if np.any(np.isnan(g)):
                     g = self._gaze_hold

@@ -50,6 +50,7 @@ from scipy.optimize import lsq_linear
 
 from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from ..rig import face_frame
+from .eyes import gaze_scale, iris_shown
 from .filters import OneEuroConfig, one_euro
 from .tracker import DriverError, DriverTrack
 
@@ -163,11 +164,17 @@ class Calibration:
         Change of each eye's tracked aspect ratio (over the rest's) per unit
         of each fitted control other than the blinks (a smile squints):
         what a frame's other controls explain is not taken for a blink.
+    gaze_scale : ndarray of shape (2,), optional
+        The iris offset the tracker reports of the target's renders at
+        ``gaze_x = 0.8`` and ``gaze_y = 0.8``, over what the rig moves its
+        irises (the iris model sees a rendered iris move less than it does),
+        in [0.1, 2]; the measured gaze is divided by it.
     """
 
     bias: np.ndarray
     closed_ear: np.ndarray
     ear_slope: np.ndarray | None = None
+    gaze_scale: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         k = len(FIT_CONTROLS)
@@ -176,6 +183,10 @@ class Calibration:
         ce = np.asarray(self.closed_ear, dtype=np.float64)
         if ce.shape != (2,) or not np.all((ce > 0) & (ce < 0.95)):
             raise ValueError(f"closed_ear must be 2 ratios in (0, 0.95), got {self.closed_ear}")
+        if self.gaze_scale is not None:
+            gs = np.asarray(self.gaze_scale, dtype=np.float64)
+            if gs.shape != (2,) or not np.all((gs >= 0.1) & (gs <= 2.0)):
+                raise ValueError(f"gaze_scale must be 2 ratios in [0.1, 2], got {self.gaze_scale}")
 
 
 def blink_from_ear(ear: np.ndarray, neutral_ear: np.ndarray, closed_ratio: np.ndarray) -> np.ndarray:
@@ -336,7 +347,8 @@ class Retargeter:
 
     # --- per frame --------------------------------------------------------------
     def solve(self, ibug68: np.ndarray, gaze: np.ndarray | None = None, ear: np.ndarray | None = None,
-              neutral_ear: np.ndarray | None = None) -> np.ndarray:
+              neutral_ear: np.ndarray | None = None, iris: np.ndarray | None = None,
+              neutral_iris: np.ndarray | None = None) -> np.ndarray:
         """The unfiltered control vector of one driver frame.
 
         Parameters
@@ -349,7 +361,12 @@ class Retargeter:
             Eye aspect ratios of this frame and the neutral: with them the
             blinks come from the ratio (:func:`blink_from_ear`) rather than
             the landmark fit, and gaze is not measured through a lid more
-            than 85 % open.
+            than 85 % open (unless ``iris`` says the iris shows).
+        iris, neutral_iris : ndarray of shape (2,), optional
+            The dark area showing in each eye of this frame and the neutral
+            (``TrackedFrame.iris``): where the iris shows (``IRIS_SHOWN``)
+            the eyes' narrowing is a look-down's (the upper lid follows the
+            iris), not a blink, and the gaze is measured through it.
 
         Returns
         -------
@@ -399,15 +416,25 @@ class Retargeter:
                 others[[FIT_CONTROLS.index("blink_l"), FIT_CONTROLS.index("blink_r")]] = 0.0
                 base = base * np.clip(1.0 + others @ cal.ear_slope, 0.5, 1.5)
             c[_I["blink_l"]], c[_I["blink_r"]] = blink_from_ear(ear, base, ratio)
+        shown = iris_shown(iris, neutral_iris)  # 0: the iris covered, 1: it shows; None: not measured
+        if shown is not None:
+            # a narrowing through which the iris still shows is the lid following a look-down
+            c[[_I["blink_l"], _I["blink_r"]]] *= 1.0 - shown
         if cfg.gaze and gaze is not None:
             open_ = True
-            if ear is not None and neutral_ear is not None:
+            if shown is not None:
+                open_ = shown >= 0.5
+            elif ear is not None and neutral_ear is not None:
                 open_ = bool(np.all(np.asarray(ear) > 0.85 * np.asarray(neutral_ear)))
             if open_:
                 off = (np.asarray(gaze) - self.neutral_gaze) * self._eye_w[:, None]  # face units
                 g = cfg.gaze_gain * off.mean(0) / self._gaze_travel
                 # the blob's jitter is a sizeable part of the small travel: shrink it away
                 g = np.sign(g) * np.clip(np.abs(g) - _GAZE_DEADZONE, 0.0, None)
+                if self.calibration is not None and self.calibration.gaze_scale is not None:
+                    # what is left, scaled back to the rig's travel (after the dead zone: the
+                    # jitter is the tracker's, and so is the dead zone)
+                    g = g / self.calibration.gaze_scale
                 c[_I["gaze_x"]], c[_I["gaze_y"]] = g[0], g[1]
             else:
                 c[_I["gaze_x"]] = c[_I["gaze_y"]] = np.nan  # held from the last open frame
@@ -493,7 +520,9 @@ def calibrate(rig, render, *, config: RetargetConfig | None = None) -> np.ndarra
     keep = (X[:, FIT_CONTROLS.index("blink_l")] == 0) & (X[:, FIT_CONTROLS.index("blink_r")] == 0)
     slope = np.linalg.lstsq(np.vstack([Xo[keep], np.sqrt(lam) * np.eye(k)]),
                             np.vstack([R[keep], np.zeros((k, 2))]), rcond=None)[0]
-    return Calibration(bias=np.linalg.lstsq(A, Y, rcond=None)[0].T, closed_ear=closed, ear_slope=slope)
+    scale = gaze_scale(rig, render, tracker, nodes[rows[0][0]])
+    return Calibration(bias=np.linalg.lstsq(A, Y, rcond=None)[0].T, closed_ear=closed, ear_slope=slope,
+                       gaze_scale=scale)
 
 
 def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
@@ -528,7 +557,10 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
     if not driver.found[k]:
         raise DriverError(f"the driver's neutral frame {k} shows no face; choose another --neutral-frame")
     rt = Retargeter(rig, driver.ibug68[k], cfg, neutral_gaze=driver.gaze[k], calibration=calibration)
-    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k]) for i in range(n)])
+    iris = driver.iris
+    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k],
+                             None if iris is None else iris[i], None if iris is None else iris[k])
+                    for i in range(n)])
     for j in (_I["gaze_x"], _I["gaze_y"]):  # hold gaze through closed eyes
         col = raw[:, j]
         last = 0.0

@@ -47,7 +47,7 @@ from ..mapping.detect_mesh import blazeface as _bf
 from ..mapping.detect_mesh import facemesh as _fm
 from ..mapping.mesh_ibug import ibug68_from_mesh
 
-__all__ = ["DriverError", "TrackedFrame", "Tracker", "TrackerConfig", "eye_aspect_ratio", "eye_gaze"]
+__all__ = ["DriverError", "TrackedFrame", "Tracker", "TrackerConfig", "eye_aspect_ratio", "eye_gaze", "iris_visible"]
 
 #: iBUG indices of each eye's six points (p1 outer/inner corner, p2 p3 upper lid, p4 corner, p5 p6 lower lid);
 #: "l" is the eye on the image's left.
@@ -109,6 +109,10 @@ class TrackedFrame:
         midpoint of the eye's corners (or the dark blob's from the contour's
         centre): (along the eye line, perpendicular towards the chin), in eye
         widths; zeros when gaze is off.
+    iris : ndarray of shape (2,)
+        Per eye, the dark (iris and pupil) area showing between the lids,
+        in squared eye widths (:func:`iris_visible`): what tells a look-down
+        (the lids narrow, the iris shows) from a blink (the iris is covered).
     """
 
     ibug68: np.ndarray
@@ -120,6 +124,7 @@ class TrackedFrame:
     centre: np.ndarray
     ear: np.ndarray
     gaze: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
+    iris: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 def eye_aspect_ratio(ibug68: np.ndarray) -> np.ndarray:
@@ -201,6 +206,61 @@ def eye_gaze(gray: np.ndarray, ibug68: np.ndarray) -> np.ndarray:
         c = np.array([(wgt * (xs + 0.5)).sum(), (wgt * (ys + 0.5)).sum()]) / wgt.sum()
         d = c - e.mean(0)
         out[k] = [d @ u / width, d @ v / width]
+    return out
+
+
+def iris_visible(image_bgr: np.ndarray, ibug68: np.ndarray) -> np.ndarray:
+    """The dark area showing inside each eye: the iris and pupil between the lids.
+
+    Around each eye a box of 1.6 x 1.2 eye widths is taken; the skin's
+    brightness is the median of the red channel (skin is brightest in red,
+    an iris of any colour dark) outside the eye's six-point polygon, and the
+    pixels inside the polygon (stretched 1.4 x across the eye line: Face
+    Mesh places the lids inside the real ones, and hardly closes them) darker
+    than 0.55 of it are counted.  In a look-down the upper lid follows the
+    iris and the eye narrows as in a half blink, but the iris still shows; in
+    a blink it is covered and only the lashes' line is left.
+
+    Parameters
+    ----------
+    image_bgr : ndarray of shape (H, W, 3), uint8
+    ibug68 : ndarray of shape (68, 2)
+        Landmarks, pixels.
+
+    Returns
+    -------
+    ndarray of shape (2,)
+        Per eye (image-left, image-right): the dark area in squared eye
+        widths (about 0.1 for an open eye; compare a frame with the
+        neutral's); 0 for an eye too small to measure.
+    """
+    red = image_bgr[..., 2]
+    h, w = red.shape
+    p = np.asarray(ibug68, dtype=np.float64)
+    out = np.zeros(2)
+    for k, side in enumerate(("l", "r")):
+        e = p[EYES[side]]
+        width = float(np.hypot(*(e[3] - e[0])))
+        if width < 6.0:
+            continue
+        c = e.mean(0)
+        x0, y0 = np.floor(c - [0.8 * width, 0.6 * width]).astype(int)
+        x1, y1 = np.ceil(c + [0.8 * width, 0.6 * width]).astype(int)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            continue
+        u = (e[3] - e[0]) / width
+        v = np.array([-u[1], u[0]])
+        q = e - c
+        poly = c + np.outer(q @ u, u) + 1.4 * np.outer(q @ v, v)
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(mask, np.round(poly - [x0, y0]).astype(np.int32), 1)
+        patch = red[y0:y1, x0:x1]
+        inside = mask.astype(bool)
+        if inside.all() or not inside.any():
+            continue
+        skin = float(np.median(patch[~inside]))
+        out[k] = np.count_nonzero(patch[inside] < 0.55 * skin) / width ** 2
     return out
 
 
@@ -327,7 +387,8 @@ class Tracker:
             gaze = g
         return TrackedFrame(ibug68=lm, points=pts, score=float(score), detected=detected,
                             roll=float(np.degrees(np.arctan2(d[1], d[0]))), scale=float(np.hypot(*d)),
-                            centre=0.5 * (a + b), ear=eye_aspect_ratio(lm), gaze=gaze)
+                            centre=0.5 * (a + b), ear=eye_aspect_ratio(lm), gaze=gaze,
+                            iris=iris_visible(image, lm))
 
 
 def read_video_frames(path, *, max_frames: int | None = None):
@@ -391,6 +452,9 @@ class DriverTrack:
         Whether the face was seen in each frame.
     size : (int, int)
         The driver's (W, H), pixels.
+    iris : ndarray of shape (F, 2), optional
+        The dark area showing in each eye (see :class:`TrackedFrame`);
+        None: not measured (the blinks then come from the lids alone).
     """
 
     fps: float
@@ -399,6 +463,7 @@ class DriverTrack:
     gaze: np.ndarray
     found: np.ndarray
     size: tuple[int, int]
+    iris: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.ibug68)
@@ -425,7 +490,7 @@ def track_frames(frames, fps: float, *, config: TrackerConfig | None = None, nam
         No frame, or no face in the first frame.
     """
     tr = Tracker(config)
-    lm, ear, gaze, found = [], [], [], []
+    lm, ear, gaze, found, iris = [], [], [], [], []
     size = None
     for i, f in enumerate(frames):
         if size is None:
@@ -438,18 +503,20 @@ def track_frames(frames, fps: float, *, config: TrackerConfig | None = None, nam
             lm.append(lm[-1])
             ear.append(ear[-1])
             gaze.append(gaze[-1])
+            iris.append(iris[-1])
             found.append(False)
         else:
             lm.append(t.ibug68)
             ear.append(t.ear)
             gaze.append(t.gaze)
+            iris.append(t.iris)
             found.append(True)
         if progress is not None:
             progress(i + 1)
     if size is None:
         raise DriverError(f"{name}: no frames")
     return DriverTrack(fps=float(fps), ibug68=np.stack(lm).astype(np.float32), ear=np.stack(ear),
-                       gaze=np.stack(gaze), found=np.array(found), size=size)
+                       gaze=np.stack(gaze), found=np.array(found), size=size, iris=np.stack(iris))
 
 
 def track_video(path, *, max_frames: int | None = None, config: TrackerConfig | None = None,
