@@ -59,7 +59,7 @@ def iris_shown(iris: np.ndarray | None, neutral_iris: np.ndarray | None) -> floa
     return float(np.clip((vis - lo) / (hi - lo), 0.0, 1.0))
 
 
-def gaze_scale(rig, render, tracker, rest_nodes: np.ndarray, amount: float = 0.8) -> np.ndarray | None:
+def gaze_scale(rig, render, tracker, rest_nodes: np.ndarray, retargeter, amount: float = 0.8) -> np.ndarray | None:
     """The tracker's gaze of the target's renders at ``gaze_x`` and ``gaze_y`` = ``amount``, per unit.
 
     Parameters
@@ -70,6 +70,9 @@ def gaze_scale(rig, render, tracker, rest_nodes: np.ndarray, amount: float = 0.8
     tracker : facemap.track.Tracker
     rest_nodes : ndarray of shape (N, 2)
         The rig at rest.
+    retargeter : callable
+        ``retargeter(rig, neutral (68, 2), neutral_gaze=(2, 2))`` returns a
+        ``facemap.track.Retargeter`` (passed in: that module calls this one).
     amount : float
         The gaze posed, in (0, 1].
 
@@ -80,13 +83,12 @@ def gaze_scale(rig, render, tracker, rest_nodes: np.ndarray, amount: float = 0.8
         gaze posed, clipped to [0.1, 2]; None if a render shows no face.
     """
     from ..rig.control import CONTROL_NAMES, N_CONTROLS
-    from .retarget import RetargetConfig, Retargeter
 
     tracker.reset()
     t0 = tracker.step(render(rest_nodes))
     if t0 is None:
         return None
-    rt = Retargeter(rig, t0.ibug68, RetargetConfig(filter=None), neutral_gaze=t0.gaze)
+    rt = retargeter(rig, t0.ibug68, neutral_gaze=t0.gaze)
     batch = np.zeros((2, N_CONTROLS), np.float32)
     batch[0, CONTROL_NAMES.index("gaze_x")] = batch[1, CONTROL_NAMES.index("gaze_y")] = amount
     got = []

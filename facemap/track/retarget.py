@@ -520,7 +520,7 @@ def calibrate(rig, render, *, config: RetargetConfig | None = None) -> np.ndarra
     keep = (X[:, FIT_CONTROLS.index("blink_l")] == 0) & (X[:, FIT_CONTROLS.index("blink_r")] == 0)
     slope = np.linalg.lstsq(np.vstack([Xo[keep], np.sqrt(lam) * np.eye(k)]),
                             np.vstack([R[keep], np.zeros((k, 2))]), rcond=None)[0]
-    scale = gaze_scale(rig, render, tracker, nodes[rows[0][0]])
+    scale = gaze_scale(rig, render, tracker, nodes[rows[0][0]], Retargeter)
     return Calibration(bias=np.linalg.lstsq(A, Y, rcond=None)[0].T, closed_ear=closed, ear_slope=slope,
                        gaze_scale=scale)
 
