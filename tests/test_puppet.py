@@ -459,3 +459,25 @@ def test_a_look_down_is_not_a_blink(gl, tmp_path, franck_face):
     assert gy[held].mean() > 0.3, f"the look-down's gaze not recovered (down is +): {gy[held].round(2)}"
     rest = np.r_[0:6, 32:38, 50:60]
     assert np.abs(gy[rest]).max() < 0.25, f"gaze at rest: {gy[rest].round(2)}"
+
+
+def test_the_calibration_is_stored_and_loaded(gl, tmp_path, franck_face, monkeypatch):
+    import facemap.track.calcache as cc
+    from facemap.rig.cache import cached_rig
+
+    photo, fit = franck_face
+    rig = cached_rig(fit.wireframe)
+    first = cc.cached_calibration(photo, fit, rig, context=gl, directory=tmp_path)
+    stored = list(tmp_path.glob("*.npz"))
+    assert len(stored) == 1 and stored[0].stem == cc.calibration_key(photo, fit.wireframe)
+    measured = []
+    monkeypatch.setattr(cc, "face_calibration", lambda *a, **k: measured.append(1) or first)
+    again = cc.cached_calibration(photo, fit, rig, context=gl, directory=tmp_path)
+    assert not measured, "measured again although stored"
+    for name in ("bias", "closed_ear", "ear_slope", "gaze_scale"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    other = photo.copy()
+    other[0, 0] ^= 1  # another photo (one pixel): another key, measured afresh
+    assert cc.calibration_key(other, fit.wireframe) != stored[0].stem
+    cc.cached_calibration(other, fit, rig, context=gl, directory=tmp_path)
+    assert measured == [1] and len(list(tmp_path.glob("*.npz"))) == 2

@@ -270,11 +270,11 @@ def _cmd_kiosk(args) -> int:
     mirror = None
     if args.mirror:
         from ..live.kiosk.mirror import Mirror, MirrorConfig
-        from ..track.retarget import face_calibration
+        from ..track.calcache import cached_calibration
 
         # how the tracker sees this face (a few seconds, once): the mirrored mouth then opens as far
         mirror = Mirror(camera, face.rig, config=MirrorConfig(flip=not args.camera_mirror),
-                        calibration=face_calibration(photo, fit, face.rig),
+                        calibration=cached_calibration(photo, fit, face.rig),
                         look=LookConfig(mirror=args.camera_mirror))
         if not args.no_look:
             looker = mirror  # the eyes pursue the visitor it tracks while the face speaks

@@ -100,9 +100,9 @@ def _puppet_file(args, cfg) -> int:
         TrackAhead,
         count_frames,
         drive,
-        face_calibration,
         render_driven,
     )
+    from ..track.calcache import cached_calibration
     from ..track.tracker import DriverError, read_video_frames, video_fps
     from ..track.trackfile import write_track
     from ..video import VideoSettings, render_video
@@ -140,7 +140,7 @@ def _puppet_file(args, cfg) -> int:
             try:
                 photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
                 rig = cached_rig(fit.wireframe)
-                cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+                cal = None if args.no_calibrate else cached_calibration(photo, fit, rig)
                 frames, lost = render_driven(args.output, photo, fit, rig, ahead, fps=fps, config=cfg,
                                              calibration=cal, audio=audio, sample_rate=rate, settings=settings,
                                              progress=bar.update_to)
@@ -151,7 +151,7 @@ def _puppet_file(args, cfg) -> int:
             driver = track_video(args.driver, max_frames=n, config=TrackerConfig(gaze=not args.no_gaze))
             photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
             rig = cached_rig(fit.wireframe)
-            cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+            cal = None if args.no_calibrate else cached_calibration(photo, fit, rig)
             frames = drive(rig, driver, config=cfg, calibration=cal)
             lost = int((~driver.found).sum())
             render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,

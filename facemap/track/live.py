@@ -144,12 +144,12 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
     from ..face import load_photo_and_fit
     from ..live.camera import parse_source
     from ..rig.cache import cached_rig
-    from .retarget import face_calibration
+    from .calcache import cached_calibration
 
     source = parse_source(args.camera)  # CameraError (one line) for a missing file
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
     rig = cached_rig(fit.wireframe)
-    cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+    cal = None if args.no_calibrate else cached_calibration(photo, fit, rig)
     stop = threading.Event()
     state: dict = {"controls": np.zeros(N_CONTROLS, np.float32), "error": None, "done": False, "frames": 0}
     first = threading.Event()

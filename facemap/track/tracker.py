@@ -284,6 +284,45 @@ def iris_gaze(image_bgr: np.ndarray, ibug68: np.ndarray) -> np.ndarray | None:
     ----------
     Ablavatski et al. 2020, arXiv:2006.11341.
     """
+    from ..mapping import iris as _ir
+    from ..mapping.models import ModelsMissing
+
+    p = np.asarray(ibug68, dtype=np.float64)
+    # both eyes' crops in one forward pass of the net (a batch of 2): what find_irises(refine=0)
+    # computes of the iris centres, at about 0.8 of the time of two passes, and without the
+    # lids' measurements a tracker does not use
+    ms, crops = [], []
+    for k, (i, j) in enumerate(_ir._CORNERS):
+        if np.hypot(*(p[j] - p[i])) < 1.0:
+            return np.zeros((2, 2))
+        m = _ir._to_crop(p[i], p[j], flip=k == 1)
+        ms.append(m)
+        crops.append(cv2.warpAffine(image_bgr, _ir._corner_to_cv(m), (_ir._SIZE, _ir._SIZE),
+                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+    blob = (np.stack(crops)[..., ::-1].astype(np.float32) / 255.0).transpose(0, 3, 1, 2)
+    try:
+        net = _ir._net()
+    except ModelsMissing:
+        return None
+    with _ir._NET_LOCK:
+        net.setInput(np.ascontiguousarray(blob))
+        outs = net.forward(net.getUnconnectedOutLayersNames())
+    iris = next(o for o in outs if o.size == 2 * _ir._N_IRIS * 3).reshape(2, _ir._N_IRIS, 3)[:, 0, :2]
+    out = np.zeros((2, 2))
+    for k, (a, b) in enumerate(_ir._CORNERS):
+        inv = cv2.invertAffineTransform(ms[k])
+        centre = iris[k].astype(np.float64) @ inv[:, :2].T + inv[:, 2]
+        u = p[b] - p[a]
+        width = float(np.hypot(*u))
+        u = u / width * (1 if u[0] >= 0 else -1)
+        v = np.array([-u[1], u[0]])
+        d = centre - 0.5 * (p[a] + p[b])
+        out[k] = [d @ u / width, d @ v / width]
+    return out
+
+
+def _iris_gaze_once(image_bgr: np.ndarray, ibug68: np.ndarray) -> np.ndarray | None:
+    """:func:`iris_gaze` by :func:`facemap.mapping.iris.find_irises` (one pass per eye): the reference."""
     from ..mapping.iris import find_irises
     from ..mapping.models import ModelsMissing
 
