@@ -58,11 +58,15 @@ def count_frames(path) -> int:
 
 
 class TrackAhead:
-    """Tracks a driver video's frames on a thread of its own, ahead of whoever consumes them.
+    """Tracks a driver video's frames on threads of their own, ahead of whoever consumes them.
 
     Start it early (fitting and calibrating the face then overlap the
     tracking); :meth:`get` hands out the frames' ``TrackedFrame`` (or None:
-    no face) in order; :meth:`close` stops the thread.
+    no face) in order; :meth:`close` stops the threads.  With gaze on, the
+    tracking is a two-stage pipeline: one thread decodes and runs the mesh
+    (frame ``i + 1``'s crop needs only frame ``i``'s landmarks), a second runs
+    the iris net on frame ``i`` meanwhile; the two nets take about as long,
+    so on two cores the pair keeps up with twice the rate one thread would.
 
     Parameters
     ----------
@@ -80,25 +84,54 @@ class TrackAhead:
         import queue
         import threading
 
+        from .tracker import Tracker
+
         self.path, self.n_frames, self.config = driver_path, int(n_frames), config
+        self._tracker = Tracker(config)
         self._q: queue.Queue = queue.Queue(maxsize=ahead)
+        self._mid: queue.Queue = queue.Queue(maxsize=8)  # mesh done, iris to do
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="puppet-track", daemon=True)
-        self._thread.start()
+        self._threads = [threading.Thread(target=self._run, name="puppet-track", daemon=True)]
+        if self._tracker.config.gaze:
+            self._threads.append(threading.Thread(target=self._run_gaze, name="puppet-gaze", daemon=True))
+        for t in self._threads:
+            t.start()
 
     def _run(self) -> None:
-        from .tracker import Tracker, read_video_frames
+        from .tracker import read_video_frames
 
+        split = len(self._threads) > 1
+        out = self._mid if split else self._q
         try:
-            tr = Tracker(self.config)
             for frame in read_video_frames(self.path, max_frames=self.n_frames):
                 if self._stop.is_set():
                     return
-                self._q.put(tr.step(frame))
+                if split:
+                    out.put((frame, self._tracker.step(frame, gaze=False)))
+                else:
+                    out.put(self._tracker.step(frame))
         except BaseException as e:  # noqa: BLE001 - handed to the consumer, which raises it
-            self._q.put(e)
+            out.put(e)
         finally:
-            self._q.put(self._END)
+            out.put(self._END)
+
+    def _run_gaze(self) -> None:
+        while True:
+            item = self._mid.get()
+            if item is self._END or isinstance(item, BaseException):
+                self._q.put(item)
+                if item is not self._END:
+                    self._q.put(self._END)
+                return
+            if self._stop.is_set():
+                continue  # drain, so the first stage is never left blocked
+            frame, t = item
+            try:
+                self._q.put(self._tracker.with_gaze(frame, t))
+            except BaseException as e:  # noqa: BLE001 - handed to the consumer, which raises it
+                self._q.put(e)
+                self._q.put(self._END)
+                self._stop.set()
 
     def get(self, i: int):
         """The next frame's ``TrackedFrame`` or None (frame ``i``, for the messages)."""
@@ -116,12 +149,14 @@ class TrackAhead:
         import queue
 
         self._stop.set()
-        while self._thread.is_alive():  # unblock a tracker waiting on a full queue
-            try:
-                self._q.get(timeout=0.05)
-            except queue.Empty:
-                pass
-        self._thread.join()
+        while any(t.is_alive() for t in self._threads):  # unblock a stage waiting on a full queue
+            for q in (self._q, self._mid):
+                try:
+                    q.get(timeout=0.02)
+                except queue.Empty:
+                    pass
+        for t in self._threads:
+            t.join()
 
 
 def render_driven(path, photo_bgr: np.ndarray, fit, rig, tracked: TrackAhead, *, fps: float,

@@ -295,6 +295,7 @@ class Retargeter:
                           for n in FIT_CONTROLS])
         self._ridge = np.diag(ridge)
         self._rest = self._face(rig.pose_many(np.zeros((1, N_CONTROLS), np.float32))[0])
+        self._rest_jacobian: tuple[np.ndarray, np.ndarray] | None = None
         self._head_m = self._head_response()
         self._gaze_travel = self._gaze_response()
         # the driver's eye width over its eye distance, per eye, for the gaze's units
@@ -314,7 +315,7 @@ class Retargeter:
         sign = np.where(c[self._fit] + h <= _HI[self._fit], 1.0, -1.0)
         batch[np.arange(1, k + 1), self._fit] += (sign * h).astype(np.float32)
         poses = self.rig.pose_many(batch)
-        f = np.stack([self._face(p) for p in poses])
+        f = self._frame.to_face(poses[:, self._ibug])  # (k + 1, 68, 2), all poses at once
         J = ((f[1:] - f[0]).reshape(k, -1) / (sign * h)[:, None]).T
         return f[0], J
 
@@ -392,8 +393,13 @@ class Retargeter:
         target = self._rest + (d - d0)  # where the target's nodes should be, target face units
         fit = self._fit
         cur = np.zeros(N_CONTROLS)
-        for _ in range(cfg.iterations):
-            pose, J = self._jacobian(cur.astype(np.float32))
+        for it in range(cfg.iterations):
+            if it == 0:  # every frame starts from rest: its Jacobian is the same each time
+                if self._rest_jacobian is None:
+                    self._rest_jacobian = self._jacobian(cur.astype(np.float32))
+                pose, J = self._rest_jacobian
+            else:
+                pose, J = self._jacobian(cur.astype(np.float32))
             pose = pose.reshape(-1)
             if self.calibration is not None:  # what the tracker would see of the target at cur
                 pose = pose + self.calibration.bias @ cur[fit]

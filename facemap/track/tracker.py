@@ -36,7 +36,7 @@ Digital Puppetry", arXiv:2006.11341 (the iris model).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -384,13 +384,18 @@ class Tracker:
         xy2, _, score2 = _fm._mesh_once(image, _fm._roi_from_mesh(xy))
         return (xy2, score2) if score2 >= self.config.min_presence else (xy, score)
 
-    def step(self, frame_bgr: np.ndarray) -> TrackedFrame | None:
+    def step(self, frame_bgr: np.ndarray, *, gaze: bool | None = None) -> TrackedFrame | None:
         """Track one frame.
 
         Parameters
         ----------
         frame_bgr : ndarray of shape (H, W, 3), uint8
             The frame, OpenCV BGR order.
+        gaze : bool, optional
+            Measure the gaze (default: ``config.gaze``); False leaves it at 0
+            for :meth:`with_gaze` to add, e.g. on another thread while this
+            one tracks the next frame (the next frame's crop needs only the
+            landmarks).
 
         Returns
         -------
@@ -416,18 +421,25 @@ class Tracker:
         lm = ibug68_from_mesh(pts)
         a, b = lm[36].astype(np.float64), lm[45].astype(np.float64)
         d = b - a
-        gaze = np.zeros((2, 2))
-        if self.config.gaze:
-            g = iris_gaze(image, lm) if self._iris else None
-            if g is None:
-                self._iris = False
-                gray = image[..., 1]  # green: the iris darkest against the sclera
-                g = eye_gaze(np.ascontiguousarray(gray), lm)
-            gaze = g
+        g = self._gaze(image, lm) if (self.config.gaze if gaze is None else gaze) else np.zeros((2, 2))
         return TrackedFrame(ibug68=lm, points=pts, score=float(score), detected=detected,
                             roll=float(np.degrees(np.arctan2(d[1], d[0]))), scale=float(np.hypot(*d)),
-                            centre=0.5 * (a + b), ear=eye_aspect_ratio(lm), gaze=gaze,
+                            centre=0.5 * (a + b), ear=eye_aspect_ratio(lm), gaze=g,
                             iris=iris_visible(image, lm))
+
+    def _gaze(self, image: np.ndarray, lm: np.ndarray) -> np.ndarray:
+        g = iris_gaze(image, lm) if self._iris else None
+        if g is None:
+            self._iris = False
+            gray = image[..., 1]  # green: the iris darkest against the sclera
+            g = eye_gaze(np.ascontiguousarray(gray), lm)
+        return g
+
+    def with_gaze(self, frame_bgr: np.ndarray, t: TrackedFrame | None) -> TrackedFrame | None:
+        """``t`` (a frame tracked with ``gaze=False``) with the gaze of ``frame_bgr`` measured."""
+        if t is None or not self.config.gaze:
+            return t
+        return replace(t, gaze=self._gaze(_bf._check_image(frame_bgr), t.ibug68))
 
 
 def read_video_frames(path, *, max_frames: int | None = None):
