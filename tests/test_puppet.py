@@ -481,3 +481,29 @@ def test_the_calibration_is_stored_and_loaded(gl, tmp_path, franck_face, monkeyp
     assert cc.calibration_key(other, fit.wireframe) != stored[0].stem
     cc.cached_calibration(other, fit, rig, context=gl, directory=tmp_path)
     assert measured == [1] and len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_track_ahead_pipelined_gives_what_one_tracker_gives():
+    """TrackAhead's two stages (mesh of frame i + 1 beside the iris of frame i) change nothing tracked."""
+    from _corpus import corpus_video, require_models
+
+    from facemap.track import Tracker
+    from facemap.track.puppet import TrackAhead
+    from facemap.track.tracker import read_video_frames
+
+    require_models()
+    video = corpus_video()
+    tr = Tracker()
+    want = [tr.step(f) for f in read_video_frames(video, max_frames=20)]
+    ahead = TrackAhead(video, 20)
+    try:
+        assert len(ahead._threads) == 2
+        got = [ahead.get(i) for i in range(20)]
+    finally:
+        ahead.close()
+    assert all(t is not None for t in want)
+    for a, b in zip(want, got):
+        np.testing.assert_array_equal(a.ibug68, b.ibug68)
+        np.testing.assert_array_equal(a.gaze, b.gaze)
+        np.testing.assert_array_equal(a.iris, b.iris)
+    assert np.ptp(np.stack([t.gaze for t in got]), axis=0).max() > 0  # the gaze was measured, not left at 0

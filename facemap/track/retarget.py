@@ -394,12 +394,9 @@ class Retargeter:
         fit = self._fit
         cur = np.zeros(N_CONTROLS)
         for it in range(cfg.iterations):
-            if it == 0:  # every frame starts from rest: its Jacobian is the same each time
-                if self._rest_jacobian is None:
-                    self._rest_jacobian = self._jacobian(cur.astype(np.float32))
-                pose, J = self._rest_jacobian
-            else:
-                pose, J = self._jacobian(cur.astype(np.float32))
+            if it == 0 and self._rest_jacobian is None:  # every frame starts at rest: the same Jacobian
+                self._rest_jacobian = self._jacobian(cur.astype(np.float32))
+            pose, J = self._rest_jacobian if it == 0 else self._jacobian(cur.astype(np.float32))
             pose = pose.reshape(-1)
             if self.calibration is not None:  # what the tracker would see of the target at cur
                 pose = pose + self.calibration.bias @ cur[fit]
@@ -563,9 +560,8 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
     if not driver.found[k]:
         raise DriverError(f"the driver's neutral frame {k} shows no face; choose another --neutral-frame")
     rt = Retargeter(rig, driver.ibug68[k], cfg, neutral_gaze=driver.gaze[k], calibration=calibration)
-    iris = driver.iris
-    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k],
-                             None if iris is None else iris[i], None if iris is None else iris[k])
+    iris = driver.iris if driver.iris is not None else [None] * n
+    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k], iris[i], iris[k])
                     for i in range(n)])
     for j in (_I["gaze_x"], _I["gaze_y"]):  # hold gaze through closed eyes
         col = raw[:, j]
