@@ -197,3 +197,25 @@ def test_config_validation():
     for bad in (dict(ramp_s=0.0), dict(ramp_s=float("nan")), dict(lost_after_s=-1.0), dict(ramp_s=True)):
         with pytest.raises(ValueError, match="MirrorConfig"):
             MirrorConfig(**bad)
+
+
+def test_cli_kiosk_mirror_headless_records(franck, visitor, tmp_path, monkeypatch, capsys):
+    """``facemap kiosk PHOTO --mirror --camera VIDEO --headless --record``: mirrors, says stdin's line, ends."""
+    import io
+    import threading
+
+    from facemap._paths import corpus_dir
+    from facemap.cli.main import main
+    from facemap.store.fitfile import save_fit
+
+    fit_path = tmp_path / "fit.json"
+    save_fit(franck.fit, fit_path)
+    monkeypatch.setattr("sys.stdin", io.StringIO("Hello.\n"))
+    out = tmp_path / "k.mp4"
+    rc = main(["kiosk", str(corpus_dir() / "franck_02159.jpg"), "--fit", str(fit_path), "--mirror", "--camera",
+               str(visitor), "--headless", "--no-http", "--no-sound", "--exit-on-eof", "--record", str(out),
+               "--record-fps", "10", "--size", "180x144"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert out.is_file() and "wrote" in err
+    assert not [t for t in threading.enumerate() if t.name == "kiosk-mirror"], "the mirror's thread outlived the kiosk"
