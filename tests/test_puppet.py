@@ -415,3 +415,95 @@ def test_blink_from_ear_ends_and_dead_zone():
     np.testing.assert_allclose(blink_from_ear(open_ * 0.95, open_, ratio), 0.0)  # 0.125 of the way: dead zone
     np.testing.assert_allclose(blink_from_ear(open_ * 0.2, open_, ratio), 1.0)  # clipped
     np.testing.assert_allclose(blink_from_ear(open_ * 0.76, open_, ratio), 0.25)  # half way, squared
+
+
+# ------------------------------------------------------------------ look-down vs blink
+
+def _look_down_track() -> tuple[np.ndarray, slice, slice]:
+    """(F, C): rest, a look-down (gaze_y 1 with the upper lids half down, as they follow the iris), rest,
+    a blink, rest; and the frames of the look-down's hold and of the blink."""
+    c = np.zeros((60, N_CONTROLS), np.float32)
+    ramp = np.array([0.33, 0.67])
+    down = np.concatenate([ramp, np.ones(16), ramp[::-1]])  # frames 8-27
+    c[8:28, I["gaze_y"]] = down
+    c[8:28, I["blink_l"]] = c[8:28, I["blink_r"]] = 0.5 * down
+    for k, v in zip(range(41, 44), (0.6, 1.0, 0.6)):
+        c[k, I["blink_l"]] = c[k, I["blink_r"]] = v
+    return c, slice(12, 24), slice(41, 44)
+
+
+def test_a_look_down_is_not_a_blink(gl, tmp_path, franck_face):
+    from facemap.rig.cache import cached_rig
+    from facemap.track import track_video
+    from facemap.track.puppet import drive, face_calibration
+    from facemap.video import VideoSettings, render_video
+
+    photo, fit = franck_face
+    truth, held, blink = _look_down_track()
+    frames = ControlFrames(fps=FPS, values=truth)
+    video = tmp_path / "look.mp4"
+    render_video(video, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
+                 settings=VideoSettings(fps=FPS), context=gl)
+    rig = cached_rig(fit.wireframe)
+    driver = track_video(video)
+    assert driver.found.all() and driver.iris is not None
+    cal = face_calibration(photo, fit, rig, context=gl)
+    got = drive(rig, driver, calibration=cal).values
+    lids = got[:, [I["blink_l"], I["blink_r"]]]
+    assert lids[held].max() < 0.5, f"the look-down taken for a blink: {lids[held].max(1).round(2)}"
+    assert lids[blink].max() > 0.5, f"the blink not found: {lids[blink].round(2)}"
+    away = np.ones(len(got), bool)
+    away[blink.start - 2:blink.stop + 2] = False
+    assert lids[away].max() < 0.5, f"a false blink at frame {int(np.flatnonzero(away)[np.argmax(lids[away].max(1))])}"
+    gy = got[:, I["gaze_y"]]
+    assert gy[held].mean() > 0.3, f"the look-down's gaze not recovered (down is +): {gy[held].round(2)}"
+    rest = np.r_[0:6, 32:38, 50:60]
+    assert np.abs(gy[rest]).max() < 0.25, f"gaze at rest: {gy[rest].round(2)}"
+
+
+def test_the_calibration_is_stored_and_loaded(gl, tmp_path, franck_face, monkeypatch):
+    import facemap.track.calcache as cc
+    from facemap.rig.cache import cached_rig
+
+    photo, fit = franck_face
+    rig = cached_rig(fit.wireframe)
+    first = cc.cached_calibration(photo, fit, rig, context=gl, directory=tmp_path)
+    stored = list(tmp_path.glob("*.npz"))
+    assert len(stored) == 1 and stored[0].stem == cc.calibration_key(photo, fit.wireframe)
+    measured = []
+    monkeypatch.setattr(cc, "face_calibration", lambda *a, **k: measured.append(1) or first)
+    again = cc.cached_calibration(photo, fit, rig, context=gl, directory=tmp_path)
+    assert not measured, "measured again although stored"
+    for name in ("bias", "closed_ear", "ear_slope", "gaze_scale"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    other = photo.copy()
+    other[0, 0] ^= 1  # another photo (one pixel): another key, measured afresh
+    assert cc.calibration_key(other, fit.wireframe) != stored[0].stem
+    cc.cached_calibration(other, fit, rig, context=gl, directory=tmp_path)
+    assert measured == [1] and len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_track_ahead_pipelined_gives_what_one_tracker_gives():
+    """TrackAhead's two stages (mesh of frame i + 1 beside the iris of frame i) change nothing tracked."""
+    from _corpus import corpus_video, require_models
+
+    from facemap.track import Tracker
+    from facemap.track.puppet import TrackAhead
+    from facemap.track.tracker import read_video_frames
+
+    require_models()
+    video = corpus_video()
+    tr = Tracker()
+    want = [tr.step(f) for f in read_video_frames(video, max_frames=20)]
+    ahead = TrackAhead(video, 20)
+    try:
+        assert len(ahead._threads) == 2
+        got = [ahead.get(i) for i in range(20)]
+    finally:
+        ahead.close()
+    assert all(t is not None for t in want)
+    for a, b in zip(want, got):
+        np.testing.assert_array_equal(a.ibug68, b.ibug68)
+        np.testing.assert_array_equal(a.gaze, b.gaze)
+        np.testing.assert_array_equal(a.iris, b.iris)
+    assert np.ptp(np.stack([t.gaze for t in got]), axis=0).max() > 0  # the gaze was measured, not left at 0

@@ -63,6 +63,7 @@ class LivePuppet:
         self._filter = OneEuroFilter(fps, self.config.filter, scale=_SCALE) if self.config.filter else None
         self._rt: Retargeter | None = None
         self._neutral_ear = None
+        self._neutral_iris = None
         self._seen = 0
         self._lost = 0
         self._gaze_hold = np.zeros(2)
@@ -90,11 +91,12 @@ class LivePuppet:
                 self._rt = Retargeter(self.rig, t.ibug68, self.config, neutral_gaze=t.gaze,
                                       calibration=self.calibration)
                 self._neutral_ear = t.ear
+                self._neutral_iris = t.iris
             self._seen += 1
             if self._rt is None:
                 target = np.zeros(N_CONTROLS)
             else:
-                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear)
+                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear, t.iris, self._neutral_iris)
                 g = target[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
                 if np.any(np.isnan(g)):
                     g = self._gaze_hold
@@ -142,12 +144,12 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
     from ..face import load_photo_and_fit
     from ..live.camera import parse_source
     from ..rig.cache import cached_rig
-    from .retarget import face_calibration
+    from .calcache import cached_calibration
 
     source = parse_source(args.camera)  # CameraError (one line) for a missing file
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
     rig = cached_rig(fit.wireframe)
-    cal = None if args.no_calibrate else face_calibration(photo, fit, rig)
+    cal = None if args.no_calibrate else cached_calibration(photo, fit, rig)
     stop = threading.Event()
     state: dict = {"controls": np.zeros(N_CONTROLS, np.float32), "error": None, "done": False, "frames": 0}
     first = threading.Event()
