@@ -89,7 +89,12 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
         h, w = photo.shape[:2]
     # the border ring near the face (older fit files have it on the photo's frame): the photo
     # beyond it is a still backdrop, which keeps what a frame changes near the face
-    fit = dataclasses.replace(fit, wireframe=retile_surround(fit.wireframe, w, h, reach=SURROUND_REACH))
+    wf = retile_surround(fit.wireframe, w, h, reach=SURROUND_REACH)
+    # a glasses frame in the photo becomes the wireframe's ``glasses`` group, which the rig keeps
+    # rigid (and its cache key holds, as it holds every group)
+    from .look.glasses import with_glasses
+
+    fit = dataclasses.replace(fit, wireframe=with_glasses(photo, wf))
     return photo, fit
 
 

@@ -1,5 +1,6 @@
 """Lids that close like lids: the upper-lid band with its lash line slides down over the eyeball
-nearly rigidly, the stretch goes into the crease skin under the brow, the closed lid keeps the
+nearly rigidly, the stretch goes into the crease skin below the crease row (the brows' hair above
+it stays), the closed lid keeps the
 photo's detail (no smear), the lash line ends dark at the lower lid, nothing above the brows moves.
 
 The measures (``lid_figures``) are also printed per face by ``python tests/test_lids.py``.
@@ -193,7 +194,7 @@ def test_lash_band_slides_down_keeping_its_height(faces, name):
             assert np.all(np.abs(r - 1.0) < 0.15), f"{name} {side} blink={b}: band height ratio {r.round(3)}"
 
 
-def test_lash_band_travels_with_the_edge_and_the_crease_row_part_way(faces):
+def test_lash_band_travels_with_the_edge_and_the_crease_row_stays(faces):
     _, wf, rig = faces["astronaut-placed"]
     for side in SIDES:
         up, _, row2 = lid_rows(wf, side)
@@ -201,9 +202,11 @@ def test_lash_band_travels_with_the_edge_and_the_crease_row_part_way(faces):
         edge = np.linalg.norm(closed[up[1:-1]] - rig.rest[up[1:-1]], axis=1)
         r2 = np.linalg.norm(closed[row2] - rig.rest[row2], axis=1)
         assert np.all(r2 / edge > 0.85), r2 / edge
+        # the crease row stays: above it lies the brows' hair, which a moving crease row would drag
+        # onto the closed lid (tests/test_glasses.py measures that texture)
         row3 = wf.group(f"eye_{side}_upper_lid_row3")
         r3 = np.linalg.norm(closed[row3] - rig.rest[row3], axis=1)
-        assert np.all((r3 / edge > 0.3) & (r3 / edge < 0.85)), r3 / edge
+        assert np.all(r3 < 1e-3 * edge), r3 / edge
         # the lower lid rises a little
         _, lo, _ = lid_rows(wf, side)
         rise = -(closed[lo[1:-1]] - rig.rest[lo[1:-1]]) @ rig.frame.v

@@ -36,8 +36,10 @@ follow with a smooth falloff (the cheeks partly, nothing above the nose); the
 mouth corners follow the jaw part way; the lower teeth move rigidly with the
 jaw; the upper teeth never move relative to the skull; a blink slides the
 upper lid's lash band (the edge row and the second lid row above it) down onto
-the lower lid nearly rigidly, the crease row under the brow part way, the lower
-lid rising a little to meet it, while the eyeballs and the brows stay put; a
+the lower lid nearly rigidly, the lower lid rising a little to meet it, while
+the crease row under the brow, the brows' hair above it and the eyeballs stay
+put; a glasses frame found in the photo (``glasses`` group) moves only with the
+head, its lenses' lids and eyes still blinking and looking behind it; a
 smile pulls the mouth corners up and out.
 
 Smooth falloffs are harmonic interpolants: given the displacement of the

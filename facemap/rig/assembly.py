@@ -68,6 +68,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         skin[self._skin_tris.ravel()] = True
         self._skin = skin
         self._lap = _laplacian(p0, self._skin_tris, n)
+        self._rigid = self._rigid_nodes()
 
         # Mouth reference: centre and half-widths of the outer and inner contours (face units).
         s_out = self._lip_parameter(g.upper_outer, g.lower_outer)
@@ -228,6 +229,32 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         c[:, _I["brow_raise"]] = np.minimum(c[:, _I["brow_raise"]] + self.config.surprise_brow * sur, 1.0)
         c[:, _I["brow_frown"]] = np.minimum(c[:, _I["brow_frown"]] + self.config.anger_brow * ang, 1.0)
         return c
+
+    # ------------------------------------------------------------- rigid glasses
+
+    def _rigid_nodes(self) -> np.ndarray:
+        """Nodes (K,) int64 a glasses frame covers (``glasses`` group), less the eyes' moving parts.
+
+        The lids' edges, the lash band's second row and the eyeball fans stay
+        free: a blink or a look still happens behind the lenses (their
+        triangles hold the eye seen through the glass, not the frame).
+        """
+        wf, g = self.wireframe, self._groups
+        if not self.config.rigid_glasses or "glasses" not in wf.groups:
+            return np.zeros(0, np.int64)
+        eyes = [wf.layer(f"eyeball_{s}").ravel() for s in ("l", "r")]
+        eyes += [np.r_[g.lids[s][0], g.lids[s][1], g.lids[s][2]] for s in ("l", "r")]
+        rigid = np.setdiff1d(wf.group("glasses").astype(np.int64), np.concatenate(eyes).astype(np.int64))
+        return rigid[self._skin[rigid]]
+
+    def _fill(self, cons: dict[int, np.ndarray], fixed: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """:meth:`_HarmonicFills._fill` with a glasses frame's nodes held at 0 in every field."""
+        rigid = self._rigid
+        if len(rigid):
+            drop = set(rigid.tolist())
+            cons = {i: v for i, v in cons.items() if i not in drop}
+            fixed = np.union1d(fixed, rigid)
+        return super()._fill(cons, fixed, free)
 
     # ------------------------------------------------------------- head motion
 

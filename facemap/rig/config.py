@@ -51,10 +51,20 @@ class RigConfig:
     lid_row3_follow : float
         Fraction of the lid edge's travel that the crease row (third lid row,
         a third of the way up to the brow line; absent from older wireframes)
-        follows, in [0, 1].  The closing lid's stretch is shared by the crease
-        skin between rows 2 and 3 (about 1.7x at 0.6) and the skin from row 3
-        up to the brow line (about 1.3x), which stays put: concentrated in the
-        crease alone (a small value) the stretched skin shows streaks.
+        follows in a blink, in [0, 1].  The skin from the crease row up to the
+        brow row stretches by the crease row's travel, and the brow's hair
+        fills most of that band (the brow row sits on the hair's top edge, and
+        the band is only 0.08-0.2 eye distances tall on the corpus): any travel
+        drags hair onto the closing lid.  So by default the crease row stays
+        and the closed lid is the lash band (slid down whole) over the crease
+        skin between the second row and the crease, stretched; the brows'
+        texture does not move at all.
+    rigid_glasses : bool
+        Keep a glasses frame rigid: the nodes of the wireframe's ``glasses``
+        group (the frame found in the photo, :func:`facemap.look.glasses.with_glasses`)
+        move only with the head in every control, but for the lids' edges, the
+        lash band and the eyeballs, which still blink and look behind the
+        lenses.  Without that group it changes nothing.
     head_roll_pivot : float
         Head roll pivot below the eye line (along v), inter-ocular units.
     lip_seal : float
@@ -126,7 +136,8 @@ class RigConfig:
     close_upper_share: float = 0.4
     blink_lower_share: float = 0.15
     lid_row2_follow: float = 0.97
-    lid_row3_follow: float = 0.6
+    lid_row3_follow: float = 0.0
+    rigid_glasses: bool = True
     head_roll_pivot: float = 0.7
     lip_seal: float = 0.004
     min_area_ratio: float = 0.2
@@ -157,6 +168,8 @@ class RigConfig:
             v = getattr(self, f.name)
             if not isinstance(v, (int, float)) or not np.isfinite(v):
                 raise ValueError(f"RigConfig.{f.name} must be a finite number, got {v!r}")
+        if not isinstance(self.rigid_glasses, bool):
+            raise ValueError(f"RigConfig.rigid_glasses must be True or False, got {self.rigid_glasses!r}")
         if not 0.0 <= self.lip_seal <= 0.05:
             raise ValueError(f"RigConfig.lip_seal must be in [0, 0.05] inter-ocular units, got {self.lip_seal}")
         for name in ("jaw_drop", "lip_width", "round_in", "round_protrude", "upper_raise", "lower_drop",

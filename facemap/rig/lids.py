@@ -145,7 +145,8 @@ class _LidFields:
         upper, lower, row2 = g.lids[side]
         row3 = self._lid_row3(side)
         beta = self._lid_meeting_shares(upper, lower, row2, cfg.blink_lower_share)
-        free = g.eye_below[side]
+        rigid = self._rigid  # a glasses frame's nodes (none without glasses) stay put, as in _fill
+        free = np.setdiff1d(g.eye_below[side], rigid)
         fixed = np.setdiff1d(np.flatnonzero(self._skin), free)
         cols = []
         for k in range(1, len(upper) - 1):
@@ -155,6 +156,8 @@ class _LidFields:
             cons[int(row2[k - 1])] = np.array([cfg.lid_row2_follow * (1.0 - beta[k])])
             if len(row3):
                 cons[int(row3[k - 1])] = np.array([cfg.lid_row3_follow * (1.0 - beta[k])])
+            for i in np.intersect1d(rigid, np.fromiter(cons.keys(), dtype=np.int64)):
+                cons[int(i)] = np.zeros(1)
             ci = np.fromiter(cons.keys(), dtype=np.int64, count=len(cons))
             fx = np.setdiff1d(fixed, ci)
             known = np.r_[ci, fx]

@@ -72,7 +72,9 @@ class _MuscleFields:
     def _brow_field(self, fn, amount: float) -> np.ndarray:
         """Both brows moved by ``amount * fn(m)`` = (towards the midline, along v), m = 0 at the inner end, 1 outer.
 
-        The forehead above and the lid crease below follow harmonically; the
+        The forehead above and the lid crease below follow harmonically; a
+        glasses frame's nodes (``Rig._rigid``) stay, and where they hold the
+        brow the row above it (``brow_*_upper``) is pulled instead; the
         hairline, the face outline, the lids' edges and second rows, the eye
         corners and everything below the eye line stay put.
         """
@@ -84,6 +86,11 @@ class _MuscleFields:
             nodes = wf.group(f"brow_{side}").astype(np.int64)
             u = f0[nodes, 0]
             inner, outer = (u.max(), u.min()) if inward > 0 else (u.min(), u.max())
+            if np.isin(nodes, self._rigid).any() and f"brow_{side}_upper" in wf.groups:
+                # a glasses frame holds (part of) the brow still (Rig._fill drops its nodes' travel):
+                # the frontalis lifts the skin above the frame instead, so the forehead still moves
+                nodes = np.r_[nodes, wf.group(f"brow_{side}_upper").astype(np.int64)]
+                u = f0[nodes, 0]
             m = np.clip((u - inner) / (outer - inner), 0.0, 1.0)
             for i, mm in zip(nodes, m):
                 d_in, d_v = fn(float(mm))
