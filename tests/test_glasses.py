@@ -1,7 +1,8 @@
 """Rigid glasses and lids that close without the brow: known answers on drawn and real faces.
 
 * A frame drawn onto the astronaut (no glasses of her own) with cv2 is found; the photo
-  itself, and the walter/terminator/hopper stills' opposites, are not confused.
+  itself is not; the corpus's walter (clear lenses) and terminator (dark lenses) and the
+  development face hopper are found, the dark lenses as dark (nothing behind them moves).
 * Under ``brow_raise=1`` the drawn frame's top rim, found in the render, stays a straight
   line on its rest row (line fit residual under 1 px); with ``rigid_glasses=False`` it
   bends, so the measure can fail.
@@ -15,8 +16,8 @@ import cv2
 import numpy as np
 import pytest
 
-from facemap.look.glasses import GROUP, Glasses, GlassesConfig, detect_glasses, glasses_nodes, with_glasses
-from facemap.rig import Rig, RigConfig, controls, face_frame
+from facemap.look.glasses import GROUP, OPAQUE_GROUP, Glasses, GlassesConfig, detect_glasses, glasses_nodes, with_glasses
+from facemap.rig import Rig, RigConfig, controls, eyeball_parts, face_frame
 
 from _corpus import corpus_still, require_models
 from _faces import astronaut_bgr, hopper_bgr
@@ -88,12 +89,34 @@ def test_drawn_frame_is_found_and_the_bare_face_is_not(astronaut):
     skin = np.unique(wf.triangles[np.concatenate([wf.layers["skin"], wf.layers["surround"]])])
     assert np.isin(np.intersect1d(inside, skin), wg.group(GROUP)).all()
     assert np.array_equal(glasses_nodes(wf, drawn), wg.group(GROUP))
+    # a stored rig of the bare wireframe is never taken for the one with glasses, nor either config's
+    from facemap.rig import rig_key
+
+    keys = {rig_key(wf), rig_key(wg), rig_key(wg, RigConfig(rigid_glasses=False))}
+    assert len(keys) == 3
 
 
-@pytest.mark.parametrize("name", ["walter2_crop.jpg", "terminator_crop.jpg"])
-def test_real_glasses_are_found(name):
+@pytest.mark.parametrize("name, dark", [("walter2_crop.jpg", False), ("terminator_crop.jpg", True)])
+def test_real_glasses_are_found(name, dark):
     img = corpus_still(name)
-    assert detect_glasses(img, _fit(img)).found
+    wf = _fit(img)
+    g = detect_glasses(img, wf)
+    assert g.found and g.opaque == dark
+    wg = with_glasses(img, wf)
+    rig = Rig(wg)
+    posed = rig.pose(controls(blink_l=1.0, blink_r=1.0, gaze_x=1.0, brow_raise=1.0))
+    held = rig._rigid
+    assert len(held) and np.abs(posed[held] - rig.rest[held]).max() < 1e-4
+    eyes = np.r_[wf.group("eye_l_upper_lid"), wf.group("eye_r_upper_lid")]
+    if dark:
+        # behind sunglasses nothing moves: no lid, no eyeball hub
+        assert OPAQUE_GROUP in wg.groups
+        hubs = [c for c, _, _ in eyeball_parts(wg).values()]
+        assert np.abs(posed[np.r_[eyes, hubs]] - rig.rest[np.r_[eyes, hubs]]).max() < 1e-4
+    else:
+        # clear lenses: the lids still close behind them
+        assert OPAQUE_GROUP not in wg.groups
+        assert np.abs(posed[eyes] - rig.rest[eyes]).max() > 2.0
 
 
 def test_hopper_wears_glasses():

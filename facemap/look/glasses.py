@@ -34,10 +34,12 @@ import numpy as np
 from ..rig import face_frame
 from ..types import Wireframe
 
-__all__ = ["GlassesConfig", "Glasses", "detect_glasses", "glasses_nodes", "with_glasses", "GROUP"]
+__all__ = ["GlassesConfig", "Glasses", "detect_glasses", "glasses_nodes", "with_glasses", "GROUP", "OPAQUE_GROUP"]
 
 #: The wireframe group holding the nodes a frame covers.
 GROUP = "glasses"
+#: Present (the eyes' nodes) where the lenses are dark: nothing behind them shows, so nothing there moves.
+OPAQUE_GROUP = "glasses_opaque"
 _K = 100.0  # canonical pixels per eye distance
 _W, _H = 220, 140  # canonical canvas: u in [-1.1, 1.1], v in [-0.7, 0.7]
 _OX, _OY = 110, 70
@@ -58,12 +60,17 @@ class GlassesConfig:
         outer eye corners are at 0.5): rims sit beyond the eyes' corners.
     margin : float
         Rim thickness allowance around the traced outline, inter-ocular units.
+    opaque_max : float
+        Lenses are dark (sunglasses) where the brightest tenth of each eye's
+        box (the whites, on a bare eye) is below this share of the nose's
+        median grey level, in (0, 1).
     """
 
     bridge_min: float = 0.33
     rim_min: float = 0.21
     outer: float = 0.78
     margin: float = 0.03
+    opaque_max: float = 0.45
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -72,6 +79,8 @@ class GlassesConfig:
                 raise ValueError(f"GlassesConfig.{f.name} must be a finite number >= 0, got {v!r}")
         if not 0.5 <= self.outer <= 1.2:
             raise ValueError(f"GlassesConfig.outer must be in [0.5, 1.2] inter-ocular units, got {self.outer}")
+        if not 0.0 < self.opaque_max < 1.0:
+            raise ValueError(f"GlassesConfig.opaque_max must be in (0, 1), got {self.opaque_max}")
         if self.margin > 0.15:
             raise ValueError(f"GlassesConfig.margin must be in [0, 0.15] inter-ocular units, got {self.margin}")
 
@@ -86,6 +95,8 @@ class Glasses:
         A frame is there.
     bridge, rim_l, rim_r : float
         The paths' strengths (20th percentile, relative to the eyes' edges).
+    opaque : bool
+        The lenses are dark: the eyes behind them do not show.
     outline : ndarray of shape (2, M, 2), float64
         Per lens (image-left first) a closed outline in face units (u, v):
         the top rim left to right, then the lower rim back.
@@ -96,6 +107,7 @@ class Glasses:
     rim_l: float
     rim_r: float
     outline: np.ndarray
+    opaque: bool = False
 
 
 def _canonical(photo_bgr: np.ndarray, wf: Wireframe) -> np.ndarray:
@@ -156,10 +168,12 @@ def detect_glasses(photo_bgr: np.ndarray, wireframe: Wireframe, config: GlassesC
     gx = np.abs(cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3))
     f = face_frame(wireframe).to_face(wireframe.nodes)
     eye = np.zeros(g.shape, bool)
+    eye_boxes = []
     for s in ("l", "r"):
         q = f[wireframe.group(f"eye_{s}_opening")] * _K + (_OX, _OY)
         (x0, y0), (x1, y1) = np.clip(q.min(0), 0, None).astype(int), q.max(0).astype(int)
-        eye[y0:y1 + 1, x0:x1 + 1] = True
+        eye_boxes.append((slice(y0, y1 + 1), slice(x0, x1 + 1)))
+        eye[eye_boxes[-1]] = True
     # the eyes' own edges set the scale; the floor (Sobel units, ~15 grey levels per pixel) keeps a
     # blurred or dark-lensed photo's faint eyes from making every crease look strong
     norm = max(float(np.percentile((gx + gy)[eye], 90)) if eye.any() else 0.0, 60.0)
@@ -202,7 +216,12 @@ def detect_glasses(photo_bgr: np.ndarray, wireframe: Wireframe, config: GlassesC
         poly = np.r_[top[np.argsort(top[:, 0])], bot[np.argsort(-bot[:, 0])]]
         outline.append(_resample(poly, 24))
     found = bridge >= cfg.bridge_min and min(rims) >= cfg.rim_min
-    return Glasses(bool(found), bridge, rims[0], rims[1], np.stack(outline))
+    # dark lenses: no bright whites in either eye's box, against the skin of the nose's back
+    (c0, c1), (r0, r1) = _cols(-0.05, 0.05), _rows(0.3, 0.5)
+    skin = float(np.median(g[r0:r1, c0:c1]))
+    whites = [float(np.percentile(g[box], 90)) for box in eye_boxes]
+    opaque = found and max(whites) < cfg.opaque_max * max(skin, 1.0)
+    return Glasses(bool(found), bridge, rims[0], rims[1], np.stack(outline), bool(opaque))
 
 
 def _resample(poly: np.ndarray, n: int) -> np.ndarray:
@@ -255,7 +274,12 @@ def _containing(p: np.ndarray, tris: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def with_glasses(photo_bgr: np.ndarray, wireframe: Wireframe, config: GlassesConfig | None = None) -> Wireframe:
-    """``wireframe`` with the group ``glasses`` where the photo shows a frame; itself (unchanged) otherwise."""
+    """``wireframe`` with the group ``glasses`` where the photo shows a frame; itself (unchanged) otherwise.
+
+    Dark lenses add the group ``glasses_opaque``: the lids' and the eyeballs'
+    nodes behind them, which the rig then holds too (a blink or a look there
+    would only smear the lenses' reflections).
+    """
     if GROUP in wireframe.groups:
         return wireframe
     try:
@@ -267,5 +291,10 @@ def with_glasses(photo_bgr: np.ndarray, wireframe: Wireframe, config: GlassesCon
     nodes = glasses_nodes(wireframe, g, config)
     if not len(nodes):
         return wireframe
-    return Wireframe(wireframe.nodes, wireframe.triangles, wireframe.layers,
-                     {**wireframe.groups, GROUP: nodes}, wireframe.ibug68)
+    groups = {**wireframe.groups, GROUP: nodes}
+    if g.opaque:
+        eyes = [wireframe.group(f"eye_{s}_{part}") for s in ("l", "r")
+                for part in ("upper_lid", "lower_lid", "upper_lid_row2")]
+        eyes += [np.unique(wireframe.layer(f"eyeball_{s}")) for s in ("l", "r")]
+        groups[OPAQUE_GROUP] = np.unique(np.concatenate(eyes)).astype(np.int32)
+    return Wireframe(wireframe.nodes, wireframe.triangles, wireframe.layers, groups, wireframe.ibug68)

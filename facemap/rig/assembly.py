@@ -236,15 +236,21 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         """Nodes (K,) int64 a glasses frame covers (``glasses`` group), less the eyes' moving parts.
 
         The lids' edges, the lash band's second row and the eyeball fans stay
-        free: a blink or a look still happens behind the lenses (their
-        triangles hold the eye seen through the glass, not the frame).
+        free: a blink or a look still happens behind clear lenses (their
+        triangles hold the eye seen through the glass, not the frame).  Behind
+        dark lenses (``glasses_opaque``) they are held too.
         """
         wf, g = self.wireframe, self._groups
+        self._opaque_lenses = False
         if not self.config.rigid_glasses or "glasses" not in wf.groups:
             return np.zeros(0, np.int64)
         eyes = [wf.layer(f"eyeball_{s}").ravel() for s in ("l", "r")]
         eyes += [np.r_[g.lids[s][0], g.lids[s][1], g.lids[s][2]] for s in ("l", "r")]
         rigid = np.setdiff1d(wf.group("glasses").astype(np.int64), np.concatenate(eyes).astype(np.int64))
+        if "glasses_opaque" in wf.groups:
+            # dark lenses hide the eyes: their lids hold still too (and the gaze, _gaze_fields)
+            self._opaque_lenses = True
+            rigid = np.union1d(rigid, wf.group("glasses_opaque").astype(np.int64))
         return rigid[self._skin[rigid]]
 
     def _fill(self, cons: dict[int, np.ndarray], fixed: np.ndarray, free: np.ndarray) -> np.ndarray:

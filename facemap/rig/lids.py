@@ -121,6 +121,9 @@ class _LidFields:
         """
         cfg, f0 = self.config, self._f0
         gx = np.zeros((self._n, 2))
+        if getattr(self, "_opaque_lenses", False):
+            # behind dark lenses the eyes do not show: turning them would only move the lenses' reflections
+            return gx, gx.copy()
         for side, (centre, _, _) in eyeball_parts(self.wireframe).items():
             opening = self.wireframe.group(f"eye_{side}_opening")
             half_w = 0.5 * float(np.ptp(f0[opening, 0]))
