@@ -7,9 +7,11 @@ depends only on the fitted wireframe, the rig's configuration and the rig's
 code, so it is stored under ``$FACEMAP_CACHE/rigs/<key>.pickle`` (beside the
 fits of :mod:`facemap.store.fitcache`) and loaded the next time.
 
-The key hashes the wireframe's arrays, the configuration and the source of
-the ``facemap/rig/`` package (its controls included): an edited rig never meets
-an old stored one.  Only files owned by this user are loaded (a pickle runs
+The key hashes the wireframe's arrays and groups (the ``glasses`` group of a
+frame found in the photo among them, :mod:`facemap.look.glasses`), the
+configuration (``rigid_glasses`` included) and the source of the
+``facemap/rig/`` package (its controls included): an edited rig never meets
+an old stored one, nor a face's rig with glasses the same face's without.  Only files owned by this user are loaded (a pickle runs
 code when loaded, so a cache others can write to is not trusted).
 """
 
