@@ -235,17 +235,21 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
     def _rigid_nodes(self) -> np.ndarray:
         """Nodes (K,) int64 a glasses frame covers (``glasses`` group), less the eyes' moving parts.
 
-        The lids' edges, the lash band's second row and the eyeball fans stay
-        free: a blink or a look still happens behind clear lenses (their
-        triangles hold the eye seen through the glass, not the frame).  Behind
-        dark lenses (``glasses_opaque``) they are held too.
+        The lids' edges, the lash band's second row, the crease row and the
+        eyeball fans stay free: a blink or a look still happens behind clear
+        lenses (their triangles hold the eye seen through the glass, not the
+        frame), and a lid that lifts (surprise, anger, an upward look) folds
+        nothing against a held crease row.  A blink leaves the crease row
+        still anyway (``lid_row3_follow``); only the lifts move it, and a top
+        rim as low as the crease bends by that much.  Behind dark lenses
+        (``glasses_opaque``) they are held too.
         """
         wf, g = self.wireframe, self._groups
         self._opaque_lenses = False
         if not self.config.rigid_glasses or "glasses" not in wf.groups:
             return np.zeros(0, np.int64)
         eyes = [wf.layer(f"eyeball_{s}").ravel() for s in ("l", "r")]
-        eyes += [np.r_[g.lids[s][0], g.lids[s][1], g.lids[s][2]] for s in ("l", "r")]
+        eyes += [np.r_[g.lids[s][0], g.lids[s][1], g.lids[s][2], self._lid_row3(s)] for s in ("l", "r")]
         rigid = np.setdiff1d(wf.group("glasses").astype(np.int64), np.concatenate(eyes).astype(np.int64))
         if "glasses_opaque" in wf.groups:
             # dark lenses hide the eyes: their lids hold still too (and the gaze, _gaze_fields)
