@@ -114,9 +114,12 @@ def test_real_glasses_are_found(name, dark):
         hubs = [c for c, _, _ in eyeball_parts(wg).values()]
         assert np.abs(posed[np.r_[eyes, hubs]] - rig.rest[np.r_[eyes, hubs]]).max() < 1e-4
     else:
-        # clear lenses: the lids still close behind them
+        # clear lenses: the lids still close behind them, and lift without folding against the
+        # frame (the expressions keep their amplitude; holding the crease row cost walter 0.84 -> 0.31)
         assert OPAQUE_GROUP not in wg.groups
         assert np.abs(posed[eyes] - rig.rest[eyes]).max() > 2.0
+        free = Rig(wg, RigConfig(rigid_glasses=False))
+        assert rig.expression_limit >= 0.95 * free.expression_limit, (rig.expression_limit, free.expression_limit)
 
 
 def test_hopper_wears_glasses():
@@ -190,6 +193,10 @@ def test_lids_close_behind_the_lenses(astronaut):
         assert np.abs(gap).max() < 0.5, gap
     moved = rig._rigid
     assert np.abs(posed[moved] - rig.rest[moved]).max() < 1e-4
+    # a lid that lifts (surprise, anger, an upward look) folds nothing against the frame, so the
+    # expressions keep the amplitude they have without it
+    free = Rig(with_glasses(glassy, wf0), RigConfig(rigid_glasses=False))
+    assert rig.expression_limit >= 0.95 * free.expression_limit, (rig.expression_limit, free.expression_limit)
 
 
 # depth of the brows' hair below the brow row, eye distances (the brow row sits on its top edge)
