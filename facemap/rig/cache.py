@@ -11,8 +11,9 @@ The key hashes the wireframe's arrays and groups (the ``glasses`` group of a
 frame found in the photo among them, :mod:`facemap.look.glasses`), the
 configuration (``rigid_glasses`` included) and the source of the
 ``facemap/rig/`` package (its controls included): an edited rig never meets
-an old stored one, nor a face's rig with glasses the same face's without.  Only files owned by this user are loaded (a pickle runs
-code when loaded, so a cache others can write to is not trusted).
+an old stored one, nor a face's rig with glasses the same face's without.
+Only files owned by this user are loaded (a pickle runs code when loaded, so
+a cache others can write to is not trusted).
 """
 
 from __future__ import annotations

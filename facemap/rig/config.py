@@ -62,9 +62,11 @@ class RigConfig:
     rigid_glasses : bool
         Keep a glasses frame rigid: the nodes of the wireframe's ``glasses``
         group (the frame found in the photo, :func:`facemap.look.glasses.with_glasses`)
-        move only with the head in every control, but for the lids' edges, the
-        lash band and the eyeballs, which still blink and look behind the
-        lenses.  Without that group it changes nothing.
+        move only with the head in every control, but for the lids' rows and
+        the eyeballs, which still blink and look behind clear lenses (behind
+        dark ones, the ``glasses_opaque`` group, they are held too).  Brows the
+        frame holds stay; the skin above them still lifts.  Without the group
+        it changes nothing.
     head_roll_pivot : float
         Head roll pivot below the eye line (along v), inter-ocular units.
     lip_seal : float
