@@ -45,7 +45,8 @@ def test_render_rest_and_poses(files, tmp_path, capsys):
         o = tmp_path / f"{pose}.png"
         assert main(["render", str(photo_path), "--fit", str(fit), "-o", str(o), "--pose", pose]) == 0
         frames[pose] = read_rgb(o)
-        assert np.abs(frames[pose].astype(int) - rest.astype(int)).mean() > 0.3, pose
+        # a blink moves the lids alone (the crease row and the brows stay, RigConfig.lid_row3_follow)
+        assert np.abs(frames[pose].astype(int) - rest.astype(int)).mean() > (0.15 if pose == "blink" else 0.3), pose
     # nothing but the output is left in the directory (temp file renamed into place)
     assert sorted(f.name for f in tmp_path.iterdir() if f.is_file()) == \
         sorted(["face.png", "fit.json", "jaw-open.png", "smile.png", "blink.png"])
