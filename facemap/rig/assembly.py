@@ -68,6 +68,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         skin[self._skin_tris.ravel()] = True
         self._skin = skin
         self._lap = _laplacian(p0, self._skin_tris, n)
+        self._rigid = self._rigid_nodes()
 
         # Mouth reference: centre and half-widths of the outer and inner contours (face units).
         s_out = self._lip_parameter(g.upper_outer, g.lower_outer)
@@ -228,6 +229,42 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         c[:, _I["brow_raise"]] = np.minimum(c[:, _I["brow_raise"]] + self.config.surprise_brow * sur, 1.0)
         c[:, _I["brow_frown"]] = np.minimum(c[:, _I["brow_frown"]] + self.config.anger_brow * ang, 1.0)
         return c
+
+    # ------------------------------------------------------------- rigid glasses
+
+    def _rigid_nodes(self) -> np.ndarray:
+        """Nodes (K,) int64 a glasses frame covers (``glasses`` group), less the eyes' moving parts.
+
+        The lids' edges, the lash band's second row, the crease row and the
+        eyeball fans stay free: a blink or a look still happens behind clear
+        lenses (their triangles hold the eye seen through the glass, not the
+        frame), and a lid that lifts (surprise, anger, an upward look) folds
+        nothing against a held crease row.  A blink leaves the crease row
+        still anyway (``lid_row3_follow``); only the lifts move it, and a top
+        rim as low as the crease bends by that much.  Behind dark lenses
+        (``glasses_opaque``) they are held too.
+        """
+        wf, g = self.wireframe, self._groups
+        self._opaque_lenses = False
+        if not self.config.rigid_glasses or "glasses" not in wf.groups:
+            return np.zeros(0, np.int64)
+        eyes = [wf.layer(f"eyeball_{s}").ravel() for s in ("l", "r")]
+        eyes += [np.r_[g.lids[s][0], g.lids[s][1], g.lids[s][2], self._lid_row3(s)] for s in ("l", "r")]
+        rigid = np.setdiff1d(wf.group("glasses").astype(np.int64), np.concatenate(eyes).astype(np.int64))
+        if "glasses_opaque" in wf.groups:
+            # dark lenses hide the eyes: their lids hold still too (and the gaze, _gaze_fields)
+            self._opaque_lenses = True
+            rigid = np.union1d(rigid, wf.group("glasses_opaque").astype(np.int64))
+        return rigid[self._skin[rigid]]
+
+    def _fill(self, cons: dict[int, np.ndarray], fixed: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """:meth:`_HarmonicFills._fill` with a glasses frame's nodes held at 0 in every field."""
+        rigid = self._rigid
+        if len(rigid):
+            drop = set(rigid.tolist())
+            cons = {i: v for i, v in cons.items() if i not in drop}
+            fixed = np.union1d(fixed, rigid)
+        return super()._fill(cons, fixed, free)
 
     # ------------------------------------------------------------- head motion
 

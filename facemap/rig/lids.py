@@ -121,6 +121,9 @@ class _LidFields:
         """
         cfg, f0 = self.config, self._f0
         gx = np.zeros((self._n, 2))
+        if getattr(self, "_opaque_lenses", False):
+            # behind dark lenses the eyes do not show: turning them would only move the lenses' reflections
+            return gx, gx.copy()
         for side, (centre, _, _) in eyeball_parts(self.wireframe).items():
             opening = self.wireframe.group(f"eye_{side}_opening")
             half_w = 0.5 * float(np.ptp(f0[opening, 0]))
@@ -145,7 +148,8 @@ class _LidFields:
         upper, lower, row2 = g.lids[side]
         row3 = self._lid_row3(side)
         beta = self._lid_meeting_shares(upper, lower, row2, cfg.blink_lower_share)
-        free = g.eye_below[side]
+        rigid = self._rigid  # a glasses frame's nodes (none without glasses) stay put, as in _fill
+        free = np.setdiff1d(g.eye_below[side], rigid)
         fixed = np.setdiff1d(np.flatnonzero(self._skin), free)
         cols = []
         for k in range(1, len(upper) - 1):
@@ -155,6 +159,8 @@ class _LidFields:
             cons[int(row2[k - 1])] = np.array([cfg.lid_row2_follow * (1.0 - beta[k])])
             if len(row3):
                 cons[int(row3[k - 1])] = np.array([cfg.lid_row3_follow * (1.0 - beta[k])])
+            for i in np.intersect1d(rigid, np.fromiter(cons.keys(), dtype=np.int64)):
+                cons[int(i)] = np.zeros(1)
             ci = np.fromiter(cons.keys(), dtype=np.int64, count=len(cons))
             fx = np.setdiff1d(fixed, ci)
             known = np.r_[ci, fx]
