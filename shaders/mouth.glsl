@@ -109,20 +109,26 @@ void main() {
     float dl = lip_y(u_lip_lower, mu.x) - mu.y;
     float shade = (1.0 - 0.45 * exp(-max(du, 0.0) / 0.07)) * (1.0 - 0.25 * exp(-max(dl, 0.0) / 0.06));
 
-    // cavity: dark, a little lighter near the lips, darkest at the back
+    // cavity: the cheeks' and palate's dark red, lighter near the lips, darkest at the back
+    // (never flat black: the inside of a real mouth scatters light from the lips and teeth)
     float open_h = max(du + dl, 1e-3);
     float depth = clamp(min(du, dl) / (0.35 * open_h + 0.03), 0.0, 1.0);
-    vec4 col = vec4(lip * mix(0.2, 0.035, sqrt(depth)) * corner_u, 1.0);
+    vec3 flesh = lip;  // the photo's own hue: a grey photo keeps a grey mouth
+    vec4 col = vec4(flesh * mix(0.3, 0.07, sqrt(depth)) * corner_u, 1.0);
 
     // tongue (on the jaw), behind the lower teeth
-    float tongue_top = mid_l - 0.2 + 0.6 * ml.x * ml.x;  // its back shows above the lower teeth
-    float t_in = smoothstep(tongue_top - 2.0 * px, tongue_top + 2.0 * px, ml.y) * (1.0 - smoothstep(0.75, 0.95, axl));
-    float t_light = mix(0.3, 0.6, smoothstep(0.0, 0.15, ml.y - tongue_top));
-    col = over(vec4(lip * 0.75 * t_light * corner_l, t_in), col);
+    // tongue (on the jaw), behind the lower teeth: a rounded back that shows above them,
+    // lit along its top and falling into shade at the sides and towards the throat
+    float tongue_top = mid_l - 0.34 + 0.55 * ml.x * ml.x;
+    float t_in = smoothstep(tongue_top - 2.0 * px, tongue_top + 2.0 * px, ml.y) * (1.0 - smoothstep(0.7, 0.92, axl));
+    float t_light = mix(0.5, 0.9, smoothstep(0.0, 0.12, ml.y - tongue_top)) * (1.0 - 0.35 * axl * axl);
+    col = over(vec4(flesh * 0.8 * t_light * corner_l, t_in), col);
 
     // lower teeth (on the jaw): edge a little behind the upper edge, gums below
     float f, w;
-    float e_l = mid_l - 0.02 - 0.07 * ml.x * ml.x;
+    // (the lower incisors' tips stand a little above the lower lip's rest line, behind the
+    // upper teeth at rest, so a dropped jaw shows them, not only the lip's shadow)
+    float e_l = mid_l - 0.10 - 0.07 * ml.x * ml.x;
     float sh_l = tooth_shade(axl, 0.24, 0.47, 0.68, 0.86, 1.02, f, w);
     float edge_l = e_l + 0.03 * pow(abs(2.0 * f - 1.0), 2.0);
     float band_l = smoothstep(edge_l - px, edge_l + px, ml.y) * (1.0 - smoothstep(0.86, 1.0, axl));
@@ -137,7 +143,7 @@ void main() {
 
     // upper teeth (on the skull): incisal edge just below the lips' meeting line, rising
     // towards the corners; gums above the crowns
-    float e_u = mid_u + 0.12 - 0.10 * mu.x * mu.x;
+    float e_u = mid_u + 0.20 - 0.12 * mu.x * mu.x;
     float sh_u = tooth_shade(axu, 0.34, 0.58, 0.77, 0.92, 1.05, f, w);
     float edge_u = e_u - 0.035 * pow(abs(2.0 * f - 1.0), 2.0);
     float band_u = (1.0 - smoothstep(edge_u - px, edge_u + px, mu.y)) * (1.0 - smoothstep(0.9, 1.05, axu));

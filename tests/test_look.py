@@ -84,7 +84,8 @@ def test_closed_photo_gets_teeth_tinted_from_the_photo(gl, faces):
     lum = out.mean(axis=2)[inside]
     assert np.median(lum) < 60  # a dark cavity ...
     assert (lum > 100).mean() > 0.01  # ... with teeth
-    assert np.quantile(lum, 0.02) < 15  # darkest at the back
+    assert 4 < np.quantile(lum, 0.02) < 30  # darkest at the back, but not flat black
+    assert np.quantile(lum, 0.5) > 1.5 * np.quantile(lum, 0.02)  # shaded, lighter towards the lips
 
 
 def test_skin_stretch_at_full_jaw_is_bounded(faces):

@@ -196,10 +196,11 @@ def test_open_mouth_shows_interior_not_stretched_lips(gl, astronaut):
     lum = out[..., :3].astype(float).mean(axis=2)
     # the interior is dark (cavity) with bright teeth along the lips, not the photo's skin tones
     inside = lum[opening]
-    assert np.median(inside) < 60
-    assert (inside > 150).mean() > 0.03  # some teeth show
     skin = lum[polygon_mask(rig.rest[wf.group("cheek_l")], out.shape, dilate=6)]
     assert np.median(skin) > 120
+    assert np.median(inside) < 0.5 * np.median(skin)
+    assert (inside > 150).mean() > 0.03  # some teeth show
+    assert (inside < 0.25 * np.median(skin)).mean() > 0.1  # and a dark cavity behind them
 
 
 def test_closed_eye_shows_lid_skin_and_eyeball_is_from_the_photo(gl, astronaut):

@@ -272,9 +272,10 @@ def mouth_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> MouthLook:
         if float(cand @ _LUMA) > 1.5 * max(float(lip @ _LUMA), float(skin @ _LUMA)):
             teeth = cand
     if teeth is None:
-        # brightness from the whites of the eyes (teeth are a little darker), never darker than
-        # the skin; the hue neutral, warmed only as much as the photo has colour at all, so a
-        # grey photo keeps grey teeth
+        # brightness from the whites of the eyes (teeth are a little darker, and in the mouth's
+        # shade), never darker than the skin; the hue a third of the skin's (real teeth are
+        # ivory, not blue-white), warmed only as much as the photo has colour at all, so a grey
+        # photo keeps grey teeth
         eyes = np.zeros((h, w), bool)
         for s in ("l", "r"):
             eyes |= full_mask(nodes[wf.group(f"eye_{s}_opening")])
@@ -285,7 +286,7 @@ def mouth_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> MouthLook:
             y = px @ np.array([0.299, 0.587, 0.114])
             sclera = _srgb_to_linear(np.median(px[y >= np.quantile(y, 0.75)], axis=0))
             lum = max(lum, 0.9 * float(sclera @ _LUMA))
-        tint = 0.9 + 0.1 * skin / max(lum_skin, 1e-6)  # a tenth of the skin's hue
+        tint = 0.7 + 0.3 * skin / max(lum_skin, 1e-6)
         teeth = min(lum, 0.8) * tint / float(tint @ _LUMA)
     colours = {"lip": lip.astype(np.float32), "teeth": np.clip(teeth, 0, 1).astype(np.float32),
                "skin": skin.astype(np.float32)}
