@@ -18,6 +18,11 @@ compared with the real frames on the mouth region:
   each centred on its mean, mean point distance over the real frame's eye
   distance.
 
+Each row is split by the real frame's mouth opening (inner lips, iBUG 62-66,
+over the eye distance): *closed* below ``OPEN`` (0.02), *open* above, so the
+lips' shape (closed frames) and the interior's look (open frames) are told
+apart.
+
 Rows: the puppet; the still photo (frame 0 shown throughout); a plain
 piecewise-affine warp of the photo to each real frame's 68 landmarks (cv2
 per-triangle warps over a Delaunay triangulation of the 68 points and the
@@ -62,6 +67,7 @@ from facemap.video import VideoSettings, render_video
 STABLE = np.array([27, 28, 29, 30, 31, 33, 35, 36, 39, 42, 45])
 MOUTH = np.arange(48, 68)
 BOX = (128, 96)  # canonical mouth box, pixels at an eye distance of 100
+OPEN = 0.02  # real inner-lip opening (eye distances) from which a frame counts as open
 
 
 def decode(path) -> list[np.ndarray]:
@@ -130,7 +136,7 @@ def landmarks_of(frames: list[np.ndarray]) -> list[np.ndarray | None]:
 
 def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None):
     lms = landmarks_of(frames)
-    ss, ps, ls = [], [], []
+    ss, ps, ls, op = [], [], [], []
     lost = 0
     for i in range(1, len(real_frames)):
         if lms[i] is None or real_lm[i] is None:
@@ -142,8 +148,13 @@ def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None
                                         data_range=255))
         ps.append(peak_signal_noise_ratio(b, a, data_range=255))
         ls.append(lmd(lms[i], real_lm[i]))
+        r = real_lm[i]
+        op.append(np.hypot(*(r[66] - r[62])) / np.hypot(*(r[45] - r[36])) >= OPEN)
+    op_a, ss_a, ls_a = np.array(op, bool), np.array(ss), np.array(ls)
+    split = {k: (float(ss_a[m].mean()), float(ls_a[m].mean()), int(m.sum())) if m.any() else (np.nan, np.nan, 0)
+             for k, m in (("closed", ~op_a), ("open", op_a))}
     return {"name": name, "ssim": float(np.mean(ss)), "psnr": float(np.mean(ps)), "lmd": float(np.mean(ls)),
-            "lost": lost, "n": len(ss)}
+            "lost": lost, "n": len(ss), "split": split}
 
 
 def main() -> None:
@@ -206,9 +217,13 @@ def main() -> None:
     la = os.getloadavg()
     print(f"self-reenactment: {Path(a.video).name}, frames 1-{len(real) - 1} at {w}x{h}, {fps:g} fps; "
           f"puppet pipeline {t_puppet:.1f} s; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; out {out}")
-    print(f"{'':28s}{'mouth SSIM':>11s}{'PSNR dB':>9s}{'mouth LMD':>11s}{'frames':>8s}")
+    sc, so = rows[0]["split"]["closed"][2], rows[0]["split"]["open"][2]
+    print(f"{'':28s}{'mouth SSIM':>11s}{'PSNR dB':>9s}{'mouth LMD':>11s}{'frames':>8s}"
+          f"{'closed (' + str(sc) + ')':>18s}{'open (' + str(so) + ')':>18s}  SSIM/LMD")
     for r in rows:
+        c, o = r["split"]["closed"], r["split"]["open"]
         print(f"{r['name']:28s}{r['ssim']:11.3f}{r['psnr']:9.2f}{r['lmd']:11.4f}{r['n']:8d}"
+              f"{c[0]:11.3f}/{c[1]:.4f}{o[0]:11.3f}/{o[1]:.4f}"
               + (f"  ({r['lost']} untracked)" if r["lost"] else ""))
     c = controls.values
     names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "gaze_x")
