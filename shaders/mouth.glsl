@@ -121,7 +121,7 @@ void main() {
     // lit along its top and falling into shade at the sides and towards the throat
     float tongue_top = mid_l - 0.34 + 0.55 * ml.x * ml.x;
     float t_in = smoothstep(tongue_top - 2.0 * px, tongue_top + 2.0 * px, ml.y) * (1.0 - smoothstep(0.7, 0.92, axl));
-    float t_light = mix(0.5, 0.9, smoothstep(0.0, 0.12, ml.y - tongue_top)) * (1.0 - 0.35 * axl * axl);
+    float t_light = mix(0.4, 0.8, smoothstep(0.0, 0.12, ml.y - tongue_top)) * (1.0 - 0.35 * axl * axl);
     col = over(vec4(flesh * 0.8 * t_light * corner_l, t_in), col);
 
     // lower teeth (on the jaw): edge a little behind the upper edge, gums below
@@ -132,10 +132,10 @@ void main() {
     float sh_l = tooth_shade(axl, 0.24, 0.47, 0.68, 0.86, 1.02, f, w);
     float edge_l = e_l + 0.03 * pow(abs(2.0 * f - 1.0), 2.0);
     float band_l = smoothstep(edge_l - px, edge_l + px, ml.y) * (1.0 - smoothstep(0.86, 1.0, axl));
-    float gum_l = smoothstep(e_l + 0.30 - px, e_l + 0.30 + px, ml.y);
+    float gum_l = smoothstep(e_l + 0.22 - px, e_l + 0.22 + px, ml.y);  // short crowns: no block teeth
     float gap_l = 1.0 - 0.3 * (1.0 - smoothstep(0.0, 2.0 * px / max(w, 1e-3), min(f, 1.0 - f)));
     // the lower teeth sit deeper and in the lower lip's shade: darker, more so towards the gum
-    float low_shade = mix(0.82, 0.55, clamp((ml.y - edge_l) / 0.3, 0.0, 1.0));
+    float low_shade = mix(0.82, 0.55, clamp((ml.y - edge_l) / 0.22, 0.0, 1.0));
     vec3 syn_l = mix(teeth * sh_l * gap_l * low_shade, lip * 0.7, gum_l) * corner_l;
     // synthetic lower teeth wherever the photo shows no lower part: they may sit behind its upper teeth
     vec2 k_l = mask_at(rl).rb;
