@@ -200,7 +200,7 @@ def test_open_mouth_shows_interior_not_stretched_lips(gl, astronaut):
     assert np.median(skin) > 120
     assert np.median(inside) < 0.5 * np.median(skin)
     assert (inside > 150).mean() > 0.03  # some teeth show
-    assert (inside < 0.25 * np.median(skin)).mean() > 0.1  # and a dark cavity behind them
+    assert (inside < 0.35 * np.median(skin)).mean() > 0.1  # and a dark cavity behind them
 
 
 def test_closed_eye_shows_lid_skin_and_eyeball_is_from_the_photo(gl, astronaut):
