@@ -18,7 +18,8 @@ sys.path.insert(0, str(ROOT))
 import cv2  # noqa: E402
 import matplotlib.cbook  # noqa: E402
 
-from facemap.face import load_photo_and_fit, write_atomic  # noqa: E402
+from facemap.face import load_photo_and_fit  # noqa: E402
+from facemap.files import write_atomic  # noqa: E402
 from facemap.sheet import contact_sheet, expression_sheet  # noqa: E402
 
 FACES = ROOT / "tests" / "data"
