@@ -1,6 +1,7 @@
 """Self-reenactment on the corpus's franck.mp4: how close does the puppet come to the real frames?
 
 Usage: python bench/reenact.py [--video franck.mp4] [--frames 300] [--out DIR] [--stills 40,120,200]
+       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate]
 
 The first frame is written to a PNG and fitted (``facemap.fit`` through the
 fit cache); frames 0..N are tracked (frame 0 is the neutral) and drive the
@@ -164,6 +165,7 @@ def main() -> None:
     ap.add_argument("--out", help="keep the videos and stills here (default: a temporary directory)")
     ap.add_argument("--shaper-ridge", type=float, help="RetargetConfig.shaper_ridge (default its default)")
     ap.add_argument("--ridge", type=float, help="RetargetConfig.ridge (default its default)")
+    ap.add_argument("--blend-ridge", type=float, help="RetargetConfig.blend_ridge (default its default)")
     ap.add_argument("--no-calibrate", action="store_true", help="retarget without the tracker calibration")
     ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
     a = ap.parse_args()
@@ -181,7 +183,8 @@ def main() -> None:
     for i in np.flatnonzero(~driver.found):
         real_lm[i] = None
     cal = None if a.no_calibrate else face_calibration(photo, fit, rig)
-    kw = {k: v for k, v in (("shaper_ridge", a.shaper_ridge), ("ridge", a.ridge)) if v is not None}
+    kw = {k: v for k, v in (("shaper_ridge", a.shaper_ridge), ("ridge", a.ridge), ("blend_ridge", a.blend_ridge))
+          if v is not None}
     controls = drive(rig, driver, config=RetargetConfig(**kw), calibration=cal)
     h, w = real[0].shape[:2]
     settings = VideoSettings(fps=float(fps), size=(w // 2 * 2, h // 2 * 2))
