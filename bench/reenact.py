@@ -1,6 +1,7 @@
 """Self-reenactment on the corpus's franck.mp4: how close does the puppet come to the real frames?
 
 Usage: python bench/reenact.py [--video franck.mp4] [--frames 300] [--out DIR] [--stills 40,120,200]
+       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate]
 
 The first frame is written to a PNG and fitted (``facemap.fit`` through the
 fit cache); frames 0..N are tracked (frame 0 is the neutral) and drive the
@@ -17,6 +18,11 @@ compared with the real frames on the mouth region:
 * mouth-shape LMD: iBUG points 48-67 of the candidate and of the real frame,
   each centred on its mean, mean point distance over the real frame's eye
   distance.
+
+Each row is split by the real frame's mouth opening (inner lips, iBUG 62-66,
+over the eye distance): *closed* below ``OPEN`` (0.02), *open* above, so the
+lips' shape (closed frames) and the interior's look (open frames) are told
+apart.
 
 Rows: the puppet; the still photo (frame 0 shown throughout); a plain
 piecewise-affine warp of the photo to each real frame's 68 landmarks (cv2
@@ -62,6 +68,7 @@ from facemap.video import VideoSettings, render_video
 STABLE = np.array([27, 28, 29, 30, 31, 33, 35, 36, 39, 42, 45])
 MOUTH = np.arange(48, 68)
 BOX = (128, 96)  # canonical mouth box, pixels at an eye distance of 100
+OPEN = 0.02  # real inner-lip opening (eye distances) from which a frame counts as open
 
 
 def decode(path) -> list[np.ndarray]:
@@ -130,7 +137,7 @@ def landmarks_of(frames: list[np.ndarray]) -> list[np.ndarray | None]:
 
 def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None):
     lms = landmarks_of(frames)
-    ss, ps, ls = [], [], []
+    ss, ps, ls, op = [], [], [], []
     lost = 0
     for i in range(1, len(real_frames)):
         if lms[i] is None or real_lm[i] is None:
@@ -142,8 +149,13 @@ def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None
                                         data_range=255))
         ps.append(peak_signal_noise_ratio(b, a, data_range=255))
         ls.append(lmd(lms[i], real_lm[i]))
+        r = real_lm[i]
+        op.append(np.hypot(*(r[66] - r[62])) / np.hypot(*(r[45] - r[36])) >= OPEN)
+    op_a, ss_a, ls_a = np.array(op, bool), np.array(ss), np.array(ls)
+    split = {k: (float(ss_a[m].mean()), float(ls_a[m].mean()), int(m.sum())) if m.any() else (np.nan, np.nan, 0)
+             for k, m in (("closed", ~op_a), ("open", op_a))}
     return {"name": name, "ssim": float(np.mean(ss)), "psnr": float(np.mean(ps)), "lmd": float(np.mean(ls)),
-            "lost": lost, "n": len(ss)}
+            "lost": lost, "n": len(ss), "split": split}
 
 
 def main() -> None:
@@ -153,6 +165,7 @@ def main() -> None:
     ap.add_argument("--out", help="keep the videos and stills here (default: a temporary directory)")
     ap.add_argument("--shaper-ridge", type=float, help="RetargetConfig.shaper_ridge (default its default)")
     ap.add_argument("--ridge", type=float, help="RetargetConfig.ridge (default its default)")
+    ap.add_argument("--blend-ridge", type=float, help="RetargetConfig.blend_ridge (default its default)")
     ap.add_argument("--no-calibrate", action="store_true", help="retarget without the tracker calibration")
     ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
     a = ap.parse_args()
@@ -170,7 +183,8 @@ def main() -> None:
     for i in np.flatnonzero(~driver.found):
         real_lm[i] = None
     cal = None if a.no_calibrate else face_calibration(photo, fit, rig)
-    kw = {k: v for k, v in (("shaper_ridge", a.shaper_ridge), ("ridge", a.ridge)) if v is not None}
+    kw = {k: v for k, v in (("shaper_ridge", a.shaper_ridge), ("ridge", a.ridge), ("blend_ridge", a.blend_ridge))
+          if v is not None}
     controls = drive(rig, driver, config=RetargetConfig(**kw), calibration=cal)
     h, w = real[0].shape[:2]
     settings = VideoSettings(fps=float(fps), size=(w // 2 * 2, h // 2 * 2))
@@ -206,9 +220,13 @@ def main() -> None:
     la = os.getloadavg()
     print(f"self-reenactment: {Path(a.video).name}, frames 1-{len(real) - 1} at {w}x{h}, {fps:g} fps; "
           f"puppet pipeline {t_puppet:.1f} s; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}; out {out}")
-    print(f"{'':28s}{'mouth SSIM':>11s}{'PSNR dB':>9s}{'mouth LMD':>11s}{'frames':>8s}")
+    sc, so = rows[0]["split"]["closed"][2], rows[0]["split"]["open"][2]
+    print(f"{'':28s}{'mouth SSIM':>11s}{'PSNR dB':>9s}{'mouth LMD':>11s}{'frames':>8s}"
+          f"{'closed (' + str(sc) + ')':>18s}{'open (' + str(so) + ')':>18s}  SSIM/LMD")
     for r in rows:
+        c, o = r["split"]["closed"], r["split"]["open"]
         print(f"{r['name']:28s}{r['ssim']:11.3f}{r['psnr']:9.2f}{r['lmd']:11.4f}{r['n']:8d}"
+              f"{c[0]:11.3f}/{c[1]:.4f}{o[0]:11.3f}/{o[1]:.4f}"
               + (f"  ({r['lost']} untracked)" if r["lost"] else ""))
     c = controls.values
     names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "gaze_x")
