@@ -131,7 +131,7 @@ def _timed(cmd: list[str], cwd: Path, env: dict) -> float:
     return dt
 
 
-def _stages(checkout: Path, size, env: dict) -> dict:
+def _stages(checkout: Path, size, env: dict, photo: Path = PHOTO) -> dict:
     """Per-frame stage times of one in-process render_video run of ``checkout`` (ms per frame)."""
     import subprocess
 
@@ -142,7 +142,7 @@ from facemap.face import load_photo_and_fit
 from facemap.speech import synthesize
 from facemap.speech.rest import RestEnds, pad_audio, rest_ends
 from facemap.video import RenderTimes, VideoSettings, render_video
-photo, fit = load_photo_and_fit({str(PHOTO)!r})
+photo, fit = load_photo_and_fit({str(photo)!r})
 s = synthesize({TEXT!r})
 r = rest_ends(s.timeline, fps={FPS}, audio_ms=s.duration, rest=RestEnds(None, None))
 t = RenderTimes()
@@ -169,7 +169,7 @@ print(json.dumps(out))
     return {k: round(v, 3) for k, v in d.items()}
 
 
-def whole_process(runs: int, baseline: Path | None) -> None:
+def whole_process(runs: int, baseline: Path | None, photo: Path = PHOTO) -> None:
     import os
 
     env = dict(os.environ)
@@ -190,21 +190,21 @@ def whole_process(runs: int, baseline: Path | None) -> None:
         fits = {}
         for name, co in checkouts.items():
             fits[name] = d / f"fit-{name}.json"
-            _timed([sys.executable, "-m", "facemap", "fit", str(PHOTO), "-o", str(fits[name])], co, env)
+            _timed([sys.executable, "-m", "facemap", "fit", str(photo), "-o", str(fits[name])], co, env)
             for extra in sizes.values():  # warm-up: stores the fit, fills the OS caches
-                _timed([sys.executable, "-m", "facemap", "speak", str(PHOTO), TEXT, "-o", str(d / "w.mp4"), *extra],
+                _timed([sys.executable, "-m", "facemap", "speak", str(photo), TEXT, "-o", str(d / "w.mp4"), *extra],
                        co, env)
-            _timed([sys.executable, "-m", "facemap", "render", str(PHOTO), "--fit", str(fits[name]), "-o",
+            _timed([sys.executable, "-m", "facemap", "render", str(photo), "--fit", str(fits[name]), "-o",
                     str(d / "w.png")], co, env)
         for _ in range(runs):
             bare.append(_timed(bare_cmd, d, env))
             for name, co in checkouts.items():  # alternately, so both see the same load
                 for label, extra in sizes.items():
                     results[name]["speak_s"][label].append(_timed(
-                        [sys.executable, "-m", "facemap", "speak", str(PHOTO), TEXT, "-o", str(d / "o.mp4"), *extra],
+                        [sys.executable, "-m", "facemap", "speak", str(photo), TEXT, "-o", str(d / "o.mp4"), *extra],
                         co, env))
                 results[name]["render_s"].append(_timed(
-                    [sys.executable, "-m", "facemap", "render", str(PHOTO), "--fit", str(fits[name]), "-o",
+                    [sys.executable, "-m", "facemap", "render", str(photo), "--fit", str(fits[name]), "-o",
                      str(d / "o.png")], co, env))
         out: dict = {}
         for name, co in checkouts.items():
@@ -213,7 +213,8 @@ def whole_process(runs: int, baseline: Path | None) -> None:
                 "realtime_x": {k: round(speech_s / float(np.median(v)), 2) for k, v in r["speak_s"].items()},
                 "speak_s": {k: round(float(np.median(v)), 3) for k, v in r["speak_s"].items()},
                 "startup_s": round(float(np.median(r["render_s"])), 3),
-                "stages_ms_per_frame": {k: _stages(co, tuple(int(x) for x in k.split("x")), env) for k in sizes},
+                "stages_ms_per_frame": {k: _stages(co, tuple(int(x) for x in k.split("x")), env, photo)
+                                        for k in sizes},
             }
             out[name] = entry
     bare_s = round(float(np.median(bare)), 3)
@@ -222,7 +223,7 @@ def whole_process(runs: int, baseline: Path | None) -> None:
               + f"; render start-up {e['startup_s']} s ({e['startup_s'] / bare_s:.2f}x a bare EGL context, {bare_s} s)")
         for k, st in e["stages_ms_per_frame"].items():
             print(f"   {k} per frame: " + ", ".join(f"{a} {b}" for a, b in st.items()))
-    line = dict(out["this"], speech_s=round(speech_s, 2), bare_context_s=bare_s, runs=runs)
+    line = dict(out["this"], photo=photo.name, speech_s=round(speech_s, 2), bare_context_s=bare_s, runs=runs)
     if "baseline" in out:
         line["baseline"] = out["baseline"]
     print(json.dumps(line))
@@ -235,11 +236,16 @@ def main() -> None:
     ap.add_argument("--whole-process", action="store_true", help="time the CLI as a user runs it")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--baseline", type=Path, help="another checkout to time alternately (with --whole-process)")
+    ap.add_argument("--photo", type=Path, default=PHOTO,
+                    help="the face (default the bundled astronaut; a close-up such as the corpus's audrey.jpg "
+                         "fills the frame, so most of each frame is redrawn)")
     args = ap.parse_args()
     if args.whole_process:
-        whole_process(args.runs, args.baseline)
+        if not args.photo.is_file():
+            raise SystemExit(f"{args.photo}: no such photo")
+        whole_process(args.runs, args.baseline, args.photo.resolve())
         return
-    photo = load_image(PHOTO)
+    photo = load_image(args.photo)
     t0 = time.perf_counter()
     fitted = fit(photo)
     t_fit = time.perf_counter() - t0

@@ -101,25 +101,28 @@ class Damage:
         moved = np.any(pos != self._rest, axis=1)
         if not moved.any():
             return None
-        boxes = []
+        parts = []  # point sets whose joint bounding box is the answer
         hit = moved[self._photo_tris].any(axis=1)
         if hit.any():
-            idx = np.unique(self._photo_tris[hit])
-            boxes += [pos[idx], self._rest[idx]]
+            # a node mask rather than np.unique: the same points (so the same box), without a sort
+            used = np.zeros(len(pos), bool)
+            used[self._photo_tris[hit]] = True
+            parts += [pos[used], self._rest[used]]
         state = self._renderer.frame_state(pos, self._pixel)  # kept for the draw that follows
         if moved[self._cavity].any() or self._differ(state.mouth, self._mouth_rest):
-            boxes += [pos[self._cavity], self._rest[self._cavity]]
+            parts += [pos[self._cavity], self._rest[self._cavity]]
         if self._differ(state.eyes, self._eyes_rest):
-            boxes += [pos[self._eyeballs], self._rest[self._eyeballs]]
+            parts += [pos[self._eyeballs], self._rest[self._eyeballs]]
         fv = state.fringe
         diff = np.any(fv != self._fringe_rest, axis=1)
         if diff.any():
-            idx = np.unique(self._fringe_tris[diff[self._fringe_tris].any(axis=1)])
-            boxes += [fv[idx, :2], self._fringe_rest[idx, :2]]
-        if not boxes:
+            used = np.zeros(len(fv), bool)
+            used[self._fringe_tris[diff[self._fringe_tris].any(axis=1)]] = True
+            parts += [fv[used, :2], self._fringe_rest[used, :2]]
+        if not parts:
             return None
-        pts = np.vstack(boxes)
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        lo = np.min([q.min(axis=0) for q in parts], axis=0)
+        hi = np.max([q.max(axis=0) for q in parts], axis=0)
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
     def rect(self, nodes: np.ndarray) -> tuple[int, int, int, int] | None:

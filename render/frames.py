@@ -47,6 +47,22 @@ def _planes(i420: np.ndarray, w: int, h: int):
     return y, u, v
 
 
+def _outside(a, b) -> list[tuple[int, int, int, int]]:
+    """Rectangle ``a`` (x, y, w, h) less rectangle ``b`` (or None), as at most four rectangles.
+
+    Even coordinates in, even out: the parts keep 4:2:0 chroma blocks whole.
+    """
+    if b is None:
+        return [a]
+    ax0, ay0, ax1, ay1 = a[0], a[1], a[0] + a[2], a[1] + a[3]
+    bx0, by0, bx1, by1 = max(b[0], ax0), max(b[1], ay0), min(b[0] + b[2], ax1), min(b[1] + b[3], ay1)
+    if bx0 >= bx1 or by0 >= by1:
+        return [a]
+    parts = [(ax0, ay0, ax1 - ax0, by0 - ay0), (ax0, by1, ax1 - ax0, ay1 - by1),  # above, below
+             (ax0, by0, bx0 - ax0, by1 - by0), (bx1, by0, ax1 - bx1, by1 - by0)]  # left, right
+    return [p for p in parts if p[2] > 0 and p[3] > 0]
+
+
 class DamagedFrames:
     """Full frames of an offscreen renderer, each drawn and read back in its dirty rectangle.
 
@@ -116,9 +132,10 @@ class DamagedFrames:
         self._next = (i + 1) % len(self._bufs)
         buf = self._bufs[i]
         old = self._dirty[i]
-        if old is not None:  # this buffer still holds an older frame's pixels there
-            self._restore(buf, old)
         rect = self.damage.rect(nodes)
+        if old is not None:  # this buffer still holds an older frame's pixels there
+            for part in _outside(old, rect):  # what this frame's rectangle will not overwrite anyway
+                self._restore(buf, part)
         if rect is not None:
             self._r.draw(nodes, rect=rect)
             region = self._r.read(rect=rect)

@@ -119,3 +119,63 @@ def test_queued_yuv_encoding_decodes_like_rgba(tmp_path, face, gl):
     for k in range(len(src)):
         errs = [np.abs(db[k] - s).mean() for s in src]
         assert int(np.argmin(errs)) == k or errs[k] <= min(errs) + 1e-9
+
+
+def test_close_up_with_idle_sway_equals_full_renders(gl):
+    """A close-up (the face fills the frame) under idle sway, which moves nearly every node in every
+    frame, then rest and small motions: its big rectangles and the small ones after them (each
+    buffer restored only where the new rectangle does not reach) still give full renders exactly,
+    letterboxed at 1280x720 and at 512x512."""
+    from facemap._paths import corpus_dir
+    from tests._corpus import corpus_still, require_models
+
+    from facemap.face import load_photo_and_fit
+    from facemap.rig.cache import cached_rig
+    from facemap.speech.idle import idle_motion
+    from render.frames import DamagedFrames, rgba_to_yuv420p
+    from render.offscreen import OffscreenRenderer
+
+    require_models()
+    corpus_still("audrey.jpg")  # skips as missing test data without it
+    photo, fit = load_photo_and_fit(corpus_dir() / "audrey.jpg", quiet=True)
+    rig = cached_rig(fit.wireframe)
+    t = np.arange(12) * 1000.0 / 30 * 7  # 12 frames, 0.23 s apart: the sway's rectangles differ
+    sway = idle_motion(t, seed=4)
+    jaw = 0.5 * (1 + np.sin(t / 150.0))
+    poses = rig.pose_many(np.stack([controls(jaw_open=float(j), **{k: float(v[i]) for k, v in sway.items()})
+                                    for i, j in enumerate(jaw)]).astype(np.float32))
+    moved = [np.mean(np.any(p != rig.rest, axis=1)) for p in poses]
+    assert min(moved) > 0.5  # the head moves: most nodes differ from rest in every frame
+    # then rest, a blink alone and sway again: buffers holding a big rectangle get a small one or none
+    poses = np.concatenate([poses[:6], rig.pose_many(np.stack([controls(), controls(blink_l=1.0),
+                                                               controls(jaw_open=0.3)]).astype(np.float32)),
+                            poses[6:]])
+    for size in ((512, 512), (1280, 720)):
+        with OffscreenRenderer(photo, fit.wireframe, size=size, context=gl) as a, \
+                OffscreenRenderer(photo, fit.wireframe, size=size, context=gl) as b:
+            frames = DamagedFrames(a, pixel_format="yuv420p", buffers=2)
+            rects = set()
+            for k, nodes in enumerate(poses):
+                ref = rgba_to_yuv420p(b.render(nodes).copy())
+                got = frames.render(nodes)
+                assert np.array_equal(got, ref), f"{size} frame {k}: {np.count_nonzero(got != ref)} values differ"
+                rects.add(frames.damage.rect(nodes))
+            assert None in rects and len(rects) >= 3  # the rectangles did change from frame to frame
+
+
+@pytest.mark.parametrize("a,b", [((0, 0, 10, 10), None), ((0, 0, 10, 10), (2, 2, 4, 4)), ((0, 0, 10, 10), (8, 8, 6, 6)),
+                                 ((4, 4, 6, 6), (0, 0, 20, 20)), ((0, 0, 4, 4), (6, 6, 2, 2)),
+                                 ((2, 0, 8, 6), (0, 2, 6, 8))])
+def test_outside_covers_exactly_a_less_b(a, b):
+    from render.frames import _outside
+
+    def mask(r, parts=None):
+        m = np.zeros((24, 24), int)
+        for x, y, w, h in parts if parts is not None else [r]:
+            m[y:y + h, x:x + w] += 1
+        return m
+
+    parts = _outside(a, b)
+    got = mask(None, parts)
+    want = mask(a) * (1 - (mask(b) if b is not None else 0))
+    assert np.array_equal(got, want)  # every pixel of a outside b exactly once, nothing else
