@@ -1,18 +1,21 @@
 """Where a video frame's time goes, and what the encoder's preset and MSAA would change.
 
 1. **Render stage split** at 512x512 and 1280x720 on a real speech track of the
-   bundled face: per frame, the dirty rectangle (``Damage.rect``), the draw
+   bundled face (``--photo PATH`` another, e.g. the corpus's close-up ``audrey.jpg``): per frame, the dirty rectangle (``Damage.rect``), the draw
    calls, the readback, the I420 conversion and the paste, in ms, with
    llvmpipe rasterising in the calling thread (``LP_NUM_THREADS=0``, what
    ``render_video`` sets) and with its own threads (the driver's default).
    Each runs in a fresh process, since llvmpipe reads the setting once.
-2. **x264 presets** (ultrafast, superfast, veryfast; CRF 20, one thread) on
-   the same 512x512 frames fed as I420: ffmpeg's CPU ms a frame, the file's
-   size and its PSNR against the frames.
+   ``cpu_total`` is the process's CPU ms a frame (all threads), which a loaded
+   machine does not inflate as it does the wall times.
+2. **x264 settings** (CRF 20, one thread: ultrafast, superfast, veryfast, and
+   veryfast with a cheaper motion search ``me=dia`` and/or sub-pixel
+   refinement ``subme=1``) on the same frames at the photo's size fed as I420:
+   ffmpeg's CPU ms a frame, the file's size and its PSNR against the frames.
 3. **MSAA**: a jaw-open frame at 0 and 4 samples, mean and largest
    difference (/255) and the first frame's time of each.
 
-Ends with one JSON line.  Run: ``python bench/export_split.py``.
+Ends with one JSON line.  Run: ``python bench/export_split.py [--photo PATH]``.
 """
 
 from __future__ import annotations
@@ -30,7 +33,13 @@ ROOT = HERE.parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # keep `import render` the package
 sys.path.insert(0, str(ROOT))
 
-PHOTO = ROOT / "assets" / "faces" / "astronaut.jpg"
+PHOTO = Path(os.environ.get("FACEMAP_BENCH_PHOTO") or ROOT / "assets" / "faces" / "astronaut.jpg")
+#: x264 settings compared: name -> ffmpeg arguments (CRF 20 and one thread added to each).
+X264 = {"ultrafast": ["-preset", "ultrafast"], "superfast": ["-preset", "superfast"],
+        "veryfast": ["-preset", "veryfast"],
+        "veryfast me=dia": ["-preset", "veryfast", "-x264-params", "me=dia"],
+        "veryfast subme=1": ["-preset", "veryfast", "-x264-params", "subme=1"],
+        "veryfast me=dia:subme=1": ["-preset", "veryfast", "-x264-params", "me=dia:subme=1"]}
 TEXT = ("Hello, and welcome to the museum of computing. Today we will look at the first machines, "
         "the people who built them, and the programs that made them useful.")
 
@@ -64,6 +73,7 @@ def split(size) -> dict:
         for n in nodes[:10]:
             frames.render(n)  # warm up
         drawn = 0
+        c0 = time.process_time()
         for n in nodes:
             t0 = time.perf_counter()
             rect = frames.damage.rect(n)
@@ -83,8 +93,11 @@ def split(size) -> dict:
                             ("paste", t4, t5)):
                 steps[k] += b - a
             drawn += 1
+        cpu = time.process_time() - c0
     out = {k: round(v * 1e3 / len(nodes), 3) for k, v in steps.items()}
     out["total"] = round(sum(out.values()), 3)
+    out["cpu_total"] = round(cpu * 1e3 / len(nodes), 3)
+    out["dirty_share"] = round(frames.pixels_drawn / max(1, frames.frames) / (size[0] * size[1]), 3)
     out["frames"] = len(nodes)
     return out
 
@@ -104,9 +117,9 @@ def presets() -> dict:
     out = {}
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "p.mp4"
-        for preset in ("ultrafast", "superfast", "veryfast"):
+        for preset, args in X264.items():
             cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "yuv420p",
-                   "-s", f"{w}x{h}", "-r", "30", "-i", "pipe:0", "-c:v", "libx264", "-preset", preset, "-crf", "20",
+                   "-s", f"{w}x{h}", "-r", "30", "-i", "pipe:0", "-c:v", "libx264", *args, "-crf", "20",
                    "-pix_fmt", "yuv420p", "-threads", "1", str(path)]
             p = subprocess.Popen(cmd, stdin=subprocess.PIPE)
             for f in yuv:
@@ -154,7 +167,11 @@ def _child(what: str, lp: str | None) -> dict:
 
 
 def main() -> None:
-    if len(sys.argv) == 3 and sys.argv[1] == "--child":
+    if len(sys.argv) == 3 and sys.argv[1] == "--photo":  # children get it through the environment
+        if not Path(sys.argv[2]).is_file():
+            raise SystemExit(f"{sys.argv[2]}: no such photo")
+        os.environ["FACEMAP_BENCH_PHOTO"] = str(Path(sys.argv[2]).resolve())
+    elif len(sys.argv) == 3 and sys.argv[1] == "--child":
         what = sys.argv[2]
         if what.startswith("split:"):
             print(json.dumps(split(tuple(int(v) for v in what[6:].split("x")))))
@@ -163,7 +180,7 @@ def main() -> None:
         else:
             print(json.dumps(msaa()))
         return
-    out = {"split_ms_per_frame": {}}
+    out: dict = {"photo": Path(os.environ.get("FACEMAP_BENCH_PHOTO") or PHOTO).name, "split_ms_per_frame": {}}
     for size in ("512x512", "1280x720"):
         for label, lp in (("calling_thread", "0"), ("llvmpipe_threads", None)):
             r = _child(f"split:{size}", lp)
@@ -171,7 +188,7 @@ def main() -> None:
             print(f"{size:>9} {label:>17}: " + ", ".join(f"{k} {v}" for k, v in r.items()))
     out["x264"] = _child("presets", "0")
     for k, v in out["x264"].items():
-        print(f"x264 {k:>9}: {v['cpu_ms_per_frame']} CPU ms/frame, {v['kbytes']} KB, PSNR {v['psnr_db']} dB")
+        print(f"x264 {k:>23}: {v['cpu_ms_per_frame']} CPU ms/frame, {v['kbytes']} KB, PSNR {v['psnr_db']} dB")
     out["msaa"] = _child("msaa", "0")
     print(f"MSAA 4 vs 0, jaw-open: {out['msaa']}")
     print(json.dumps(out))
