@@ -15,7 +15,9 @@ warm-up (which stores the photo's fit and compiles the modules' bytecode), besid
 ``moderngl.create_standalone_context(backend="egl")`` process; with
 ``--baseline DIR`` (another checkout, e.g. a ``git worktree`` of an older
 commit) the same commands of that checkout run alternately with these, so
-both see the same machine load.  It ends with one JSON line
+both see the same machine load.  ``--photo PATH`` times another face than the
+bundled astronaut, e.g. a close-up whose face fills the frame
+(``~/.cache/facemap/corpus/audrey.jpg``: most of each frame is redrawn).  It ends with one JSON line
 ``{"realtime_x": {"512x512": ..., "1280x720": ...}, "startup_s": ...,
 "stages_ms_per_frame": {...}}`` (and ``"baseline": {...}`` alike), medians.
 """

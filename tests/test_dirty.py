@@ -179,3 +179,41 @@ def test_outside_covers_exactly_a_less_b(a, b):
     got = mask(None, parts)
     want = mask(a) * (1 - (mask(b) if b is not None else 0))
     assert np.array_equal(got, want)  # every pixel of a outside b exactly once, nothing else
+
+
+def test_moved_pixels_estimates_the_dirty_area(gl, face):
+    """The estimate made before any context (for llvmpipe's thread count) is near the rectangles' mean area."""
+    from render.dirty import Damage, moved_pixels
+    from render.renderer import Renderer
+
+    photo, fit, rig = face
+    wf = fit.wireframe
+    tris = np.vstack([wf.layer(k) for k in ("skin", "surround", "eyeball_l", "eyeball_r", "mouth_cavity")])
+    poses = _poses(rig, n=12)
+    size = (512, 512)
+    assert moved_pixels(rig.rest, np.stack([rig.rest] * 3), tris, (fit.width, fit.height), size) == 0.0
+    r = Renderer(gl.ctx, photo, wf)
+    try:
+        d = Damage(r, size)
+        areas = [0 if (b := d.rect(p)) is None else b[2] * b[3] for p in poses]
+    finally:
+        r.release()
+    est = moved_pixels(rig.rest, poses, tris, (fit.width, fit.height), size, step=1)
+    assert 0.7 * np.mean(areas) < est < 1.1 * np.mean(areas)
+
+
+def test_rasterise_threads_by_area(monkeypatch):
+    import render.context as c
+
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    monkeypatch.setattr(c, "_lp_ours", None)
+    monkeypatch.setattr(c.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert c.rasterise_threads_for(c.THREADS_FROM_PIXELS - 1) == 0
+    assert c.os.environ["LP_NUM_THREADS"] == "0"
+    assert c.rasterise_threads_for(c.THREADS_FROM_PIXELS) == 2  # ours to change: one a core
+    assert c.os.environ["LP_NUM_THREADS"] == "2"
+    c.rasterise_in_calling_thread()
+    assert c.os.environ["LP_NUM_THREADS"] == "0"
+    monkeypatch.setenv("LP_NUM_THREADS", "3")  # the user's own setting stands
+    assert c.rasterise_threads_for(10 ** 9) == 3 and c.rasterise_threads_for(0) == 3
+    assert c.os.environ["LP_NUM_THREADS"] == "3"
