@@ -36,8 +36,7 @@ import moderngl
 
 from .errors import GLBackendError
 
-__all__ = ["GLContext", "BACKENDS", "ENV_VAR", "create_offscreen", "rasterise_in_calling_thread",
-           "rasterise_threads_for", "THREADS_FROM_PIXELS", "create_window", "backend_order",
+__all__ = ["GLContext", "BACKENDS", "ENV_VAR", "create_offscreen", "rasterise_in_calling_thread", "create_window", "backend_order",
            "bind_default_framebuffer"]
 
 BACKENDS = ("egl", "osmesa", "glfw")
@@ -161,35 +160,7 @@ def rasterise_in_calling_thread() -> None:
     llvmpipe reads ``LP_NUM_THREADS`` when a context is made; a user's own
     setting stands.
     """
-    rasterise_threads_for(0.0)
-
-
-#: Mean dirty pixels a frame from which :func:`rasterise_threads_for` gives llvmpipe its own
-#: threads: a close-up redraws most of the face every frame (idle sway moves nearly every
-#: node), 185 000 pixels a frame at 512x512 and 360 000 at 1280x720 for the corpus's
-#: audrey.jpg, its rasterising then dominates the frame, and shared out it leaves the
-#: drawing thread free sooner; the bundled face's 57 000 and 110 000 stay in the calling thread.
-THREADS_FROM_PIXELS = 150_000
-
-_lp_ours: str | None = None  # the LP_NUM_THREADS this module set (any other value is the user's)
-
-
-def rasterise_threads_for(pixels_per_frame: float) -> int:
-    """Choose llvmpipe's rasteriser threads by the mean pixels a frame redraws, for contexts made after this call.
-
-    Below :data:`THREADS_FROM_PIXELS`: none (0, the calling thread
-    rasterises, see :func:`rasterise_in_calling_thread`); from it on, one a
-    core.  A user's own ``LP_NUM_THREADS`` stands.  Returns the count in
-    force (the user's, or llvmpipe's default of one a core if unparsable).
-    """
-    global _lp_ours
-    cur = os.environ.get("LP_NUM_THREADS")
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if cur is not None and cur != _lp_ours:
-        return int(cur) if cur.strip().isdigit() else cores
-    n = 0 if pixels_per_frame < THREADS_FROM_PIXELS or cores < 2 else min(cores, 8)
-    _lp_ours = os.environ["LP_NUM_THREADS"] = str(n)
-    return n
+    os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
 def create_offscreen(backend: str | None = None) -> GLContext:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Damage", "union", "moved_pixels"]
+__all__ = ["Damage", "union"]
 
 #: Pixels added around the mapped boxes: rasterisation covers pixel centres inside a triangle,
 #: so one pixel suffices; the second absorbs the float rounding of the mapping.
@@ -46,49 +46,6 @@ def union(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | No
     x0, y0 = min(a[0], b[0]), min(a[1], b[1])
     x1, y1 = max(a[0] + a[2], b[0] + b[2]), max(a[1] + a[3], b[1] + b[3])
     return x0, y0, x1 - x0, y1 - y0
-
-
-def moved_pixels(rest: np.ndarray, poses: np.ndarray, triangles: np.ndarray, image_size: tuple[int, int],
-                 size: tuple[int, int], *, step: int = 3) -> float:
-    """Mean target pixels a frame inside the box of its triangles with a moved node, rest and posed (no GL needed).
-
-    A cheap estimate of :meth:`Damage.rect`'s area (which adds the mouth's and
-    eyes' layers and the edge strips, and needs a renderer), for choices made
-    before the context exists (:func:`render.context.rasterise_threads_for`).
-
-    Parameters
-    ----------
-    rest : ndarray of shape (N, 2)
-        Rest node positions, photo pixels.
-    poses : ndarray of shape (F, N, 2)
-        The frames' node positions; every ``step``-th is looked at.
-    triangles : ndarray of shape (K, 3)
-        Node indices of the drawn triangles (all layers).
-    image_size, size : (width, height)
-        The photo's and the target's sizes.
-    """
-    from .mesh import view
-
-    poses = np.asarray(poses, np.float32)[::max(1, int(step))]
-    if len(poses) == 0:
-        return 0.0
-    rest = np.asarray(rest, np.float32)
-    tris = np.asarray(triangles, np.intp)
-    vx, vy, vw, vh = view(image_size, size).viewport
-    sx, sy = vw / image_size[0], vh / image_size[1]
-    total = 0.0
-    for pos in poses:
-        moved = np.any(pos != rest, axis=1)
-        if not moved.any():
-            continue
-        used = np.zeros(len(pos), bool)
-        used[tris[moved[tris].any(axis=1)]] = True
-        pts = np.vstack([pos[used], rest[used]])
-        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
-        w = min(size[0], vx + x1 * sx) - max(0.0, vx + x0 * sx)
-        h = min(size[1], vy + y1 * sy) - max(0.0, vy + y0 * sy)
-        total += max(0.0, w) * max(0.0, h)
-    return total / len(poses)
 
 
 class Damage:

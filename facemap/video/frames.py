@@ -148,14 +148,9 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     stats = times if times is not None else RenderTimes()
 
     if context is None:
-        # llvmpipe reads its thread count when the context is made: choose it by how much of
-        # each frame will be redrawn (a close-up, most of it; a small face, a little)
-        from render.context import rasterise_threads_for
-        from render.dirty import moved_pixels
+        from render.context import rasterise_in_calling_thread
 
-        wf = fit.wireframe
-        tris = np.vstack([wf.layer(k) for k in ("skin", "surround", "eyeball_l", "eyeball_r", "mouth_cavity")])
-        rasterise_threads_for(moved_pixels(rig.rest, nodes, tris, (fit.width, fit.height), size))
+        rasterise_in_calling_thread()
     from ..mapping.iris import irises_for
 
     with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context,
