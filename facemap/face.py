@@ -92,9 +92,9 @@ def load_photo_and_fit(photo_path: str | os.PathLike, fit_path: str | os.PathLik
     wf = retile_surround(fit.wireframe, w, h, reach=SURROUND_REACH)
     # a glasses frame in the photo becomes the wireframe's ``glasses`` group, which the rig keeps
     # rigid (and its cache key holds, as it holds every group)
-    from .look.glasses import with_glasses
+    from .store.lookcache import cached_glasses
 
-    fit = dataclasses.replace(fit, wireframe=with_glasses(photo, wf))
+    fit = dataclasses.replace(fit, wireframe=cached_glasses(photo, wf))
     return photo, fit
 
 

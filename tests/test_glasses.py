@@ -248,3 +248,31 @@ def test_blink_leaves_the_brow_hair(name):
     # the measure sees the drag of a crease row that follows the lid (the old rig's 0.6)
     old = Rig(rig.wireframe, RigConfig(lid_row3_follow=0.6))
     assert brow_drag(old, old.pose(controls(blink_l=1.0, blink_r=1.0))) > 1.0
+
+
+def test_stored_glasses_equal_found_ones(astronaut, tmp_path):
+    """cached_glasses gives with_glasses's wireframe, from a stored file the second time; a spoiled file is redone."""
+    from facemap.store.lookcache import cached_glasses
+
+    img, wf, glassy = astronaut
+    for photo, has in ((glassy, True), (img, False)):
+        d = tmp_path / ("glassy" if has else "bare")
+        fresh = with_glasses(photo, wf)
+        first = cached_glasses(photo, wf, directory=d)
+        (stored,) = d.glob("glasses-*.npz")
+        second = cached_glasses(photo, wf, directory=d)
+        for got in (first, second):
+            assert (GROUP in got.groups) is has
+            assert sorted(got.groups) == sorted(fresh.groups)
+            for k in fresh.groups:
+                np.testing.assert_array_equal(got.group(k), fresh.group(k))
+        if not has:
+            assert second is wf  # no frame: the wireframe itself, as with_glasses gives it
+        # a stored answer under another key (or a broken file) is not taken: found again, and stored again
+        np.savez(stored, key=np.array("another"), glasses=np.arange(3, dtype=np.int32))
+        again = cached_glasses(photo, wf, directory=d)
+        assert (GROUP in again.groups) is has
+        stored.write_bytes(b"not an npz")
+        assert (GROUP in cached_glasses(photo, wf, directory=d).groups) is has
+    # the glassy photo's answer is not the bare one's: the key holds the pixels
+    assert {p.name for p in (tmp_path / "glassy").glob("*.npz")} != {p.name for p in (tmp_path / "bare").glob("*.npz")}

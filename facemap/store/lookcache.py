@@ -5,7 +5,9 @@ sclera and iris layers) costs a still more than anything else it does after
 its imports (about 0.1-0.15 s on two cores).  It depends only on the photo's
 pixels, the fitted wireframe, the irises and the code that measures it, so it
 is stored under ``$FACEMAP_CACHE/looks/<key>.pickle`` (beside the fits and
-rigs) and loaded the next time.
+rigs) and loaded the next time.  :func:`cached_glasses` does the same for the
+glasses a photo's frame shows (:func:`facemap.look.glasses.with_glasses`, about
+35 ms of a still), stored as plain node arrays.
 
 The key hashes the photo's array, the wireframe's arrays, the irises and the
 source of every module the look is measured with (``facemap/look/``,
@@ -27,7 +29,7 @@ import numpy as np
 
 from .fitcache import cache_dir as _fit_dir
 
-__all__ = ["cached_look", "look_key"]
+__all__ = ["cached_look", "cached_glasses", "look_key"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -116,3 +118,57 @@ def cached_look(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = No
     except Exception as e:  # noqa: BLE001 - a cache must never fail the command
         print(f"facemap: note: cannot store the look ({type(e).__name__}: {e})", file=sys.stderr)
     return look
+
+
+def cached_glasses(photo_bgr: np.ndarray, wireframe, *, directory: str | os.PathLike | None = None):
+    """``with_glasses(photo_bgr, wireframe)``: the groups it adds loaded if stored, else found and stored.
+
+    Parameters
+    ----------
+    photo_bgr : ndarray of shape (H, W, 3), uint8
+    wireframe : Wireframe
+        Fitted to the photo.
+    directory : path, optional
+        Cache directory (default ``$FACEMAP_CACHE/looks``).
+
+    Returns
+    -------
+    Wireframe
+        Equal to :func:`facemap.look.glasses.with_glasses`'s: ``wireframe`` itself
+        when the photo shows no frame, else a copy with the groups ``glasses``
+        (and ``glasses_opaque``).  Stored as an ``.npz`` of int32 node indices
+        (no pickle: any owner's file may be read).
+    """
+    from ..errors import FacemapError
+    from ..look.glasses import GROUP, OPAQUE_GROUP, with_glasses
+    from ..types import Wireframe
+
+    if GROUP in wireframe.groups:
+        return wireframe
+    photo = np.asarray(photo_bgr)
+    key = look_key(photo, wireframe, None)
+    path = _directory(directory) / f"glasses-{key}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) == key:
+                added = {name: np.asarray(z[name], np.int32) for name in (GROUP, OPAQUE_GROUP) if name in z.files}
+                if not added:
+                    return wireframe
+                return Wireframe(wireframe.nodes, wireframe.triangles, wireframe.layers,
+                                 {**wireframe.groups, **added}, wireframe.ibug68)
+    except (OSError, ValueError, KeyError, EOFError):
+        pass  # missing, unreadable or stale: look again
+    out = with_glasses(photo, wireframe)
+    added = {name: np.asarray(out.groups[name], np.int32) for name in (GROUP, OPAQUE_GROUP) if name in out.groups}
+    try:
+        import io
+
+        from ..files import write_atomic
+
+        buf = io.BytesIO()
+        np.savez(buf, key=np.array(key), **added)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, buf.getvalue())
+    except (OSError, FacemapError) as e:
+        print(f"facemap: note: cannot store the glasses in {path.parent} ({e})", file=sys.stderr)
+    return out
