@@ -1,7 +1,7 @@
 """Self-reenactment on the corpus's franck.mp4: how close does the puppet come to the real frames?
 
 Usage: python bench/reenact.py [--video franck.mp4] [--frames 300] [--out DIR] [--stills 40,120,200]
-       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate]
+       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate] [--warp-parts]
 
 The first frame is written to a PNG and fitted (``facemap.fit`` through the
 fit cache); frames 0..N are tracked (frame 0 is the neutral) and drive the
@@ -17,7 +17,8 @@ compared with the real frames on the mouth region:
   window) and PSNR (RGB) of the boxes;
 * mouth-shape LMD: iBUG points 48-67 of the candidate and of the real frame,
   each centred on its mean, mean point distance over the real frame's eye
-  distance.
+  distance; on the closed frames also by part (corners, outer and inner
+  lips, upper and lower), so what does not follow is named.
 
 Each row is split by the real frame's mouth opening (inner lips, iBUG 62-66,
 over the eye distance): *closed* below ``OPEN`` (0.02), *open* above, so the
@@ -28,7 +29,11 @@ Rows: the puppet; the still photo (frame 0 shown throughout); a plain
 piecewise-affine warp of the photo to each real frame's 68 landmarks (cv2
 per-triangle warps over a Delaunay triangulation of the 68 points and the
 image's border; no mouth interior); the perfect copy (the real frames
-re-encoded with the puppet's encoder settings).
+re-encoded with the puppet's encoder settings).  With ``--warp-parts``, the
+warp again with only the mouth's 20 points moved as tracked (the rest of the
+face carried rigidly by the stable points' similarity, as the rig's head
+controls carry it), and with the mouth's and the jaw line's: how much of the
+warp's lead is the lips' shape and how much the rest of the face.
 
 References
 ----------
@@ -92,10 +97,20 @@ def mouth_crop(frame: np.ndarray, lm: np.ndarray, canon_stable: np.ndarray, corn
     return cv2.warpAffine(frame, m, BOX, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def lmd(lm: np.ndarray, real: np.ndarray) -> float:
+def lmd_points(lm: np.ndarray, real: np.ndarray) -> np.ndarray:
+    """Each mouth point's distance (20,), both mouths centred on their means, over the real eye distance."""
     a = lm[MOUTH] - lm[MOUTH].mean(0)
     b = real[MOUTH] - real[MOUTH].mean(0)
-    return float(np.linalg.norm(a - b, axis=1).mean() / np.hypot(*(real[45] - real[36])))
+    return np.linalg.norm(a - b, axis=1) / np.hypot(*(real[45] - real[36]))
+
+
+def lmd(lm: np.ndarray, real: np.ndarray) -> float:
+    return float(lmd_points(lm, real).mean())
+
+
+#: mouth points by part, for the closed frames' LMD by part (iBUG numbers)
+PARTS = {"corners": [48, 54, 60, 64], "upper outer": [49, 50, 51, 52, 53], "lower outer": [55, 56, 57, 58, 59],
+         "upper inner": [61, 62, 63], "lower inner": [65, 66, 67]}
 
 
 def paw(photo: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -125,6 +140,19 @@ def paw(photo: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return out
 
 
+def part_target(neutral: np.ndarray, lm: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``lm`` at the points ``keep``; elsewhere the neutral carried by the frame's stable-point similarity.
+
+    A warp to it moves only those points as tracked (the rest of the face
+    follows the head's shift, roll and scale, as the rig's head controls do),
+    so it tells what the lips alone (or the lips and the jaw line) are worth.
+    """
+    s, R, t = similarity(neutral[STABLE], lm[STABLE])
+    out = neutral @ (s * R).T + t
+    out[keep] = lm[keep]
+    return out
+
+
 def landmarks_of(frames: list[np.ndarray]) -> list[np.ndarray | None]:
     """Tracked landmarks of each frame (tracking frame to frame, as for the real video)."""
     tr = Tracker()
@@ -137,7 +165,7 @@ def landmarks_of(frames: list[np.ndarray]) -> list[np.ndarray | None]:
 
 def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None):
     lms = landmarks_of(frames)
-    ss, ps, ls, op = [], [], [], []
+    ss, ps, ls, op, pts = [], [], [], [], []
     lost = 0
     for i in range(1, len(real_frames)):
         if lms[i] is None or real_lm[i] is None:
@@ -148,14 +176,16 @@ def score(name, frames, real_frames, real_lm, canon, stills_dir=None, every=None
         ss.append(structural_similarity(cv2.cvtColor(a, cv2.COLOR_BGR2GRAY), cv2.cvtColor(b, cv2.COLOR_BGR2GRAY),
                                         data_range=255))
         ps.append(peak_signal_noise_ratio(b, a, data_range=255))
-        ls.append(lmd(lms[i], real_lm[i]))
+        pts.append(lmd_points(lms[i], real_lm[i]))
+        ls.append(float(pts[-1].mean()))
         r = real_lm[i]
         op.append(np.hypot(*(r[66] - r[62])) / np.hypot(*(r[45] - r[36])) >= OPEN)
     op_a, ss_a, ls_a = np.array(op, bool), np.array(ss), np.array(ls)
     split = {k: (float(ss_a[m].mean()), float(ls_a[m].mean()), int(m.sum())) if m.any() else (np.nan, np.nan, 0)
              for k, m in (("closed", ~op_a), ("open", op_a))}
+    closed_pts = np.array(pts).reshape(-1, len(MOUTH))[~op_a].mean(0) if (~op_a).any() else np.full(len(MOUTH), np.nan)
     return {"name": name, "ssim": float(np.mean(ss)), "psnr": float(np.mean(ps)), "lmd": float(np.mean(ls)),
-            "lost": lost, "n": len(ss), "split": split}
+            "lost": lost, "n": len(ss), "split": split, "closed_points": closed_pts}
 
 
 def main() -> None:
@@ -167,6 +197,8 @@ def main() -> None:
     ap.add_argument("--ridge", type=float, help="RetargetConfig.ridge (default its default)")
     ap.add_argument("--blend-ridge", type=float, help="RetargetConfig.blend_ridge (default its default)")
     ap.add_argument("--no-calibrate", action="store_true", help="retarget without the tracker calibration")
+    ap.add_argument("--warp-parts", action="store_true",
+                    help="two more warp rows: only the mouth's 20 points moved, and the mouth's and jaw line's")
     ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
     a = ap.parse_args()
     out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="reenact-"))
@@ -205,6 +237,11 @@ def main() -> None:
             score("still photo", still, real, real_lm, canon),
             score("piecewise-affine warp", warped, real, real_lm, canon),
             score("perfect copy (re-encoded)", copy, real, real_lm, canon)]
+    if a.warp_parts:
+        for name, keep in (("warp: mouth points only", MOUTH), ("warp: mouth + jaw line", np.r_[0:17, MOUTH])):
+            part = [photo] + [paw(photo, real_lm[0], part_target(real_lm[0], lm, keep)) if lm is not None else photo
+                              for lm in real_lm[1:]]
+            rows.append(score(name, part, real, real_lm, canon))
     if a.stills:
         for i in (int(x) for x in a.stills.split(",")):
             row = np.hstack([real[i], puppet[i], warped[i]])
@@ -228,6 +265,10 @@ def main() -> None:
         print(f"{r['name']:28s}{r['ssim']:11.3f}{r['psnr']:9.2f}{r['lmd']:11.4f}{r['n']:8d}"
               f"{c[0]:11.3f}/{c[1]:.4f}{o[0]:11.3f}/{o[1]:.4f}"
               + (f"  ({r['lost']} untracked)" if r["lost"] else ""))
+    print(f"closed frames' LMD by part: {'':6s}" + "".join(f"{k:>13s}" for k in PARTS))
+    for r in rows:
+        print(f"  {r['name']:30s}" + "".join(f"{r['closed_points'][np.subtract(v, 48)].mean():13.4f}"
+                                        for v in PARTS.values()))
     c = controls.values
     names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "gaze_x")
     from facemap.rig.control import CONTROL_NAMES
