@@ -39,12 +39,18 @@ def _lip_gap(wf, nodes):
     return float(np.mean(lo[:, 1] - up[:, 1]))
 
 
-def _mouth_dark_fraction(rgba, wf, rest_nodes):
+def _mouth_dark_fraction(rgba, wf, rest_nodes, rest_rgba):
+    """Share of the lips' box darker than 0.35x the rest frame's median there (mostly skin).
+
+    The open mouth's cavity is shaded, not black (below 0.35x the skin's luminance, as
+    ``tests/test_render.py`` holds it), so the threshold follows the face's own brightness.
+    """
     lips = rest_nodes[wf.group("lips")]
     x0, y0 = lips.min(axis=0).astype(int) - 2
     x1, y1 = lips.max(axis=0).astype(int) + 2
-    g = cv2.cvtColor(rgba[y0:y1, x0:x1, :3], cv2.COLOR_RGB2GRAY)
-    return float((g < 40).mean())
+    g = cv2.cvtColor(rgba[y0:y1, x0:x1, :3], cv2.COLOR_RGB2GRAY).astype(np.float64)
+    skin = float(np.median(cv2.cvtColor(rest_rgba[y0:y1, x0:x1, :3], cv2.COLOR_RGB2GRAY)))
+    return float((g < 0.35 * skin).mean())
 
 
 def test_bilabials_close_and_open_vowels_open_on_nodes_and_frames(face, speech, gl):
@@ -64,15 +70,16 @@ def test_bilabials_close_and_open_vowels_open_on_nodes_and_frames(face, speech, 
             mids["open"].append(mid)
     assert len(mids["closed"]) >= 8 and len(mids["open"]) >= 2
     with OffscreenRenderer(img, wf, context=gl) as r:
+        rest = r.render(wf.nodes)
         closed_dark, open_dark = [], []
         for t in mids["closed"]:
             nodes = rig.pose(track.sample(t))
             assert _lip_gap(wf, nodes) <= 0.01 * iod, t
-            closed_dark.append(_mouth_dark_fraction(r.render(nodes), wf, wf.nodes))
+            closed_dark.append(_mouth_dark_fraction(r.render(nodes), wf, wf.nodes, rest))
         for t in mids["open"]:
             nodes = rig.pose(track.sample(t))
             assert _lip_gap(wf, nodes) >= 0.15 * iod, t
-            open_dark.append(_mouth_dark_fraction(r.render(nodes), wf, wf.nodes))
+            open_dark.append(_mouth_dark_fraction(r.render(nodes), wf, wf.nodes, rest))
     # closed lips show no mouth cavity; open vowels show a lot of it
     assert max(closed_dark) < 0.02, closed_dark
     assert min(open_dark) > 0.10, open_dark
