@@ -7,7 +7,11 @@
    ``render_video`` sets) and with its own threads (the driver's default).
    Each runs in a fresh process, since llvmpipe reads the setting once.
    ``cpu_total`` is the process's CPU ms a frame (all threads), which a loaded
-   machine does not inflate as it does the wall times.
+   machine does not inflate as it does the wall times.  Then, in the calling
+   thread, the **layers** of whole frames: each draw call of the same frames
+   (mouth interior, eyes, skin with the surround: the face layer, edge strips)
+   timed alone, the GL finished before and after it, so a layer's per-pixel
+   cost shows without the dirty rectangle.
 2. **x264 settings** (CRF 20, one thread: ultrafast, superfast, veryfast, and
    veryfast with a cheaper motion search ``me=dia`` and/or sub-pixel
    refinement ``subme=1``) on the same frames at the photo's size fed as I420:
@@ -15,7 +19,7 @@
 3. **MSAA**: a jaw-open frame at 0 and 4 samples, mean and largest
    difference (/255) and the first frame's time of each.
 
-Ends with one JSON line.  Run: ``python bench/export_split.py [--photo PATH]``.
+Ends with one JSON line.  Run: ``python bench/export_split.py [--photo PATH] [--render-only]``.
 """
 
 from __future__ import annotations
@@ -102,6 +106,41 @@ def split(size) -> dict:
     return out
 
 
+def layers(size) -> dict:
+    """Per-frame GL ms of each layer's draw call on whole frames (run in its own process)."""
+    import moderngl
+
+    from render.offscreen import OffscreenRenderer
+
+    photo, fit, nodes = _poses()
+    names = ("mouth", "eyes", "photo", "fringe")
+    ms = dict.fromkeys(names, 0.0)
+    with OffscreenRenderer(photo, fit.wireframe, size=size) as o:
+        r, ctx = o.renderer, o.ctx
+        o.draw(nodes[0])
+        step = max(1, len(nodes) // 60)  # 60 frames across the sentence are enough for a per-pixel cost
+        picked = nodes[::step]
+        for n in picked:
+            o.draw(n)  # state (uniforms, strips, textures) of this frame; then each layer again alone
+            for name in names:
+                ctx.finish()
+                t0 = time.perf_counter()
+                if name == "fringe":
+                    ctx.enable(moderngl.BLEND)  # as draw has it for the strips
+                r._vaos[name].render(moderngl.TRIANGLES, vertices=r._counts[name])  # same state as in draw
+                ctx.disable(moderngl.BLEND)
+                ctx.finish()
+                ms[name] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for n in picked:
+            o.draw(n)
+        ctx.finish()
+        whole = time.perf_counter() - t0
+    out = {("face" if k == "photo" else k): round(v * 1e3 / len(picked), 3) for k, v in ms.items()}
+    out["whole_draw"] = round(whole * 1e3 / len(picked), 3)
+    return out
+
+
 def presets() -> dict:
     import numpy as np
 
@@ -167,14 +206,23 @@ def _child(what: str, lp: str | None) -> dict:
 
 
 def main() -> None:
-    if len(sys.argv) == 3 and sys.argv[1] == "--photo":  # children get it through the environment
-        if not Path(sys.argv[2]).is_file():
-            raise SystemExit(f"{sys.argv[2]}: no such photo")
-        os.environ["FACEMAP_BENCH_PHOTO"] = str(Path(sys.argv[2]).resolve())
-    elif len(sys.argv) == 3 and sys.argv[1] == "--child":
-        what = sys.argv[2]
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--photo", type=Path, help="another face than the bundled astronaut")
+    ap.add_argument("--render-only", action="store_true", help="the render split and layers only (no x264, no MSAA)")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.photo is not None:  # children get it through the environment
+        if not args.photo.is_file():
+            raise SystemExit(f"{args.photo}: no such photo")
+        os.environ["FACEMAP_BENCH_PHOTO"] = str(args.photo.resolve())
+    if args.child:
+        what = args.child
         if what.startswith("split:"):
             print(json.dumps(split(tuple(int(v) for v in what[6:].split("x")))))
+        elif what.startswith("layers:"):
+            print(json.dumps(layers(tuple(int(v) for v in what[7:].split("x")))))
         elif what == "presets":
             print(json.dumps(presets()))
         else:
@@ -186,11 +234,14 @@ def main() -> None:
             r = _child(f"split:{size}", lp)
             out["split_ms_per_frame"][f"{size} {label}"] = r
             print(f"{size:>9} {label:>17}: " + ", ".join(f"{k} {v}" for k, v in r.items()))
-    out["x264"] = _child("presets", "0")
-    for k, v in out["x264"].items():
-        print(f"x264 {k:>23}: {v['cpu_ms_per_frame']} CPU ms/frame, {v['kbytes']} KB, PSNR {v['psnr_db']} dB")
-    out["msaa"] = _child("msaa", "0")
-    print(f"MSAA 4 vs 0, jaw-open: {out['msaa']}")
+        r = out.setdefault("layers_ms_per_frame", {})[size] = _child(f"layers:{size}", "0")
+        print(f"{size:>9} {'layers, whole':>17}: " + ", ".join(f"{k} {v}" for k, v in r.items()))
+    if not args.render_only:
+        out["x264"] = _child("presets", "0")
+        for k, v in out["x264"].items():
+            print(f"x264 {k:>23}: {v['cpu_ms_per_frame']} CPU ms/frame, {v['kbytes']} KB, PSNR {v['psnr_db']} dB")
+        out["msaa"] = _child("msaa", "0")
+        print(f"MSAA 4 vs 0, jaw-open: {out['msaa']}")
     print(json.dumps(out))
 
 
