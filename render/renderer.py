@@ -1,8 +1,9 @@
 """Draw a posed face into a framebuffer; knows nothing of windows or files.
 
-Per photo (once): the photo as an sRGB, mipmapped texture (sRGB8_ALPHA8, so
-filtering happens in linear light; mipmaps used when the output is smaller than
-the photo, see :func:`photo_filter`); one static vertex
+Per photo (once): the photo as an sRGB texture (sRGB8_ALPHA8, so filtering
+happens in linear light) and, when the output is smaller than the photo, a
+copy of it shrunk to the output's scale in linear light (:func:`shrink_photo`,
+sampled in its place); one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
 layer group; the mouth interior's mask and colours measured on the photo
 (:mod:`facemap.look.mouth`).  Per frame: the node positions go into one dynamic
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import moderngl
 import numpy as np
+from PIL import Image
 
 from .errors import RenderError
 from .fringe import Fringe, build_fringe
@@ -29,7 +31,8 @@ from .mesh import MeshData, View, build_mesh, view
 from .programs import load_program
 from .scene import EyeLook, Look, Mesh, MouthLook, provider
 
-__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
+__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "shrink_photo", "GL_SRGB8_ALPHA8",
+           "GL_FRAMEBUFFER_SRGB"]
 
 GL_SRGB8_ALPHA8 = 0x8C43
 GL_FRAMEBUFFER_SRGB = 0x8DB9
@@ -38,22 +41,67 @@ GL_FRAMEBUFFER_SRGB = 0x8DB9
 _EDGE_COLOURS = {"skin": (0.05, 0.85, 0.15), "inner": (0.95, 0.45, 0.02)}
 
 
-#: Below this output scale (output pixels per photo pixel) the photo is sampled through its mipmaps.
+#: Below this output scale (output pixels per photo pixel) the photo is sampled shrunk to the output's
+#: scale (:func:`shrink_photo`; the browser samples it through mipmaps instead).
 MIPMAP_BELOW_SCALE = 0.9
+
+# sRGB code value -> linear light, the exact transfer function (IEC 61966-2-1)
+_C = np.arange(256, dtype=np.float64) / 255.0
+_SRGB_TO_LINEAR = np.where(_C <= 0.04045, _C / 12.92, ((_C + 0.055) / 1.055) ** 2.4).astype(np.float32)
+del _C
 
 
 def photo_filter(scale: float) -> tuple[int, int]:
-    """The photo's (min, mag) texture filter for drawing it at ``scale`` output pixels per photo pixel.
+    """The (min, mag) filter of the photo texture the renderer samples at ``scale`` output pixels per photo pixel.
 
-    Shrunk, trilinear through the (linear-light) mipmaps, so nothing aliases.
-    At about full size and above, plain bilinear: the mip level would be 0
-    almost everywhere, and on a software GL (llvmpipe) computing it per pixel
-    costs about 40 % of the frame.  The small regions the pose compresses (a
-    closing lid, pressed lips) then sample bilinearly, which is invisible.
+    Bilinear at every scale: at about full size and above the photo itself (the
+    mip level would be 0 almost everywhere), below :data:`MIPMAP_BELOW_SCALE`
+    the photo shrunk to the output's scale (:func:`shrink_photo`), whose texels
+    are then output pixels.  The small regions the pose compresses (a closing
+    lid, pressed lips) sample bilinearly, which is invisible.  Not trilinear
+    through mipmaps: on a software GL (llvmpipe) the per-pixel mip level and
+    the second level's four texels cost about half the face layer.
     """
-    if scale < MIPMAP_BELOW_SCALE:
-        return moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
     return moderngl.LINEAR, moderngl.LINEAR
+
+
+def shrink_photo(rgba: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """An sRGB RGBA photo resampled to ``size`` in linear light, low-passed for the shrink.
+
+    The filter is Pillow's antialiased bicubic (Keys' cubic, a = -0.5, its
+    support widened by the shrink factor): on a zone plate shrunk 720 -> 512 it
+    leaves less aliasing above the output's Nyquist than the GL's trilinear
+    mipmaps (rms 0.096 against 0.102, linear light) and keeps more contrast
+    below it (0.40 against 0.27 at 0.3-0.45 cycles a pixel; an area filter
+    keeps 0.35 but aliases more, 0.119).  Drawn at the scale it was made for,
+    its texel centres fall on the output's pixel centres, so the rest pose
+    shows this filtered photo and bilinear sampling blurs no further.
+
+    Parameters
+    ----------
+    rgba : ndarray of shape (H, W, 4), uint8
+        sRGB-encoded colour; alpha is kept opaque.
+    size : (width, height)
+        At most the photo's size.
+
+    Returns
+    -------
+    ndarray of shape (height, width, 4), uint8
+    """
+    w, h = (int(v) for v in size)
+    if not (0 < w <= rgba.shape[1] and 0 < h <= rgba.shape[0]):
+        raise RenderError(f"cannot shrink a {rgba.shape[1]}x{rgba.shape[0]} photo to {w}x{h}")
+    lin = _SRGB_TO_LINEAR[rgba[..., :3]]
+    small = np.empty((h, w, 3), np.float32)
+    for c in range(3):  # Pillow resamples 32-bit float images one channel at a time
+        small[..., c] = np.asarray(Image.fromarray(np.ascontiguousarray(lin[..., c]), "F").resize(
+            (w, h), Image.Resampling.BICUBIC))
+    np.clip(small, 0.0, 1.0, out=small)  # the cubic's negative lobes overshoot at hard edges
+    enc = np.where(small <= 0.0031308, small * 12.92, 1.055 * np.power(small, 1.0 / 2.4) - 0.055)
+    out = np.empty((h, w, 4), np.uint8)
+    out[..., :3] = np.rint(enc * 255.0)
+    out[..., 3] = 255
+    return out
 
 
 def photo_to_rgba(photo: np.ndarray) -> np.ndarray:
@@ -144,12 +192,11 @@ class Renderer:
         ctx, m, keep = self.ctx, self.mesh, self._keep
         w, h = self.image_size
         self.photo = keep(ctx.texture((w, h), 4, rgba.tobytes(), internal_format=GL_SRGB8_ALPHA8))
-        # mipmaps only once a frame shrinks the photo (most renders are at its own size, and
-        # building them costs about 0.1 s on llvmpipe for a 512x512 photo)
-        self._mipmapped = False
         self.photo.filter = photo_filter(1.0)
-        self._photo_filter = self.photo.filter
         self.photo.repeat_x = self.photo.repeat_y = False  # the border ring may reach past the image edge
+        # the photo shrunk to the last viewport that shrinks it (made on first use, see _photo_for)
+        self._rgba = rgba
+        self._shrunk: tuple[tuple[int, int], moderngl.Texture] | None = None
         mo = self.mouth
         bx, by, bw, bh = mo.box
         self.mouth_mask = keep(ctx.texture((bw, bh), 4, np.ascontiguousarray(mo.mask).tobytes(), alignment=1))
@@ -306,13 +353,7 @@ class Renderer:
                 p["u_encode_srgb"].value = not srgb_target
             self._last_view = key
 
-        filt = photo_filter(vw.viewport[2] / self.image_size[0])
-        if filt != self._photo_filter:
-            if filt[0] != moderngl.LINEAR and not self._mipmapped:
-                self.photo.build_mipmaps()
-                self._mipmapped = True
-            self.photo.filter = self._photo_filter = filt
-        self.photo.use(0)
+        self._photo_for(vw).use(0)
         self.mouth_mask.use(1)
         self.prog_mouth["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
             *(float(v) for v in interior_probe), 1.0)
@@ -340,6 +381,23 @@ class Renderer:
             for name in ("inner", "skin"):
                 self.prog_lines["u_color"].value = _EDGE_COLOURS[name]
                 self._vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
+
+    def _photo_for(self, vw: View) -> moderngl.Texture:
+        """The photo texture to sample in viewport ``vw``: the photo, or the photo shrunk to the viewport."""
+        size = (int(vw.viewport[2]), int(vw.viewport[3]))
+        iw, ih = self.image_size
+        if size[0] / iw >= MIPMAP_BELOW_SCALE or size[0] > iw or size[1] > ih:
+            return self.photo
+        if self._shrunk is None or self._shrunk[0] != size:
+            tex = self.ctx.texture(size, 4, shrink_photo(self._rgba, size).tobytes(),
+                                   internal_format=GL_SRGB8_ALPHA8, alignment=1)
+            tex.filter = photo_filter(size[0] / iw)
+            tex.repeat_x = tex.repeat_y = False
+            if self._shrunk is not None:  # one shrunk copy at a time (a resized window makes many)
+                self._objects.remove(self._shrunk[1])
+                self._shrunk[1].release()
+            self._shrunk = (size, self._keep(tex))
+        return self._shrunk[1]
 
     def frame_state(self, pos: np.ndarray, pixel: float) -> "FrameState":
         """What a frame's programs get besides the node positions, for nodes ``pos`` (N, 2).
