@@ -117,6 +117,7 @@ def layers(size) -> dict:
     ms = dict.fromkeys(names, 0.0)
     with OffscreenRenderer(photo, fit.wireframe, size=size) as o:
         r, ctx = o.renderer, o.ctx
+        vaos = r._layers(True).vaos  # the draw calls of an sRGB target (the renderer's internals)
         o.draw(nodes[0])
         step = max(1, len(nodes) // 60)  # 60 frames across the sentence are enough for a per-pixel cost
         picked = nodes[::step]
@@ -127,7 +128,7 @@ def layers(size) -> dict:
                 t0 = time.perf_counter()
                 if name == "fringe":
                     ctx.enable(moderngl.BLEND)  # as draw has it for the strips
-                r._vaos[name].render(moderngl.TRIANGLES, vertices=r._counts[name])  # same state as in draw
+                vaos[name].render(moderngl.TRIANGLES, vertices=r._counts[name])  # same state as in draw
                 ctx.disable(moderngl.BLEND)
                 ctx.finish()
                 ms[name] += time.perf_counter() - t0

@@ -133,6 +133,17 @@ class FrameState:
     fringe: np.ndarray
 
 
+class _Layers:
+    """One set of the renderer's programs (by name) and vertex arrays (by layer), and the view they were last given."""
+
+    __slots__ = ("progs", "vaos", "view")
+
+    def __init__(self, progs: dict[str, moderngl.Program], vaos: dict[str, moderngl.VertexArray]) -> None:
+        self.progs = progs
+        self.vaos = vaos
+        self.view: tuple | None = None
+
+
 class Renderer:
     """Draws one photo's face, posed by node positions, into any framebuffer.
 
@@ -203,38 +214,15 @@ class Renderer:
         self.mouth_mask.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.mouth_mask.repeat_x = self.mouth_mask.repeat_y = False
 
-        self.prog_face = keep(load_program(ctx, "face"))
-        self.prog_mouth = keep(load_program(ctx, "mouth"))
-        self.prog_lines = keep(load_program(ctx, "lines"))
-        self.prog_fringe = keep(load_program(ctx, "fringe"))
-        self.prog_eye = keep(load_program(ctx, "eye"))
-        for p in (self.prog_face, self.prog_mouth, self.prog_fringe, self.prog_eye):
-            p["u_photo"].value = 0
         # the eyes' layers (facemap/look/eyes.py), sRGB like the photo so they filter in linear light
         ey = self.eyes
         self.eye_textures = []
-        for unit, (name, data) in enumerate((("u_sclera", ey.sclera), ("u_iris", ey.iris)), start=2):
+        for unit, data in enumerate((ey.sclera, ey.iris), start=2):
             tex = keep(ctx.texture(ey.atlas_size, 4, np.ascontiguousarray(data).tobytes(),
                                    internal_format=GL_SRGB8_ALPHA8, alignment=1))
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = False
             self.eye_textures.append((unit, tex))
-            self.prog_eye[name].value = unit
-        pe = self.prog_eye
-        pe["u_photo_size"].value = (float(w), float(h))
-        pe["u_atlas_size"].value = tuple(float(v) for v in ey.atlas_size)
-        pe["u_eye_box"].write(np.ascontiguousarray(ey.boxes, np.float32).tobytes())
-        pe["u_atlas_x"].write(np.ascontiguousarray(ey.atlas_x, np.float32).tobytes())
-        pm = self.prog_mouth
-        pm["u_mask"].value = 1
-        pm["u_mask_box"].value = (float(bx), float(by), float(bw), float(bh))
-        pm["u_photo_size"].value = (float(w), float(h))
-        pm["u_origin"].value = tuple(float(v) for v in mo.origin)
-        pm["u_axes"].value = tuple(float(v) for v in mo.axes.T.ravel())  # GL matrices are column-major
-        pm["u_unit"].value = float(mo.unit)
-        pm["u_mid"].value = tuple(float(v) for v in mo.mid)
-        pm["u_lip_colour"].value = tuple(float(v) for v in mo.colours["lip"])
-        pm["u_teeth_colour"].value = tuple(float(v) for v in mo.colours["teeth"])
 
         # Three draw calls a frame for the face (a software GL pays per call): the mouth interior,
         # the eyeballs (their own shader: the gaze moves the iris) and the photo-textured skin,
@@ -255,34 +243,75 @@ class Renderer:
         eye_attr[:, :2] = m.rest
         eye_attr[np.unique(self._wireframe.layer("eyeball_r")), 2] = 1.0
         self._eye_static = keep(ctx.buffer(eye_attr.tobytes()))
-        self._vaos: dict[str, moderngl.VertexArray] = {}
+        # (vertex array, program, attributes, index buffer): made once per program set (_layers)
+        self._geometry: list[tuple[str, str, list, moderngl.Buffer]] = []
         self._counts: dict[str, int] = {}
         for name, prog, tris, static in (
-                ("mouth", self.prog_mouth, mouth, []),
-                ("eyes", self.prog_eye, eyes, [(self._static, "2f", "in_uv"), (self._eye_static, "3f", "in_rest")]),
-                ("photo", self.prog_face, photo, [(self._static, "2f", "in_uv")])):
+                ("mouth", "mouth", mouth, []),
+                ("eyes", "eye", eyes, [(self._static, "2f", "in_uv"), (self._eye_static, "3f", "in_rest")]),
+                ("photo", "face", photo, [(self._static, "2f", "in_uv")])):
             ibo = keep(ctx.buffer(np.ascontiguousarray(tris, np.uint32).tobytes()))
-            self._vaos[name] = keep(ctx.vertex_array(prog, [(self._pos, "2f", "in_pos")] + static,
-                                                     index_buffer=ibo, index_element_size=4))
+            self._geometry.append((name, prog, [(self._pos, "2f", "in_pos")] + static, ibo))
             self._counts[name] = tris.size
         for name, edges in m.edges.items():
             ibo = keep(ctx.buffer(edges.tobytes()))
-            self._vaos["edges_" + name] = keep(ctx.vertex_array(
-                self.prog_lines, [(self._pos, "2f", "in_pos")], index_buffer=ibo, index_element_size=4))
+            self._geometry.append(("edges_" + name, "lines", [(self._pos, "2f", "in_pos")], ibo))
             self._counts["edges_" + name] = edges.size
         # the edge strips: positions and alpha rewritten each frame, texture coordinates fixed
         fr = self.fringe
         self._fringe_pos = keep(ctx.buffer(reserve=fr.n_vertices * 12, dynamic=True))
         fringe_uv = keep(ctx.buffer(fr.uv.tobytes()))
         fringe_ibo = keep(ctx.buffer(fr.triangles.tobytes()))
-        self._vaos["fringe"] = keep(ctx.vertex_array(
-            self.prog_fringe, [(self._fringe_pos, "2f 1f", "in_pos", "in_alpha"), (fringe_uv, "2f", "in_uv")],
-            index_buffer=fringe_ibo, index_element_size=4))
+        self._geometry.append(("fringe", "fringe", [(self._fringe_pos, "2f 1f", "in_pos", "in_alpha"),
+                                                    (fringe_uv, "2f", "in_uv")], fringe_ibo))
         self._counts["fringe"] = fr.triangles.size
+        self._sets: dict[bool, _Layers] = {}
+        self._layers(True)  # offscreen targets encode sRGB; a window's set is made on its first frame
         self._pos_scratch = np.empty((n, 2), np.float32)
-        self._last_view: tuple | None = None
         self._state: tuple | None = None
         self._views: dict[tuple, View] = {}
+
+    def _layers(self, srgb_target: bool) -> "_Layers":
+        """The programs and vertex arrays for targets that encode sRGB on write, or for those that do not.
+
+        Two sets, since the choice is compiled in (``TARGET_ENCODES_SRGB`` in
+        ``shaders/include/common.glsl``): a software GL would pay the shader's
+        encode on every pixel of an sRGB target if a uniform chose it.
+        """
+        got = self._sets.get(srgb_target)
+        if got is not None:
+            return got
+        ctx, keep = self.ctx, self._keep
+        defines = {"TARGET_ENCODES_SRGB": 1} if srgb_target else None
+        progs = {name: keep(load_program(ctx, name, defines=defines))
+                 for name in ("face", "mouth", "lines", "fringe", "eye")}
+        if not srgb_target:
+            for p in progs.values():
+                p["u_encode_srgb"].value = True
+        for name in ("face", "mouth", "fringe", "eye"):
+            progs[name]["u_photo"].value = 0
+        w, h = self.image_size
+        ey, mo = self.eyes, self.mouth
+        pe = progs["eye"]
+        pe["u_sclera"].value, pe["u_iris"].value = (unit for unit, _ in self.eye_textures)
+        pe["u_photo_size"].value = (float(w), float(h))
+        pe["u_atlas_size"].value = tuple(float(v) for v in ey.atlas_size)
+        pe["u_eye_box"].write(np.ascontiguousarray(ey.boxes, np.float32).tobytes())
+        pe["u_atlas_x"].write(np.ascontiguousarray(ey.atlas_x, np.float32).tobytes())
+        pm = progs["mouth"]
+        pm["u_mask"].value = 1
+        pm["u_mask_box"].value = tuple(float(v) for v in mo.box)
+        pm["u_photo_size"].value = (float(w), float(h))
+        pm["u_origin"].value = tuple(float(v) for v in mo.origin)
+        pm["u_axes"].value = tuple(float(v) for v in mo.axes.T.ravel())  # GL matrices are column-major
+        pm["u_unit"].value = float(mo.unit)
+        pm["u_mid"].value = tuple(float(v) for v in mo.mid)
+        pm["u_lip_colour"].value = tuple(float(v) for v in mo.colours["lip"])
+        pm["u_teeth_colour"].value = tuple(float(v) for v in mo.colours["teeth"])
+        vaos = {name: keep(ctx.vertex_array(progs[prog], attrs, index_buffer=ibo, index_element_size=4))
+                for name, prog, attrs, ibo in self._geometry}
+        got = self._sets[srgb_target] = _Layers(progs, vaos)
+        return got
 
     # ------------------------------------------------------------------ frame
 
@@ -346,41 +375,41 @@ class Renderer:
             ctx.enable_direct(GL_FRAMEBUFFER_SRGB)
         else:
             ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
-        key = (vw.transform, srgb_target)
-        if key != self._last_view:
-            for p in (self.prog_face, self.prog_mouth, self.prog_lines, self.prog_fringe, self.prog_eye):
+        ls = self._layers(srgb_target)
+        progs, vaos = ls.progs, ls.vaos
+        if vw.transform != ls.view:
+            for p in progs.values():
                 p["u_view"].value = vw.transform
-                p["u_encode_srgb"].value = not srgb_target
-            self._last_view = key
+            ls.view = vw.transform
 
         self._photo_for(vw).use(0)
         self.mouth_mask.use(1)
-        self.prog_mouth["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
+        progs["mouth"]["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
             *(float(v) for v in interior_probe), 1.0)
         state = self.frame_state(pos, self.image_size[0] / vw.viewport[2])
         for name, value in state.mouth.items():
-            uni = self.prog_mouth[name]
+            uni = progs["mouth"][name]
             if isinstance(value, np.ndarray):
                 uni.write(value.tobytes())
             else:
                 uni.value = value
-        self._vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
+        vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
         for unit, tex in self.eye_textures:
             tex.use(unit)
         for name, value in state.eyes.items():
-            self.prog_eye[name].write(value.tobytes())
-        self._vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
-        self._vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
+            progs["eye"][name].write(value.tobytes())
+        vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
+        vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
         if nodes is not None:  # at rest the strips are fully transparent: skip them
             self._fringe_pos.write(state.fringe)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-            self._vaos["fringe"].render(moderngl.TRIANGLES, vertices=self._counts["fringe"])
+            vaos["fringe"].render(moderngl.TRIANGLES, vertices=self._counts["fringe"])
             ctx.disable(moderngl.BLEND)
         if overlay:
             for name in ("inner", "skin"):
-                self.prog_lines["u_color"].value = _EDGE_COLOURS[name]
-                self._vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
+                progs["lines"]["u_color"].value = _EDGE_COLOURS[name]
+                vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
 
     def _photo_for(self, vw: View) -> moderngl.Texture:
         """The photo texture to sample in viewport ``vw``: the photo, or the photo shrunk to the viewport."""
