@@ -1,9 +1,9 @@
 """Draw a posed face into a framebuffer; knows nothing of windows or files.
 
-Per photo (once): the photo as an sRGB texture (sRGB8_ALPHA8, so filtering
-happens in linear light) and, when the output is smaller than the photo, a
-copy of it shrunk to the output's scale in linear light (:func:`shrink_photo`,
-sampled in its place); one static vertex
+Per photo (once): the photo as a linear-light texture (16-bit RGBA, so
+filtering happens in linear light and nothing decodes sRGB per texel) at its
+own size or, when the output is smaller than the photo, shrunk to the output's
+scale (:func:`linear_photo`); one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
 layer group; the mouth interior's mask and colours measured on the photo
 (:mod:`facemap.look.mouth`).  Per frame: the node positions go into one dynamic
@@ -31,7 +31,7 @@ from .mesh import MeshData, View, build_mesh, view
 from .programs import load_program
 from .scene import EyeLook, Look, Mesh, MouthLook, provider
 
-__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "shrink_photo", "GL_SRGB8_ALPHA8",
+__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "linear_photo", "GL_SRGB8_ALPHA8",
            "GL_FRAMEBUFFER_SRGB"]
 
 GL_SRGB8_ALPHA8 = 0x8C43
@@ -42,12 +42,13 @@ _EDGE_COLOURS = {"skin": (0.05, 0.85, 0.15), "inner": (0.95, 0.45, 0.02)}
 
 
 #: Below this output scale (output pixels per photo pixel) the photo is sampled shrunk to the output's
-#: scale (:func:`shrink_photo`; the browser samples it through mipmaps instead).
+#: scale (:func:`linear_photo`; the browser samples it through mipmaps instead).
 MIPMAP_BELOW_SCALE = 0.9
 
 # sRGB code value -> linear light, the exact transfer function (IEC 61966-2-1)
 _C = np.arange(256, dtype=np.float64) / 255.0
 _SRGB_TO_LINEAR = np.where(_C <= 0.04045, _C / 12.92, ((_C + 0.055) / 1.055) ** 2.4).astype(np.float32)
+_SRGB_TO_U16 = np.rint(_SRGB_TO_LINEAR.astype(np.float64) * 65535.0).astype(np.uint16)
 del _C
 
 
@@ -56,7 +57,7 @@ def photo_filter(scale: float) -> tuple[int, int]:
 
     Bilinear at every scale: at about full size and above the photo itself (the
     mip level would be 0 almost everywhere), below :data:`MIPMAP_BELOW_SCALE`
-    the photo shrunk to the output's scale (:func:`shrink_photo`), whose texels
+    the photo shrunk to the output's scale (:func:`linear_photo`), whose texels
     are then output pixels.  The small regions the pose compresses (a closing
     lid, pressed lips) sample bilinearly, which is invisible.  Not trilinear
     through mipmaps: on a software GL (llvmpipe) the per-pixel mip level and
@@ -65,42 +66,53 @@ def photo_filter(scale: float) -> tuple[int, int]:
     return moderngl.LINEAR, moderngl.LINEAR
 
 
-def shrink_photo(rgba: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """An sRGB RGBA photo resampled to ``size`` in linear light, low-passed for the shrink.
+def linear_photo(rgba: np.ndarray, size: tuple[int, int] | None = None) -> np.ndarray:
+    """An sRGB RGBA photo in linear light, 16 bits a channel, shrunk to ``size`` if given.
 
-    The filter is Pillow's antialiased bicubic (Keys' cubic, a = -0.5, its
-    support widened by the shrink factor): on a zone plate shrunk 720 -> 512 it
-    leaves less aliasing above the output's Nyquist than the GL's trilinear
-    mipmaps (rms 0.096 against 0.102, linear light) and keeps more contrast
-    below it (0.40 against 0.27 at 0.3-0.45 cycles a pixel; an area filter
-    keeps 0.35 but aliases more, 0.119).  Drawn at the scale it was made for,
-    its texel centres fall on the output's pixel centres, so the rest pose
-    shows this filtered photo and bilinear sampling blurs no further.
+    The renderer's photo texture.  Linear 16-bit texels rather than sRGB8:
+    filtered in linear light either way, but a software GL (llvmpipe) then
+    decodes no sRGB for each of the four texels of every pixel (about a fifth
+    of the face layer at 1280x720).  16 bits keep every sRGB step apart (the
+    smallest, near black, is 19 of them).
+
+    The shrink's filter is Pillow's antialiased bicubic (Keys' cubic, a =
+    -0.5, its support widened by the shrink factor): on a zone plate shrunk
+    720 -> 512 it leaves less aliasing above the output's Nyquist than the
+    GL's trilinear mipmaps (rms 0.096 against 0.102, linear light) and keeps
+    more contrast below it (0.40 against 0.27 at 0.3-0.45 cycles a pixel; an
+    area filter keeps 0.35 but aliases more, 0.119).  Drawn at the scale it
+    was made for, its texel centres fall on the output's pixel centres, so
+    the rest pose shows this filtered photo and bilinear sampling blurs no
+    further.
 
     Parameters
     ----------
     rgba : ndarray of shape (H, W, 4), uint8
-        sRGB-encoded colour; alpha is kept opaque.
-    size : (width, height)
-        At most the photo's size.
+        sRGB-encoded colour; alpha is made opaque.
+    size : (width, height), optional
+        At most the photo's size; default the photo's own.
 
     Returns
     -------
-    ndarray of shape (height, width, 4), uint8
+    ndarray of shape (height, width, 4), uint16
+        Linear light times 65535.
     """
-    w, h = (int(v) for v in size)
-    if not (0 < w <= rgba.shape[1] and 0 < h <= rgba.shape[0]):
-        raise RenderError(f"cannot shrink a {rgba.shape[1]}x{rgba.shape[0]} photo to {w}x{h}")
+    h0, w0 = rgba.shape[:2]
+    w, h = (w0, h0) if size is None else (int(v) for v in size)
+    if not (0 < w <= w0 and 0 < h <= h0):
+        raise RenderError(f"cannot shrink a {w0}x{h0} photo to {w}x{h}")
+    out = np.empty((h, w, 4), np.uint16)
+    out[..., 3] = 65535
+    if (w, h) == (w0, h0):
+        out[..., :3] = _SRGB_TO_U16[rgba[..., :3]]
+        return out
     lin = _SRGB_TO_LINEAR[rgba[..., :3]]
     small = np.empty((h, w, 3), np.float32)
     for c in range(3):  # Pillow resamples 32-bit float images one channel at a time
         small[..., c] = np.asarray(Image.fromarray(np.ascontiguousarray(lin[..., c]), "F").resize(
             (w, h), Image.Resampling.BICUBIC))
     np.clip(small, 0.0, 1.0, out=small)  # the cubic's negative lobes overshoot at hard edges
-    enc = np.where(small <= 0.0031308, small * 12.92, 1.055 * np.power(small, 1.0 / 2.4) - 0.055)
-    out = np.empty((h, w, 4), np.uint8)
-    out[..., :3] = np.rint(enc * 255.0)
-    out[..., 3] = 255
+    out[..., :3] = np.rint(small * 65535.0)
     return out
 
 
@@ -202,12 +214,10 @@ class Renderer:
     def _build(self, rgba: np.ndarray) -> None:
         ctx, m, keep = self.ctx, self.mesh, self._keep
         w, h = self.image_size
-        self.photo = keep(ctx.texture((w, h), 4, rgba.tobytes(), internal_format=GL_SRGB8_ALPHA8))
-        self.photo.filter = photo_filter(1.0)
-        self.photo.repeat_x = self.photo.repeat_y = False  # the border ring may reach past the image edge
-        # the photo shrunk to the last viewport that shrinks it (made on first use, see _photo_for)
+        # the photo textures, made on first use (_photo_for): at the photo's size, and shrunk to the
+        # last viewport that shrinks it
         self._rgba = rgba
-        self._shrunk: tuple[tuple[int, int], moderngl.Texture] | None = None
+        self._photos: dict[str, tuple[tuple[int, int], moderngl.Texture]] = {}
         mo = self.mouth
         bx, by, bw, bh = mo.box
         self.mouth_mask = keep(ctx.texture((bw, bh), 4, np.ascontiguousarray(mo.mask).tobytes(), alignment=1))
@@ -412,21 +422,24 @@ class Renderer:
                 vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
 
     def _photo_for(self, vw: View) -> moderngl.Texture:
-        """The photo texture to sample in viewport ``vw``: the photo, or the photo shrunk to the viewport."""
+        """The photo texture to sample in viewport ``vw``: at the photo's size, or shrunk to the viewport."""
         size = (int(vw.viewport[2]), int(vw.viewport[3]))
         iw, ih = self.image_size
         if size[0] / iw >= MIPMAP_BELOW_SCALE or size[0] > iw or size[1] > ih:
-            return self.photo
-        if self._shrunk is None or self._shrunk[0] != size:
-            tex = self.ctx.texture(size, 4, shrink_photo(self._rgba, size).tobytes(),
-                                   internal_format=GL_SRGB8_ALPHA8, alignment=1)
-            tex.filter = photo_filter(size[0] / iw)
-            tex.repeat_x = tex.repeat_y = False
-            if self._shrunk is not None:  # one shrunk copy at a time (a resized window makes many)
-                self._objects.remove(self._shrunk[1])
-                self._shrunk[1].release()
-            self._shrunk = (size, self._keep(tex))
-        return self._shrunk[1]
+            kind, size = "full", (iw, ih)
+        else:
+            kind = "shrunk"
+        got = self._photos.get(kind)
+        if got is not None and got[0] == size:
+            return got[1]
+        tex = self.ctx.texture(size, 4, linear_photo(self._rgba, size).tobytes(), dtype="nu2", alignment=2)
+        tex.filter = photo_filter(size[0] / iw)
+        tex.repeat_x = tex.repeat_y = False  # the border ring may reach past the image edge
+        if got is not None:  # one shrunk copy at a time (a resized window makes many)
+            self._objects.remove(got[1])
+            got[1].release()
+        self._photos[kind] = (size, self._keep(tex))
+        return tex
 
     def frame_state(self, pos: np.ndarray, pixel: float) -> "FrameState":
         """What a frame's programs get besides the node positions, for nodes ``pos`` (N, 2).

@@ -15,7 +15,7 @@ void main() {
 #endif
 
 #ifdef FRAGMENT_SHADER
-uniform sampler2D u_photo;  // sRGB texture: decoded to linear before filtering
+uniform sampler2D u_photo;  // linear light (16-bit linear here, sRGB8 in the browser): filtered linear
 in vec2 v_uv;
 out vec4 f_color;
 

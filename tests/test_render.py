@@ -261,31 +261,41 @@ def test_other_size_is_scaled_and_letterboxed(gl, astronaut):
     assert mad(big[y:y + h, x:x + w], up) <= 4.0
 
 
-def test_shrunk_photo_is_low_passed_in_linear_light():
-    from render.renderer import shrink_photo
+def _srgb_of(texels: np.ndarray) -> np.ndarray:
+    """A 16-bit linear photo (render.renderer.linear_photo) as sRGB8 RGB."""
+    return _to_srgb_u8(texels[..., :3] / 65535.0)
 
+
+def test_linear_photo_keeps_every_srgb_code_and_shrinks_low_passed():
+    from render.renderer import linear_photo
+
+    codes = np.zeros((2, 256, 4), np.uint8)
+    codes[..., :3] = np.arange(256, dtype=np.uint8)[None, :, None]
+    full = linear_photo(codes)
+    assert full.dtype == np.uint16 and np.all(full[..., 3] == 65535)
+    assert np.array_equal(_srgb_of(full), codes[..., :3])  # back to the same code, all 256
+    assert np.all(np.diff(full[0, :, 0].astype(int)) >= 19)  # distinct texels, near black too
     # a one-pixel checkerboard halved: each output pixel covers two black and two white pixels, i.e.
     # half white in linear light (sRGB 188), not the gamma-space mean 128
     check = np.zeros((64, 96, 4), np.uint8)
     check[(np.arange(64)[:, None] + np.arange(96)[None, :]) % 2 == 0, :3] = 255
-    check[..., 3] = 255
-    half = shrink_photo(check, (48, 32))
-    assert half.shape == (32, 48, 4) and np.all(half[..., 3] == 255)
-    assert np.all(np.abs(half[2:-2, 2:-2, :3].astype(int) - 188) <= 1)  # (at the border the kernel is cut)
+    half = _srgb_of(linear_photo(check, (48, 32)))
+    assert half.shape == (32, 48, 3)
+    assert np.all(np.abs(half[2:-2, 2:-2].astype(int) - 188) <= 1)  # (at the border the kernel is cut)
     # at a non-integer scale, one-pixel stripes (above the output's Nyquist) are low-passed, not
     # aliased into coarse stripes: a ripple of at most 0.3-0.7 linear (sRGB 149-218; an area filter's
     # bound), where point sampling keeps 0-1
     stripes = np.zeros((60, 210, 4), np.uint8)
     stripes[:, ::2, :3] = 255
-    small = shrink_photo(stripes, (147, 42))[..., 0].astype(int)
+    small = _srgb_of(linear_photo(stripes, (147, 42)))[..., 0].astype(int)
     point = cv2.resize(stripes, (147, 42), interpolation=cv2.INTER_NEAREST)[..., 0].astype(int)
     assert small.min() >= 145 and small.max() <= 222 and point.max() - point.min() == 255
     with pytest.raises(RenderError, match="shrink"):
-        shrink_photo(check, (97, 10))
+        linear_photo(check, (97, 10))
 
 
 def test_shrinking_render_samples_the_shrunk_photo_at_its_texel_centres(gl, astronaut):
-    from render.renderer import MIPMAP_BELOW_SCALE, shrink_photo
+    from render.renderer import MIPMAP_BELOW_SCALE, linear_photo
 
     photo, wf = astronaut
     for size in ((360, 360), (640, 360)):  # scale 0.70, square and letterboxed
@@ -293,10 +303,10 @@ def test_shrinking_render_samples_the_shrunk_photo_at_its_texel_centres(gl, astr
             out = r.render().copy()
             x, y, w, h = r.renderer.view_for(size).viewport
         assert w / photo.shape[1] < MIPMAP_BELOW_SCALE
-        want = shrink_photo(cv2.cvtColor(photo, cv2.COLOR_BGR2RGBA), (w, h))
+        want = _srgb_of(linear_photo(cv2.cvtColor(photo, cv2.COLOR_BGR2RGBA), (w, h)))
         got = out[y:y + h, x:x + w]
         # the rest pose, texel for pixel: only the eyes' and mouth's layers (own shaders) may differ
-        d = np.abs(got[..., :3].astype(int) - want[..., :3]).max(axis=2)
+        d = np.abs(got[..., :3].astype(int) - want).max(axis=2)
         assert np.mean(d <= 1) > 0.97 and mad(got, want) <= 0.5, (size, mad(got, want), np.mean(d <= 1))
 
 
