@@ -150,7 +150,7 @@ class _Layers:
 
     __slots__ = ("progs", "vaos", "view")
 
-    def __init__(self, progs: dict[str, moderngl.Program], vaos: dict[str, moderngl.VertexArray]) -> None:
+    def __init__(self, progs: dict, vaos: dict) -> None:  # programs untyped: uniforms are looked up by name
         self.progs = progs
         self.vaos = vaos
         self.view: tuple | None = None
