@@ -462,6 +462,26 @@ def test_renderer_draws_into_any_framebuffer(gl, astronaut_face):
         r.draw(fbo, srgb_target=False)
         out = np.frombuffer(fbo.read(components=4), np.uint8).reshape(256, 256, 4)
         assert mad(out, rgb_of(photo)) <= 2.0
+        # the two kinds of target have their own programs (the encode is compiled in): switching
+        # back and forth, each target's frame stays the same, and the two agree up to the encoders'
+        # rounding, but for the few edge-strip pixels a plain target blends in sRGB rather than linear
+        from render.renderer import GL_SRGB8_ALPHA8
+
+        srgb_tex = ctx.texture((256, 256), 4, internal_format=GL_SRGB8_ALPHA8)
+        srgb_fbo = ctx.framebuffer([srgb_tex])
+        nodes = Rig(wf).pose(POSES["jaw-open"])
+        frames = []
+        for _ in range(2):
+            r.draw(srgb_fbo, nodes, srgb_target=True)
+            a = np.frombuffer(srgb_fbo.read(components=4), np.uint8).reshape(256, 256, 4).astype(int)
+            r.draw(fbo, nodes, srgb_target=False)
+            b = np.frombuffer(fbo.read(components=4), np.uint8).reshape(256, 256, 4).astype(int)
+            d = np.abs(a - b)[..., :3].max(axis=2)
+            assert mad(a, rgb_of(photo)) > 1.0 and d.mean() < 0.2 and (d > 2).mean() < 0.001
+            frames.append((a, b))
+        assert all(np.array_equal(x, y) for x, y in zip(*frames))
+        srgb_fbo.release()
+        srgb_tex.release()
     finally:
         bind_default_framebuffer(ctx)
         fbo.release()
