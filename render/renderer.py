@@ -1,8 +1,9 @@
 """Draw a posed face into a framebuffer; knows nothing of windows or files.
 
-Per photo (once): the photo as an sRGB, mipmapped texture (sRGB8_ALPHA8, so
-filtering happens in linear light; mipmaps used when the output is smaller than
-the photo, see :func:`photo_filter`); one static vertex
+Per photo (once): the photo as a linear-light texture (16-bit RGBA, so
+filtering happens in linear light and nothing decodes sRGB per texel) at its
+own size or, when the output is smaller than the photo, shrunk to the output's
+scale (:func:`linear_photo`); one static vertex
 buffer of texture coordinates (the rest-pose positions); one index buffer per
 layer group; the mouth interior's mask and colours measured on the photo
 (:mod:`facemap.look.mouth`).  Per frame: the node positions go into one dynamic
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import moderngl
 import numpy as np
+from PIL import Image
 
 from .errors import RenderError
 from .fringe import Fringe, build_fringe
@@ -29,7 +31,8 @@ from .mesh import MeshData, View, build_mesh, view
 from .programs import load_program
 from .scene import EyeLook, Look, Mesh, MouthLook, provider
 
-__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "GL_SRGB8_ALPHA8", "GL_FRAMEBUFFER_SRGB"]
+__all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "linear_photo", "GL_SRGB8_ALPHA8",
+           "GL_FRAMEBUFFER_SRGB"]
 
 GL_SRGB8_ALPHA8 = 0x8C43
 GL_FRAMEBUFFER_SRGB = 0x8DB9
@@ -38,22 +41,79 @@ GL_FRAMEBUFFER_SRGB = 0x8DB9
 _EDGE_COLOURS = {"skin": (0.05, 0.85, 0.15), "inner": (0.95, 0.45, 0.02)}
 
 
-#: Below this output scale (output pixels per photo pixel) the photo is sampled through its mipmaps.
+#: Below this output scale (output pixels per photo pixel) the photo is sampled shrunk to the output's
+#: scale (:func:`linear_photo`; the browser samples it through mipmaps instead).
 MIPMAP_BELOW_SCALE = 0.9
+
+# sRGB code value -> linear light, the exact transfer function (IEC 61966-2-1)
+_C = np.arange(256, dtype=np.float64) / 255.0
+_SRGB_TO_LINEAR = np.where(_C <= 0.04045, _C / 12.92, ((_C + 0.055) / 1.055) ** 2.4).astype(np.float32)
+_SRGB_TO_U16 = np.rint(_SRGB_TO_LINEAR.astype(np.float64) * 65535.0).astype(np.uint16)
+del _C
 
 
 def photo_filter(scale: float) -> tuple[int, int]:
-    """The photo's (min, mag) texture filter for drawing it at ``scale`` output pixels per photo pixel.
+    """The (min, mag) filter of the photo texture the renderer samples at ``scale`` output pixels per photo pixel.
 
-    Shrunk, trilinear through the (linear-light) mipmaps, so nothing aliases.
-    At about full size and above, plain bilinear: the mip level would be 0
-    almost everywhere, and on a software GL (llvmpipe) computing it per pixel
-    costs about 40 % of the frame.  The small regions the pose compresses (a
-    closing lid, pressed lips) then sample bilinearly, which is invisible.
+    Bilinear at every scale: at about full size and above the photo itself (the
+    mip level would be 0 almost everywhere), below :data:`MIPMAP_BELOW_SCALE`
+    the photo shrunk to the output's scale (:func:`linear_photo`), whose texels
+    are then output pixels.  The small regions the pose compresses (a closing
+    lid, pressed lips) sample bilinearly, which is invisible.  Not trilinear
+    through mipmaps: on a software GL (llvmpipe) the per-pixel mip level and
+    the second level's four texels cost about half the face layer.
     """
-    if scale < MIPMAP_BELOW_SCALE:
-        return moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
     return moderngl.LINEAR, moderngl.LINEAR
+
+
+def linear_photo(rgba: np.ndarray, size: tuple[int, int] | None = None) -> np.ndarray:
+    """An sRGB RGBA photo in linear light, 16 bits a channel, shrunk to ``size`` if given.
+
+    The renderer's photo texture.  Linear 16-bit texels rather than sRGB8:
+    filtered in linear light either way, but a software GL (llvmpipe) then
+    decodes no sRGB for each of the four texels of every pixel (about a fifth
+    of the face layer at 1280x720).  16 bits keep every sRGB step apart (the
+    smallest, near black, is 19 of them).
+
+    The shrink's filter is Pillow's antialiased bicubic (Keys' cubic, a =
+    -0.5, its support widened by the shrink factor): on a zone plate shrunk
+    720 -> 512 it leaves less aliasing above the output's Nyquist than the
+    GL's trilinear mipmaps (rms 0.096 against 0.102, linear light) and keeps
+    more contrast below it (0.40 against 0.27 at 0.3-0.45 cycles a pixel; an
+    area filter keeps 0.35 but aliases more, 0.119).  Drawn at the scale it
+    was made for, its texel centres fall on the output's pixel centres, so
+    the rest pose shows this filtered photo and bilinear sampling blurs no
+    further.
+
+    Parameters
+    ----------
+    rgba : ndarray of shape (H, W, 4), uint8
+        sRGB-encoded colour; alpha is made opaque.
+    size : (width, height), optional
+        At most the photo's size; default the photo's own.
+
+    Returns
+    -------
+    ndarray of shape (height, width, 4), uint16
+        Linear light times 65535.
+    """
+    h0, w0 = rgba.shape[:2]
+    w, h = (w0, h0) if size is None else (int(v) for v in size)
+    if not (0 < w <= w0 and 0 < h <= h0):
+        raise RenderError(f"cannot shrink a {w0}x{h0} photo to {w}x{h}")
+    out = np.empty((h, w, 4), np.uint16)
+    out[..., 3] = 65535
+    if (w, h) == (w0, h0):
+        out[..., :3] = _SRGB_TO_U16[rgba[..., :3]]
+        return out
+    lin = _SRGB_TO_LINEAR[rgba[..., :3]]
+    small = np.empty((h, w, 3), np.float32)
+    for c in range(3):  # Pillow resamples 32-bit float images one channel at a time
+        small[..., c] = np.asarray(Image.fromarray(np.ascontiguousarray(lin[..., c]), "F").resize(
+            (w, h), Image.Resampling.BICUBIC))
+    np.clip(small, 0.0, 1.0, out=small)  # the cubic's negative lobes overshoot at hard edges
+    out[..., :3] = np.rint(small * 65535.0)
+    return out
 
 
 def photo_to_rgba(photo: np.ndarray) -> np.ndarray:
@@ -83,6 +143,17 @@ class FrameState:
     mouth: dict
     eyes: dict
     fringe: np.ndarray
+
+
+class _Layers:
+    """One set of the renderer's programs (by name) and vertex arrays (by layer), and the view they were last given."""
+
+    __slots__ = ("progs", "vaos", "view")
+
+    def __init__(self, progs: dict, vaos: dict) -> None:  # programs untyped: uniforms are looked up by name
+        self.progs = progs
+        self.vaos = vaos
+        self.view: tuple | None = None
 
 
 class Renderer:
@@ -143,51 +214,25 @@ class Renderer:
     def _build(self, rgba: np.ndarray) -> None:
         ctx, m, keep = self.ctx, self.mesh, self._keep
         w, h = self.image_size
-        self.photo = keep(ctx.texture((w, h), 4, rgba.tobytes(), internal_format=GL_SRGB8_ALPHA8))
-        # mipmaps only once a frame shrinks the photo (most renders are at its own size, and
-        # building them costs about 0.1 s on llvmpipe for a 512x512 photo)
-        self._mipmapped = False
-        self.photo.filter = photo_filter(1.0)
-        self._photo_filter = self.photo.filter
-        self.photo.repeat_x = self.photo.repeat_y = False  # the border ring may reach past the image edge
+        # the photo textures, made on first use (_photo_for): at the photo's size, and shrunk to the
+        # last viewport that shrinks it
+        self._rgba = rgba
+        self._photos: dict[str, tuple[tuple[int, int], moderngl.Texture]] = {}
         mo = self.mouth
         bx, by, bw, bh = mo.box
         self.mouth_mask = keep(ctx.texture((bw, bh), 4, np.ascontiguousarray(mo.mask).tobytes(), alignment=1))
         self.mouth_mask.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.mouth_mask.repeat_x = self.mouth_mask.repeat_y = False
 
-        self.prog_face = keep(load_program(ctx, "face"))
-        self.prog_mouth = keep(load_program(ctx, "mouth"))
-        self.prog_lines = keep(load_program(ctx, "lines"))
-        self.prog_fringe = keep(load_program(ctx, "fringe"))
-        self.prog_eye = keep(load_program(ctx, "eye"))
-        for p in (self.prog_face, self.prog_mouth, self.prog_fringe, self.prog_eye):
-            p["u_photo"].value = 0
         # the eyes' layers (facemap/look/eyes.py), sRGB like the photo so they filter in linear light
         ey = self.eyes
         self.eye_textures = []
-        for unit, (name, data) in enumerate((("u_sclera", ey.sclera), ("u_iris", ey.iris)), start=2):
+        for unit, data in enumerate((ey.sclera, ey.iris), start=2):
             tex = keep(ctx.texture(ey.atlas_size, 4, np.ascontiguousarray(data).tobytes(),
                                    internal_format=GL_SRGB8_ALPHA8, alignment=1))
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = False
             self.eye_textures.append((unit, tex))
-            self.prog_eye[name].value = unit
-        pe = self.prog_eye
-        pe["u_photo_size"].value = (float(w), float(h))
-        pe["u_atlas_size"].value = tuple(float(v) for v in ey.atlas_size)
-        pe["u_eye_box"].write(np.ascontiguousarray(ey.boxes, np.float32).tobytes())
-        pe["u_atlas_x"].write(np.ascontiguousarray(ey.atlas_x, np.float32).tobytes())
-        pm = self.prog_mouth
-        pm["u_mask"].value = 1
-        pm["u_mask_box"].value = (float(bx), float(by), float(bw), float(bh))
-        pm["u_photo_size"].value = (float(w), float(h))
-        pm["u_origin"].value = tuple(float(v) for v in mo.origin)
-        pm["u_axes"].value = tuple(float(v) for v in mo.axes.T.ravel())  # GL matrices are column-major
-        pm["u_unit"].value = float(mo.unit)
-        pm["u_mid"].value = tuple(float(v) for v in mo.mid)
-        pm["u_lip_colour"].value = tuple(float(v) for v in mo.colours["lip"])
-        pm["u_teeth_colour"].value = tuple(float(v) for v in mo.colours["teeth"])
 
         # Three draw calls a frame for the face (a software GL pays per call): the mouth interior,
         # the eyeballs (their own shader: the gaze moves the iris) and the photo-textured skin,
@@ -208,34 +253,75 @@ class Renderer:
         eye_attr[:, :2] = m.rest
         eye_attr[np.unique(self._wireframe.layer("eyeball_r")), 2] = 1.0
         self._eye_static = keep(ctx.buffer(eye_attr.tobytes()))
-        self._vaos: dict[str, moderngl.VertexArray] = {}
+        # (vertex array, program, attributes, index buffer): made once per program set (_layers)
+        self._geometry: list[tuple[str, str, list, moderngl.Buffer]] = []
         self._counts: dict[str, int] = {}
         for name, prog, tris, static in (
-                ("mouth", self.prog_mouth, mouth, []),
-                ("eyes", self.prog_eye, eyes, [(self._static, "2f", "in_uv"), (self._eye_static, "3f", "in_rest")]),
-                ("photo", self.prog_face, photo, [(self._static, "2f", "in_uv")])):
+                ("mouth", "mouth", mouth, []),
+                ("eyes", "eye", eyes, [(self._static, "2f", "in_uv"), (self._eye_static, "3f", "in_rest")]),
+                ("photo", "face", photo, [(self._static, "2f", "in_uv")])):
             ibo = keep(ctx.buffer(np.ascontiguousarray(tris, np.uint32).tobytes()))
-            self._vaos[name] = keep(ctx.vertex_array(prog, [(self._pos, "2f", "in_pos")] + static,
-                                                     index_buffer=ibo, index_element_size=4))
+            self._geometry.append((name, prog, [(self._pos, "2f", "in_pos")] + static, ibo))
             self._counts[name] = tris.size
         for name, edges in m.edges.items():
             ibo = keep(ctx.buffer(edges.tobytes()))
-            self._vaos["edges_" + name] = keep(ctx.vertex_array(
-                self.prog_lines, [(self._pos, "2f", "in_pos")], index_buffer=ibo, index_element_size=4))
+            self._geometry.append(("edges_" + name, "lines", [(self._pos, "2f", "in_pos")], ibo))
             self._counts["edges_" + name] = edges.size
         # the edge strips: positions and alpha rewritten each frame, texture coordinates fixed
         fr = self.fringe
         self._fringe_pos = keep(ctx.buffer(reserve=fr.n_vertices * 12, dynamic=True))
         fringe_uv = keep(ctx.buffer(fr.uv.tobytes()))
         fringe_ibo = keep(ctx.buffer(fr.triangles.tobytes()))
-        self._vaos["fringe"] = keep(ctx.vertex_array(
-            self.prog_fringe, [(self._fringe_pos, "2f 1f", "in_pos", "in_alpha"), (fringe_uv, "2f", "in_uv")],
-            index_buffer=fringe_ibo, index_element_size=4))
+        self._geometry.append(("fringe", "fringe", [(self._fringe_pos, "2f 1f", "in_pos", "in_alpha"),
+                                                    (fringe_uv, "2f", "in_uv")], fringe_ibo))
         self._counts["fringe"] = fr.triangles.size
+        self._sets: dict[bool, _Layers] = {}
+        self._layers(True)  # offscreen targets encode sRGB; a window's set is made on its first frame
         self._pos_scratch = np.empty((n, 2), np.float32)
-        self._last_view: tuple | None = None
         self._state: tuple | None = None
         self._views: dict[tuple, View] = {}
+
+    def _layers(self, srgb_target: bool) -> "_Layers":
+        """The programs and vertex arrays for targets that encode sRGB on write, or for those that do not.
+
+        Two sets, since the choice is compiled in (``TARGET_ENCODES_SRGB`` in
+        ``shaders/include/common.glsl``): a software GL would pay the shader's
+        encode on every pixel of an sRGB target if a uniform chose it.
+        """
+        got = self._sets.get(srgb_target)
+        if got is not None:
+            return got
+        ctx, keep = self.ctx, self._keep
+        defines = {"TARGET_ENCODES_SRGB": 1} if srgb_target else None
+        progs = {name: keep(load_program(ctx, name, defines=defines))
+                 for name in ("face", "mouth", "lines", "fringe", "eye")}
+        if not srgb_target:
+            for p in progs.values():
+                p["u_encode_srgb"].value = True
+        for name in ("face", "mouth", "fringe", "eye"):
+            progs[name]["u_photo"].value = 0
+        w, h = self.image_size
+        ey, mo = self.eyes, self.mouth
+        pe = progs["eye"]
+        pe["u_sclera"].value, pe["u_iris"].value = (unit for unit, _ in self.eye_textures)
+        pe["u_photo_size"].value = (float(w), float(h))
+        pe["u_atlas_size"].value = tuple(float(v) for v in ey.atlas_size)
+        pe["u_eye_box"].write(np.ascontiguousarray(ey.boxes, np.float32).tobytes())
+        pe["u_atlas_x"].write(np.ascontiguousarray(ey.atlas_x, np.float32).tobytes())
+        pm = progs["mouth"]
+        pm["u_mask"].value = 1
+        pm["u_mask_box"].value = tuple(float(v) for v in mo.box)
+        pm["u_photo_size"].value = (float(w), float(h))
+        pm["u_origin"].value = tuple(float(v) for v in mo.origin)
+        pm["u_axes"].value = tuple(float(v) for v in mo.axes.T.ravel())  # GL matrices are column-major
+        pm["u_unit"].value = float(mo.unit)
+        pm["u_mid"].value = tuple(float(v) for v in mo.mid)
+        pm["u_lip_colour"].value = tuple(float(v) for v in mo.colours["lip"])
+        pm["u_teeth_colour"].value = tuple(float(v) for v in mo.colours["teeth"])
+        vaos = {name: keep(ctx.vertex_array(progs[prog], attrs, index_buffer=ibo, index_element_size=4))
+                for name, prog, attrs, ibo in self._geometry}
+        got = self._sets[srgb_target] = _Layers(progs, vaos)
+        return got
 
     # ------------------------------------------------------------------ frame
 
@@ -299,47 +385,61 @@ class Renderer:
             ctx.enable_direct(GL_FRAMEBUFFER_SRGB)
         else:
             ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
-        key = (vw.transform, srgb_target)
-        if key != self._last_view:
-            for p in (self.prog_face, self.prog_mouth, self.prog_lines, self.prog_fringe, self.prog_eye):
+        ls = self._layers(srgb_target)
+        progs, vaos = ls.progs, ls.vaos
+        if vw.transform != ls.view:
+            for p in progs.values():
                 p["u_view"].value = vw.transform
-                p["u_encode_srgb"].value = not srgb_target
-            self._last_view = key
+            ls.view = vw.transform
 
-        filt = photo_filter(vw.viewport[2] / self.image_size[0])
-        if filt != self._photo_filter:
-            if filt[0] != moderngl.LINEAR and not self._mipmapped:
-                self.photo.build_mipmaps()
-                self._mipmapped = True
-            self.photo.filter = self._photo_filter = filt
-        self.photo.use(0)
+        self._photo_for(vw).use(0)
         self.mouth_mask.use(1)
-        self.prog_mouth["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
+        progs["mouth"]["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
             *(float(v) for v in interior_probe), 1.0)
         state = self.frame_state(pos, self.image_size[0] / vw.viewport[2])
         for name, value in state.mouth.items():
-            uni = self.prog_mouth[name]
+            uni = progs["mouth"][name]
             if isinstance(value, np.ndarray):
                 uni.write(value.tobytes())
             else:
                 uni.value = value
-        self._vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
+        vaos["mouth"].render(moderngl.TRIANGLES, vertices=self._counts["mouth"])
         for unit, tex in self.eye_textures:
             tex.use(unit)
         for name, value in state.eyes.items():
-            self.prog_eye[name].write(value.tobytes())
-        self._vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
-        self._vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
+            progs["eye"][name].write(value.tobytes())
+        vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
+        vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
         if nodes is not None:  # at rest the strips are fully transparent: skip them
             self._fringe_pos.write(state.fringe)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-            self._vaos["fringe"].render(moderngl.TRIANGLES, vertices=self._counts["fringe"])
+            vaos["fringe"].render(moderngl.TRIANGLES, vertices=self._counts["fringe"])
             ctx.disable(moderngl.BLEND)
         if overlay:
             for name in ("inner", "skin"):
-                self.prog_lines["u_color"].value = _EDGE_COLOURS[name]
-                self._vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
+                progs["lines"]["u_color"].value = _EDGE_COLOURS[name]
+                vaos["edges_" + name].render(moderngl.LINES, vertices=self._counts["edges_" + name])
+
+    def _photo_for(self, vw: View) -> moderngl.Texture:
+        """The photo texture to sample in viewport ``vw``: at the photo's size, or shrunk to the viewport."""
+        size = (int(vw.viewport[2]), int(vw.viewport[3]))
+        iw, ih = self.image_size
+        if size[0] / iw >= MIPMAP_BELOW_SCALE or size[0] > iw or size[1] > ih:
+            kind, size = "full", (iw, ih)
+        else:
+            kind = "shrunk"
+        got = self._photos.get(kind)
+        if got is not None and got[0] == size:
+            return got[1]
+        tex = self.ctx.texture(size, 4, linear_photo(self._rgba, size).tobytes(), dtype="nu2", alignment=2)
+        tex.filter = photo_filter(size[0] / iw)
+        tex.repeat_x = tex.repeat_y = False  # the border ring may reach past the image edge
+        if got is not None:  # one shrunk copy at a time (a resized window makes many)
+            self._objects.remove(got[1])
+            got[1].release()
+        self._photos[kind] = (size, self._keep(tex))
+        return tex
 
     def frame_state(self, pos: np.ndarray, pixel: float) -> "FrameState":
         """What a frame's programs get besides the node positions, for nodes ``pos`` (N, 2).
