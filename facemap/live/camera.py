@@ -297,6 +297,46 @@ def gaze_toward(box, frame_size: tuple[int, int], config: LookConfig = LookConfi
     return (gx + 0.0, config.gain_y * v + 0.0)
 
 
+def file_fps(camera) -> float | None:
+    """The frame rate a video file given as the camera declares (1-240 fps), or None (a camera, or no rate)."""
+    if not getattr(camera, "is_file", False):
+        return None
+    cap = getattr(camera, "_cap", None)
+    try:
+        import cv2
+
+        fps = float(cap.get(cv2.CAP_PROP_FPS)) if cap is not None else 0.0
+    except Exception:  # noqa: BLE001 - a stand-in capture without get()
+        fps = 0.0
+    return fps if math.isfinite(fps) and 1.0 <= fps <= 240.0 else None
+
+
+class FilePace:
+    """Frames of a video file to skip so that it plays in real time, however slow its reader.
+
+    Parameters
+    ----------
+    fps : float or None
+        The file's frame rate; None (a camera): nothing is ever skipped.
+    clock : callable
+        Seconds, monotonic; the first :meth:`due` starts the file's time.
+    """
+
+    def __init__(self, fps: float | None, *, clock: Callable[[], float] = time.monotonic) -> None:
+        self.fps = fps
+        self._clock = clock
+        self._t_start: float | None = None
+
+    def due(self, frames_read: int) -> int:
+        """How many frames to grab unseen before the next read, ``frames_read`` being read so far."""
+        if self.fps is None:
+            return 0
+        now = self._clock()
+        if self._t_start is None:
+            self._t_start = now
+        return max(0, int((now - self._t_start) * self.fps) - frames_read - 1)
+
+
 class VisitorTracker:
     """Finds the visitor's face in a camera's frames and says where to look.
 
@@ -326,17 +366,7 @@ class VisitorTracker:
         self._stop = threading.Event()
         self.frames = 0
         self.errors = 0
-        self._t_start: float | None = None
-        self._fps = None
-        if camera.is_file:
-            cap = getattr(camera, "_cap", None)
-            try:
-                import cv2
-
-                fps = float(cap.get(cv2.CAP_PROP_FPS)) if cap is not None else 0.0
-            except Exception:  # noqa: BLE001 - a stand-in capture without get()
-                fps = 0.0
-            self._fps = fps if math.isfinite(fps) and 1.0 <= fps <= 240.0 else None
+        self._pace = FilePace(file_fps(camera), clock=clock)
 
     def update(self, frame: np.ndarray | None = None) -> Visitor | None:
         """Look at one frame (the camera's next by default); the visitor in it, or None.
@@ -369,16 +399,6 @@ class VisitorTracker:
             return None
         return v.gaze
 
-    def _due_frames(self) -> int:
-        """Frames of a video file to skip so that it plays in real time (a camera: none)."""
-        if self._fps is None:
-            return 0
-        now = self._clock()
-        if self._t_start is None:
-            self._t_start = now
-        due = int((now - self._t_start) * self._fps)
-        return max(0, due - self.camera.frames_read - 1)
-
     def start(self) -> "VisitorTracker":
         """Track on a daemon thread every ``period_s`` until ``close``."""
 
@@ -386,7 +406,7 @@ class VisitorTracker:
             while not self._stop.is_set():
                 t0 = time.monotonic()
                 try:
-                    for _ in range(self._due_frames()):
+                    for _ in range(self._pace.due(self.camera.frames_read)):
                         self.camera.grab()
                     self.update()
                 except Exception as e:  # noqa: BLE001 - a bad frame must not end the kiosk

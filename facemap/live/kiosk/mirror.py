@@ -104,20 +104,15 @@ class Mirror:
                  clock: Callable[[], float] = time.monotonic, fps: float | None = None) -> None:
         from ...track import RetargetConfig
         from ...track.live import LivePuppet
-        from ..camera import LookConfig
+        from ..camera import FilePace, LookConfig, file_fps
 
         self.camera = camera
         self.config = cfg = config or MirrorConfig()
         self.look = look or LookConfig()
         self._clock = clock
         if fps is None:
-            fps = 30.0
-            cap = getattr(camera, "_cap", None)
-            if cap is not None and getattr(camera, "is_file", False):
-                import cv2
-
-                f = float(cap.get(cv2.CAP_PROP_FPS))
-                fps = f if math.isfinite(f) and 1.0 <= f <= 120.0 else 30.0
+            f = file_fps(camera)
+            fps = f if f is not None and f <= 120.0 else 30.0
         self.fps = float(fps)
         self.puppet = LivePuppet(rig, self.fps, RetargetConfig(head=cfg.head, gaze=cfg.gaze), calibration)
         if not cfg.gaze:
@@ -131,7 +126,7 @@ class Mirror:
         self._last_now: float | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._t_start: float | None = None
+        self._pace = FilePace(self.fps if getattr(camera, "is_file", False) else None)
         self.frames = 0  # frames tracked
         self.tracked = 0  # of them, with a face
         self.errors = 0
@@ -223,16 +218,6 @@ class Mirror:
 
     # ------------------------------------------------------------ thread
 
-    def _due_frames(self) -> int:
-        """Frames of a video file to skip so that it plays in real time (a camera: none)."""
-        if not getattr(self.camera, "is_file", False):
-            return 0
-        now = time.monotonic()
-        if self._t_start is None:
-            self._t_start = now
-        due = int((now - self._t_start) * self.fps)
-        return max(0, due - self.camera.frames_read - 1)
-
     def start(self) -> "Mirror":
         """Track on a daemon thread until ``close``; a video file at its own frame rate."""
 
@@ -241,7 +226,7 @@ class Mirror:
             while not self._stop.is_set():
                 t0 = time.monotonic()
                 try:
-                    for _ in range(self._due_frames()):
+                    for _ in range(self._pace.due(self.camera.frames_read)):
                         self.camera.grab()
                     self.update()
                 except Exception as e:  # noqa: BLE001 - a bad frame must not end the kiosk
