@@ -142,4 +142,40 @@ def write_atomic(path: str | os.PathLike, data: bytes | str, *, mkdir: bool = Fa
     return path
 
 
-__all__ = ["OutputError", "allow_mkdir", "check_output", "file_mode", "temp_beside", "write_atomic"]
+__all__ = ["OutputError", "allow_mkdir", "check_output", "file_mode", "read_cached_pickle", "temp_beside",
+           "write_atomic", "write_cached_pickle"]
+
+
+def read_cached_pickle(path: Path, key: str) -> dict | None:
+    """The dict a cache stored at ``path`` under ``key``; None if missing, unreadable, stale or not this user's.
+
+    Only files owned by this user are loaded, since a pickle runs code when loaded.
+    """
+    import pickle
+
+    try:
+        if path.stat().st_uid != os.getuid():
+            return None
+        with open(path, "rb") as f:
+            state = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError,
+            KeyError):
+        return None  # missing, unreadable or from other code: the caller makes it again
+    return state if isinstance(state, dict) and state.get("key") == key else None
+
+
+def write_cached_pickle(path: Path, state: dict, what: str) -> None:
+    """Store ``state`` (with its ``key``) at ``path`` atomically; a failure is a one-line note, never an error.
+
+    ``what`` names the thing in that note ("the rig", "the look").
+    """
+    import pickle
+    import sys
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+    except (OSError, pickle.PicklingError, TypeError, AttributeError) as e:
+        print(f"facemap: note: cannot store {what} in {path.parent} ({e})", file=sys.stderr)
+    except Exception as e:  # noqa: BLE001 - a cache must never fail the command
+        print(f"facemap: note: cannot store {what} ({type(e).__name__}: {e})", file=sys.stderr)

@@ -254,8 +254,6 @@ def _cmd_kiosk(args) -> int:
     if args.camera is not None:
         from ..live.camera import Camera, LiveFace, LookConfig, VisitorTracker
 
-        # FFmpeg's own complaint about an unreadable file would be a second line before CameraError's
-        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         camera = Camera(args.camera)
         if args.mirror:
             camera.grab()  # a video that opens but has no frame fails now, in one line

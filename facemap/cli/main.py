@@ -100,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     SIGTERM, SIGHUP), with the temporary files removed.
     """
     words = sys.argv[1:] if argv is None else argv
+    # An unreadable video (a driver, a camera file) is reported in one line by the command; FFmpeg's
+    # own complaints (OpenCV's video backend) would come before it.  A user's own setting wins.
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     # the command is the first word (facemap itself has no options but --help)
     ap = build_parser(words[0] if words else None)
     args = _parse(ap, argv)

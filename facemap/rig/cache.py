@@ -20,11 +20,10 @@ from __future__ import annotations
 
 import hashlib
 import os
-import pickle
-import sys
 from functools import lru_cache
 from pathlib import Path
 
+from ..files import read_cached_pickle, write_cached_pickle
 from ..store.fitcache import cache_dir as _fit_dir
 
 __all__ = ["cached_rig", "rig_key"]
@@ -83,28 +82,17 @@ def cached_rig(wireframe, config=None, *, directory: str | os.PathLike | None = 
 
     key = rig_key(wireframe, config)
     path = _directory(directory) / f"{key}.pickle"
-    try:
-        st = path.stat()
-        if st.st_uid == os.getuid():
-            with open(path, "rb") as f:
-                state = pickle.load(f)
-            if isinstance(state, dict) and state.get("key") == key:
-                rig = Rig.__new__(Rig)
-                rig.__dict__.update(state["attributes"])
-                rig.wireframe = wireframe  # the key holds it: the same arrays the rig was set up on
-                return rig
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
-        pass  # missing, unreadable or stale: set it up again
+    state = read_cached_pickle(path, key)
+    if state is not None:
+        try:
+            rig = Rig.__new__(Rig)
+            rig.__dict__.update(state["attributes"])
+            rig.wireframe = wireframe  # the key holds it: the same arrays the rig was set up on
+            return rig
+        except (KeyError, TypeError, ValueError, AttributeError):
+            pass  # not a rig's state: set it up again
     rig = Rig(wireframe, config)
-    try:
-        from ..files import write_atomic
-
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # the rig's own arrays; the wireframe (its frozen tables do not pickle) is the caller's
-        attributes = {k: v for k, v in vars(rig).items() if v is not wireframe}
-        write_atomic(path, pickle.dumps({"key": key, "attributes": attributes}, protocol=pickle.HIGHEST_PROTOCOL))
-    except (OSError, pickle.PicklingError, TypeError, AttributeError) as e:
-        print(f"facemap: note: cannot store the rig in {path.parent} ({e})", file=sys.stderr)
-    except Exception as e:  # noqa: BLE001 - a cache must never fail the command
-        print(f"facemap: note: cannot store the rig ({type(e).__name__}: {e})", file=sys.stderr)
+    # the rig's own arrays; the wireframe (its frozen tables do not pickle) is the caller's
+    attributes = {k: v for k, v in vars(rig).items() if v is not wireframe}
+    write_cached_pickle(path, {"key": key, "attributes": attributes}, "the rig")
     return rig

@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import hashlib
 import os
-import pickle
 import sys
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from ..files import read_cached_pickle, write_cached_pickle
 from .fitcache import cache_dir as _fit_dir
 
 __all__ = ["cached_look", "cached_glasses", "look_key"]
@@ -95,28 +95,13 @@ def cached_look(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = No
     photo = np.asarray(photo_bgr)
     key = look_key(photo, wireframe, irises)
     path = _directory(directory) / f"{key}.pickle"
-    try:
-        st = path.stat()
-        if st.st_uid == os.getuid():
-            with open(path, "rb") as f:
-                state = pickle.load(f)
-            if isinstance(state, dict) and state.get("key") == key:
-                return state["look"]
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError,
-            KeyError):
-        pass  # missing, unreadable or stale: measure it again
+    state = read_cached_pickle(path, key)
+    if state is not None and "look" in state:
+        return state["look"]
     from ..look import look_of
 
     look = look_of(photo, wireframe, irises)
-    try:
-        from ..files import write_atomic
-
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, pickle.dumps({"key": key, "look": look}, protocol=pickle.HIGHEST_PROTOCOL))
-    except (OSError, pickle.PicklingError, TypeError, AttributeError) as e:
-        print(f"facemap: note: cannot store the look in {path.parent} ({e})", file=sys.stderr)
-    except Exception as e:  # noqa: BLE001 - a cache must never fail the command
-        print(f"facemap: note: cannot store the look ({type(e).__name__}: {e})", file=sys.stderr)
+    write_cached_pickle(path, {"key": key, "look": look}, "the look")
     return look
 
 
