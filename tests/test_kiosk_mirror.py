@@ -108,6 +108,31 @@ def test_mirrored_jaw_follows_the_visitor(franck, visitor, gl_context):
     assert np.abs(got[:, I["head_roll"]]).max() < 3.0
 
 
+def test_a_refit_face_is_driven_from_the_next_frame(franck, visitor, gl_context):
+    """After ``set_rig`` (the kiosk's F) the controls come from the new rig's retargeting,
+    taken against the visitor's next frame, while the tracker keeps its hold of the visitor."""
+    from facemap.rig import Rig, RigConfig
+    from facemap.track.retarget import face_calibration
+
+    frames = _frames(visitor)
+    m = Mirror(None, franck.rig, clock=ManualClock(), fps=FPS)
+    before = np.stack([m.update(f) for f in frames])[:, I["jaw_open"]]
+    tracker = m.puppet.tracker
+    # a different face's rig: the same wireframe with a jaw that drops less far, so the
+    # same visitor needs a larger jaw_open on it (the retargeting inverts the rig's response)
+    rig2 = Rig(franck.fit.wireframe, RigConfig(jaw_drop=0.5 * RigConfig().jaw_drop))
+    m.set_rig(rig2, face_calibration(franck.photo, franck.fit, rig2, context=gl_context))
+    assert m.puppet.rig is rig2 and m.puppet.tracker is tracker
+    got = np.stack([m.update(f) for f in frames])  # the video again: its rest frames are the new neutral
+    assert m.puppet._rt is not None and m.puppet._rt.rig is rig2
+    jaw, truth = got[:, I["jaw_open"]], _truth()[:, I["jaw_open"]]
+    r = float(np.corrcoef(jaw[6:], truth[6:])[0, 1])
+    assert r > 0.9, f"jaw on the refitted face vs the visitor's: correlation {r:.3f}"
+    assert abs(float(jaw[:6].mean())) < 0.1, "the first frames after the refit are the new neutral"
+    gain = float(jaw[6:].mean() / before[6:].mean())
+    assert gain > 1.25, f"the new rig's shorter jaw needs more jaw_open: {gain:.2f}x the old rig's"
+
+
 def _run(session, mirror, clock, frames, n, k0=0):
     """n drawn frames at FPS, the mirror stepped once before each; (FrameStates, mirror weights)."""
     out, w = [], []

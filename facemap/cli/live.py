@@ -319,7 +319,12 @@ def _cmd_kiosk(args) -> int:
                 return
 
             def on_face(p, f) -> None:
-                session.set_face(Face(p, f, cached_rig(f.wireframe)))
+                rig = cached_rig(f.wireframe)
+                if mirror is not None:  # the visitor drives the new face, seen as the tracker sees it
+                    from ..track.calcache import cached_calibration
+
+                    mirror.set_rig(rig, cached_calibration(p, f, rig))
+                session.set_face(Face(p, f, rig))
                 print("facemap kiosk: new face from the camera", file=sys.stderr, flush=True)
 
             live.refit_async(on_face)

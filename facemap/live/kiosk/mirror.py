@@ -131,6 +131,28 @@ class Mirror:
         self.tracked = 0  # of them, with a face
         self.errors = 0
 
+    def set_rig(self, rig, calibration=None) -> None:
+        """Retarget onto ``rig`` from the next frame on (the kiosk's face was refitted, F).
+
+        The tracker keeps following the visitor; the retargeting starts over
+        against the new face, with the visitor's next tracked frame as its
+        neutral (the visitor just posed for the new photo), and the ramp goes
+        on from where it is.
+
+        Parameters
+        ----------
+        rig : facemap.rig.Rig
+            The new face's rig.
+        calibration : facemap.track.Calibration, optional
+            How the tracker sees the new face (``cached_calibration``).
+        """
+        from ...track.live import LivePuppet
+
+        old = self.puppet
+        new = LivePuppet(rig, self.fps, old.config, calibration)
+        new.tracker = old.tracker  # the visitor is still where they were
+        self.puppet = new  # one assignment: the worker's next frame uses it whole
+
     # ------------------------------------------------------------ tracking
 
     def update(self, frame: np.ndarray | None = None) -> np.ndarray | None:
@@ -145,8 +167,9 @@ class Mirror:
         if frame is None:
             frame = self.camera.grab()
         img = np.ascontiguousarray(frame[:, ::-1]) if self.config.flip else frame
-        t = self.puppet.tracker.step(img)
-        c = self.puppet.update(t)
+        puppet = self.puppet  # one puppet per frame, even when set_rig swaps it meanwhile
+        t = puppet.tracker.step(img)
+        c = puppet.update(t)
         now = self._clock()
         self.frames += 1
         if t is None:
