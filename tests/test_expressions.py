@@ -237,3 +237,21 @@ def test_sheet_cli_draws_the_expressions(tmp_path, astronaut_face, gl_context):
     cells = [img[gap + (k // cols) * row_h:gap + (k // cols) * row_h + 150,
                  gap + (k % cols) * (cw + gap):gap + (k % cols) * (cw + gap) + cw].astype(int) for k in range(n)]
     assert all(np.abs(c - cells[0]).max() > 20 for c in cells[1:])  # every pose differs from rest
+
+
+def test_a_smile_squints_the_lower_lids_up_with_the_cheeks(faces):
+    # AU6: the cheeks' lift pushes the lower lids up by squint + CHEEK_LID_SHARE * cheek_up at the
+    # middle of the lid (0.026 eye distances; squint alone, 0.012, moved a lid by a pixel), the
+    # upper lids stay, and the eye corners stay put
+    from facemap.rig.muscles import CHEEK_LID_SHARE
+
+    for name, (_, wf, rig) in faces.items():
+        cfg, fr = rig.config, rig.frame
+        peak = (cfg.squint + CHEEK_LID_SHARE * cfg.cheek_up) * rig.expression_limit
+        d = fr.to_face(rig.pose(controls(smile=1))) - fr.to_face(rig.rest)
+        for s in ("l", "r"):
+            lower, upper = wf.group(f"eye_{s}_lower_lid"), wf.group(f"eye_{s}_upper_lid")
+            rise = -d[lower[1:-1], 1]
+            assert 0.9 * peak <= rise.max() <= 1.05 * peak, (name, s, rise.max(), peak)
+            assert rise.max() > 1.5 * cfg.squint * rig.expression_limit, (name, s)
+            assert np.abs(d[upper]).max() < 1e-6 and np.abs(d[wf.group(f"eye_{s}_corners")]).max() < 1e-6, (name, s)
