@@ -1,6 +1,7 @@
 // The mouth interior, drawn on the cavity triangles before the skin (render/mouth.py
 // explains the layers and computes every uniform).  Back to front: cavity, tongue and
-// lower teeth (on the jaw), upper teeth (on the skull).  The teeth layers show the
+// lower teeth (on the jaw), upper teeth (on the skull), and over them the lips' rounded corners.
+// The teeth layers show the
 // photo's own mouth where the photo has it open (u_mask.r) and synthetic teeth and
 // gums elsewhere, tinted from the photo; all colours are linear light.
 #include "common.glsl"
@@ -89,6 +90,48 @@ vec3 mask_at(vec2 rest) {
     return vec3(m.r * (1.0 - m.a * u_seam_fade), m.g, m.b);
 }
 
+// Rounded corners: how far the cap reaches in from each corner (mouth units), with the opening up
+// to CORNER_LEN; the opening ends CORNER_END of that way in, in a half ellipse as tall as the
+// almond where the cap reaches.
+#define CORNER_LEN 0.3
+#define CORNER_END 0.5
+
+float corner_reach() {
+    float h_mid = lip_y(u_lip_lower, 0.0) - lip_y(u_lip_upper, 0.0);
+    return min(CORNER_LEN, 1.5 * max(h_mid, 0.0)) * u_seam_fade;
+}
+
+// 1 where the rounded opening's cap covers the pointed end of the inner contours' almond; `side`
+// is -1 at the image-left corner, +1 at the right.
+float corner_cover(vec2 mu, float du, float dl, float px, out float side) {
+    float reach = corner_reach();
+    float xl = u_lip_upper[0].x, xr = u_lip_upper[LIP_POINTS - 1].x;
+    side = mu.x - xl < xr - mu.x ? -1.0 : 1.0;
+    float d = side < 0.0 ? mu.x - xl : xr - mu.x;
+    if (reach <= 1e-4 || d >= reach) return 0.0;
+    float xj = side < 0.0 ? xl + reach : xr - reach;  // where the cap joins the almond
+    float hj = 0.5 * max(lip_y(u_lip_lower, xj) - lip_y(u_lip_upper, xj), 0.0);
+    float e = CORNER_END * reach;
+    float t = clamp((d - e) / (reach - e), 0.0, 1.0);
+    float half_h = hj * sqrt(t * (2.0 - t)) * step(e, d);
+    return smoothstep(half_h - px, half_h + px, abs(0.5 * (dl - du)));
+}
+
+// The cap's colour: the photo's lips just inside that corner (their own corner shade), the upper
+// lip's above the almond's centre line and the lower's below, blended across it, half and half with
+// the lips' colour, and darker towards that line, where the lips' inner surfaces turn away.
+vec3 corner_lip(float du, float dl, float side, float px) {
+    vec2 m = vec2(0.92 * side, 0.0);
+    m.y = u_mid.x + u_mid.y * m.x + u_mid.z * m.x * m.x;
+    mat2 back = u_unit * transpose(u_axes);  // mouth units -> rest pixels (u_axes is orthonormal)
+    vec3 up = texture(u_photo, (u_origin + back * (m - vec2(0.0, 0.08))) / u_photo_size).rgb;
+    vec3 lo = texture(u_photo, (u_origin + back * (m + vec2(0.0, 0.08))) / u_photo_size).rgb;
+    // half the lips' own colour: a thin corner's samples may fall on the skin beside it
+    vec3 c = mix(mix(up, lo, smoothstep(-2.0 * px, 2.0 * px, du - dl)), u_lip_colour, 0.5);
+    float t = clamp(min(du, dl) / max(0.5 * (du + dl), 1e-3), 0.0, 1.0);
+    return c * mix(0.75, 0.55, t);
+}
+
 void main() {
     vec2 ru = (u_to_rest_upper * vec3(v_pix, 1.0)).xy;
     vec2 rl = (u_to_rest_lower * vec3(v_pix, 1.0)).xy;
@@ -155,6 +198,12 @@ void main() {
     // synthetic upper teeth only outside the photo's opening and above its split (its own teeth end there)
     vec2 k_u = mask_at(ru).rg;
     col = over(layer(syn_u * shade, band_u, (1.0 - k_u.x) * k_u.y, ru, k_u), col);
+    // rounded corners: the lips are thick where they meet, so a real opening ends in a round cap,
+    // not the point where the inner contours cross.  The cap's pixels are the lips' inner surface,
+    // in the corner's shade.  Only as the lips part (u_seam_fade): at rest the photo is exact.
+    float side;
+    float cover = corner_cover(mu, du, dl, px, side);
+    col.rgb = mix(col.rgb, corner_lip(du, dl, side, px), cover);
     f_color = output_color(u_probe.a > 0.0 ? u_probe.rgb : col.rgb);
 }
 #endif
