@@ -186,8 +186,13 @@ def test_smile_and_disgust_leave_the_brows_alone(renders):
         v = _face_v(rig, frames["rest"].shape[:2])
         f0 = rig.frame.to_face(rig.rest)
         top_lid = min(f0[wf.group(f"eye_{s}_upper_lid"), 1].min() for s in ("l", "r"))
+        # the smile's squint lowers the upper lids' edges and lash bands (AU6), never their crease
+        # row (the lid fold) or anything above it
+        rows3 = [wf.group(f"eye_{s}_upper_lid_row3") for s in ("l", "r") if f"eye_{s}_upper_lid_row3" in wf.groups]
+        crease = min(f0[r, 1].min() for r in rows3) if rows3 else top_lid
         ch = _changed(frames, "smile")
-        assert not np.any(ch & (v < top_lid)), f"{name}: smile changes pixels above the eyes"
+        assert not np.any(ch & (v < crease)), f"{name}: smile changes pixels above the lid creases"
+        assert np.any(ch & (v < top_lid)), f"{name}: the smile's squint leaves the upper lids alone"
         ch = _changed(frames, "disgust")
         assert ch.sum() > 50
         assert not np.any(ch & (v < top_lid)), f"{name}: disgust changes pixels above the eyes"
@@ -242,8 +247,8 @@ def test_sheet_cli_draws_the_expressions(tmp_path, astronaut_face, gl_context):
 def test_a_smile_squints_the_lower_lids_up_with_the_cheeks(faces):
     # AU6: the cheeks' lift pushes the lower lids up by squint + CHEEK_LID_SHARE * cheek_up at the
     # middle of the lid (0.026 eye distances; squint alone, 0.012, moved a lid by a pixel), the
-    # upper lids stay, and the eye corners stay put
-    from facemap.rig.muscles import CHEEK_LID_SHARE
+    # upper lids' edges come down by SMILE_UPPER_LID there, their crease rows and the eye corners stay
+    from facemap.rig.muscles import CHEEK_LID_SHARE, SMILE_UPPER_LID
 
     for name, (_, wf, rig) in faces.items():
         cfg, fr = rig.config, rig.frame
@@ -254,4 +259,9 @@ def test_a_smile_squints_the_lower_lids_up_with_the_cheeks(faces):
             rise = -d[lower[1:-1], 1]
             assert 0.9 * peak <= rise.max() <= 1.05 * peak, (name, s, rise.max(), peak)
             assert rise.max() > 1.5 * cfg.squint * rig.expression_limit, (name, s)
-            assert np.abs(d[upper]).max() < 1e-6 and np.abs(d[wf.group(f"eye_{s}_corners")]).max() < 1e-6, (name, s)
+            drop = d[upper, 1]
+            top = SMILE_UPPER_LID * rig.expression_limit
+            assert 0.9 * top <= drop.max() <= 1.05 * top and drop.min() >= -1e-6, (name, s, drop.max(), top)
+            assert np.abs(d[wf.group(f"eye_{s}_corners")]).max() < 1e-6, (name, s)
+            if f"eye_{s}_upper_lid_row3" in wf.groups:
+                assert np.abs(d[wf.group(f"eye_{s}_upper_lid_row3")]).max() < 1e-6, (name, s)

@@ -112,6 +112,27 @@ class _LidFields:
         free = np.concatenate(free)
         return self._fill(cons, np.setdiff1d(np.flatnonzero(self._skin), free), free)
 
+    def _squint_field(self, lower: float) -> np.ndarray:
+        """Both upper lids' edges come down by ``lower`` (face units) in a smile's squint (AU6).
+
+        The lash band slides down whole (the second row follows by
+        ``lid_row2_follow``, as in a blink); the crease row and everything above
+        it stay, so the brows and the lid fold do not move.  The eye corners stay put.
+        """
+        cfg, g = self.config, self._groups
+        cons: dict[int, np.ndarray] = {}
+        free = []
+        for side in ("l", "r"):
+            upper, lower_lid, row2 = g.lids[side]
+            w = self._lid_profile(upper)
+            for k in range(len(upper)):
+                cons[int(upper[k])] = np.array([0.0, lower * w[k]])
+            for k, i in enumerate(row2):
+                cons[int(i)] = np.array([0.0, cfg.lid_row2_follow * lower * w[k + 1]])
+            free.append(g.eye_below[side])
+        free = np.concatenate(free)
+        return self._fill(cons, np.setdiff1d(np.flatnonzero(self._skin), free), free)
+
     def _gaze_fields(self) -> tuple[np.ndarray, np.ndarray]:
         """(gaze_x, gaze_y) fields: the eyeball centre nodes travel; for gaze_y the upper lids ride along.
 

@@ -11,10 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 # A felt smile's squint (AU6, orbicularis oculi): the cheek's lift pushes the lower lid up with it,
-# by this share of ``cheek_up`` on top of ``squint``.  Real smiles (franck.mp4 frames 41, 66) narrow
-# the opening by a third; ``squint`` alone (0.012 eye distances) moved the lower lid a pixel.
-# (A candidate RigConfig field; the upper lid stays: lowering it moves the lid crease, above the eye.)
+# by this share of ``cheek_up`` on top of ``squint``, and the upper lid's edge comes down by
+# SMILE_UPPER_LID (eye distances; its crease and the brows stay).  Real smiles (franck.mp4 frames
+# 41, 66) narrow the opening by a third; ``squint`` alone (0.012) moved the lower lid a pixel.
+# (Candidates for RigConfig fields.)
 CHEEK_LID_SHARE = 0.4
+SMILE_UPPER_LID = 0.01
 
 
 class _MuscleFields:
@@ -48,7 +50,8 @@ class _MuscleFields:
         frown = lambda m: (cfg.frown_in * (1.0 - m), cfg.frown_down * (1.0 - 0.5 * m))  # noqa: E731
         out["brow_frown"] = self._brow_field(frown, 1.0)
         # zygomatic major (AU12, the old smile field) with the cheeks and lower lids lifting (AU6)
-        out["smile"] = self._smile_field() + self._cheek_field(cfg.cheek_up, cfg.squint + CHEEK_LID_SHARE * cfg.cheek_up)
+        out["smile"] = (self._smile_field() + self._cheek_field(cfg.cheek_up, cfg.squint + CHEEK_LID_SHARE * cfg.cheek_up)
+                        + self._squint_field(SMILE_UPPER_LID))
         # depressor anguli oris (AU15): the corners down; the inner brows up (AU1), the "sad brows"
         # by horizontal position t like the smile, so the lip corners' thin wedge is carried
         sad_mouth = lambda s, t: (0.0, cfg.sad_down * min(t * t, 1.0))  # noqa: E731
