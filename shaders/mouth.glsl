@@ -96,9 +96,16 @@ vec3 mask_at(vec2 rest) {
 #define CORNER_LEN 0.3
 #define CORNER_END 0.5
 
+// A mouth drawn wide (a smile, an "ee") stretches its corners thin and pointed: the cap shrinks
+// to nothing as the inner corners spread to CORNER_WIDE times their rest distance (a rounded "oo"
+// keeps all of it).
+#define CORNER_WIDE 1.2
+
 float corner_reach() {
     float h_mid = lip_y(u_lip_lower, 0.0) - lip_y(u_lip_upper, 0.0);
-    return min(CORNER_LEN, 1.5 * max(h_mid, 0.0)) * u_seam_fade;
+    float wide = 0.5 * (u_lip_upper[LIP_POINTS - 1].x - u_lip_upper[0].x);  // 1 at rest
+    float round_share = clamp((CORNER_WIDE - wide) / (CORNER_WIDE - 1.0), 0.0, 1.0);
+    return min(CORNER_LEN, 1.5 * max(h_mid, 0.0)) * u_seam_fade * round_share;
 }
 
 // 1 where the rounded opening's cap covers the pointed end of the inner contours' almond; `side`
