@@ -31,6 +31,7 @@ uniform float u_unit;
 uniform vec3 u_mid;                // rest meeting line of the lips: y = c0 + c1 x + c2 x^2
 uniform vec2 u_lip_upper[LIP_POINTS];  // posed inner lips in the skull's frame, mouth units
 uniform vec2 u_lip_lower[LIP_POINTS];
+uniform float u_rest_gap[LIP_POINTS];  // rest inner lips' gap, corner to corner in even steps, mouth units
 uniform vec3 u_lip_colour;
 uniform vec3 u_teeth_colour;
 uniform vec4 u_probe;              // a > 0: paint the whole interior this flat colour (tests, coverage)
@@ -100,6 +101,9 @@ vec3 mask_at(vec2 rest) {
 // to nothing as the inner corners spread to CORNER_WIDE times their rest distance (a rounded "oo"
 // keeps all of it).
 #define CORNER_WIDE 1.2
+// how far past the photo's rest gap (mouth units) the lips part before synthetic teeth show
+#define SLIT_LO 0.03
+#define SLIT_HI 0.12
 
 float corner_reach() {
     float h_mid = lip_y(u_lip_lower, 0.0) - lip_y(u_lip_upper, 0.0);
@@ -139,6 +143,14 @@ vec3 corner_lip(float du, float dl, float side, float px) {
     return c * mix(0.75, 0.55, t);
 }
 
+// The rest lips' gap at the posed position x (mouth units), the posed corners mapped onto the rest ones.
+float rest_gap(float x) {
+    float xl = u_lip_upper[0].x, xr = u_lip_upper[LIP_POINTS - 1].x;
+    float f = clamp((x - xl) / max(xr - xl, 1e-4), 0.0, 1.0) * float(LIP_POINTS - 1);
+    int i = int(min(floor(f), float(LIP_POINTS - 2)));
+    return mix(u_rest_gap[i], u_rest_gap[i + 1], f - float(i));
+}
+
 void main() {
     vec2 ru = (u_to_rest_upper * vec3(v_pix, 1.0)).xy;
     vec2 rl = (u_to_rest_lower * vec3(v_pix, 1.0)).xy;
@@ -162,6 +174,10 @@ void main() {
     // cavity: the cheeks' and palate's dark red, lighter near the lips, darkest at the back
     // (never flat black: the inside of a real mouth scatters light from the lips and teeth)
     float open_h = max(du + dl, 1e-3);
+    // lips barely parted past their rest gap (a smile moves a closed photo's seam off the skull's
+    // frame) show the dark between them, not thin strips of synthetic teeth: the teeth lie deeper,
+    // in the lips' shadow, and come into view as the lips part SLIT_LO .. SLIT_HI past the photo's
+    float teeth_seen = smoothstep(SLIT_LO, SLIT_HI, open_h - rest_gap(mu.x));
     float depth = clamp(min(du, dl) / (0.35 * open_h + 0.03), 0.0, 1.0);
     vec3 flesh = lip;  // the photo's own hue: a grey photo keeps a grey mouth
     vec4 col = vec4(flesh * mix(0.3, 0.07, sqrt(depth)) * corner_u, 1.0);
@@ -189,7 +205,7 @@ void main() {
     vec3 syn_l = mix(teeth * sh_l * gap_l * low_shade, lip * 0.7, gum_l) * corner_l;
     // synthetic lower teeth wherever the photo shows no lower part: they may sit behind its upper teeth
     vec2 k_l = mask_at(rl).rb;
-    col = over(layer(syn_l, band_l, 1.0 - k_l.x * k_l.y, rl, k_l), col);
+    col = over(layer(syn_l, band_l * teeth_seen, 1.0 - k_l.x * k_l.y, rl, k_l), col);
 
     // upper teeth (on the skull): incisal edge just below the lips' meeting line, rising
     // towards the corners; gums above the crowns
@@ -204,7 +220,7 @@ void main() {
     col.rgb *= shade;
     // synthetic upper teeth only outside the photo's opening and above its split (its own teeth end there)
     vec2 k_u = mask_at(ru).rg;
-    col = over(layer(syn_u * shade, band_u, (1.0 - k_u.x) * k_u.y, ru, k_u), col);
+    col = over(layer(syn_u * shade, band_u * teeth_seen, (1.0 - k_u.x) * k_u.y, ru, k_u), col);
     // rounded corners: the lips are thick where they meet, so a real opening ends in a round cap,
     // not the point where the inner contours cross.  The cap's pixels are the lips' inner surface,
     // in the corner's shade.  Only as the lips part (u_seam_fade): at rest the photo is exact.

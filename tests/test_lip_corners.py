@@ -1,6 +1,7 @@
 """The open mouth's corners are rounded (shaders/mouth.glsl, corner_cover): the lips meet in a round
 cap short of the inner contours' pointed crossing, painted as the lips' inner surface, and only as
-the lips part (at rest the photo is exact)."""
+the lips part (at rest the photo is exact).  Lips barely parted past their rest gap show the dark
+between them, not strips of synthetic teeth (teeth_seen, u_rest_gap)."""
 
 from __future__ import annotations
 
@@ -75,3 +76,40 @@ def test_the_caps_grow_from_nothing_as_the_lips_part(gl, closed_faces):
         # a barely parted mouth changes the frame by no more than the lips' sub-pixel motion
         tiny = r.render(rig.pose(controls(jaw_open=0.002)))[..., :3].astype(int)
         assert np.abs(tiny - rest).max() <= 24, np.abs(tiny - rest).max()
+
+
+@pytest.mark.gl
+def test_a_closed_smile_shows_no_strips_of_teeth_but_an_open_jaw_does(gl, closed_faces):
+    # a smile moves a closed photo's seam off the skull's frame: the slit between the lips stays
+    # the dark between them, darker than the lips (synthetic teeth only once the lips part past
+    # their rest gap; they made it a strip brighter than the lips, 1.05-1.15x at 3x hopper's size);
+    # the teeth come into view once the jaw opens
+    from render.offscreen import OffscreenRenderer
+
+    img, wf, rig = closed_faces["matplotlib:grace_hopper"]
+    mo = mouth_look(img, wf)
+    lip, teeth = float(mo.colours["lip"] @ _LUMA), float(mo.colours["teeth"] @ _LUMA)
+    with OffscreenRenderer(img, wf, size=(3 * img.shape[1], 3 * img.shape[0])) as r:
+        for pose in (dict(smile=1.0), dict(smile=1.0, lip_width=-1.0), dict(jaw_open=0.5)):
+            p = rig.pose(controls(**pose))
+            a = r.render(p, interior_probe=PROBE)[..., :3].astype(int)
+            hole = (a[..., 1] > 200) & (a[..., 0] < 50) & (a[..., 2] < 50)
+            lum = _linear_luma(r.render(p)[..., :3])[hole]
+            assert hole.sum() > 300, (pose, int(hole.sum()))
+            if "smile" in pose:
+                assert lum.max() < 0.85 * lip, (pose, lum.max() / lip)
+            else:
+                assert (lum > 0.8 * teeth).sum() > 300, (pose, int((lum > 0.8 * teeth).sum()))
+
+
+def test_the_rest_gap_the_shader_gets_is_the_rest_lips_gap(closed_faces):
+    # u_rest_gap: the rest inner lips' gap at LIP_POINTS even steps from corner to corner, mouth
+    # units, read against the posed lips (u_lip_upper/u_lip_lower at rest are the rest lips)
+    for name, (img, wf, rig) in closed_faces.items():
+        u = mouth_look(img, wf).frame_uniforms(rig.rest)
+        up, lo, gap = u["u_lip_upper"], u["u_lip_lower"], u["u_rest_gap"]
+        assert gap.shape == (up.shape[0],) and gap.dtype == np.float32 and gap.min() >= 0.0
+        xs = np.linspace(up[0, 0], up[-1, 0], len(gap))
+        want = np.interp(xs, lo[:, 0], lo[:, 1]) - np.interp(xs, up[:, 0], up[:, 1])
+        assert np.abs(gap - np.clip(want, 0.0, None)).max() < 0.01, (name, gap, want)
+        assert gap[0] < 0.01 and gap[-1] < 0.01  # the contours share their corners

@@ -129,6 +129,14 @@ class MouthLook:
             object.__setattr__(self, name, np.linalg.pinv(np.c_[rest, np.ones(len(rest))]))
         for name, poly in (("_w_upper", self.rest_lip_upper), ("_w_lower", self.rest_lip_lower)):
             object.__setattr__(self, name, _resample_weights(poly, LIP_POINTS))
+        # the rest inner lips' gap at LIP_POINTS even steps from corner to corner (mouth units): the
+        # shader shows synthetic teeth only where the lips have parted past it, so a closed photo's
+        # seam (or the lip band a loose fit leaves between the contours) moved by a smile stays dark
+        up, lo = (self.to_mouth(w @ q) for w, q in ((self._w_upper, self.rest_lip_upper),
+                                                     (self._w_lower, self.rest_lip_lower)))
+        xs = np.linspace(-1.0, 1.0, LIP_POINTS)
+        gap = np.interp(xs, *_increasing(lo)) - np.interp(xs, *_increasing(up))
+        object.__setattr__(self, "_rest_gap", np.clip(gap, 0.0, None).astype(np.float32))
 
     def frame_uniforms(self, nodes: np.ndarray) -> dict:
         """Uniform values for one pose (node positions (N, 2), pixels)."""
@@ -148,7 +156,14 @@ class MouthLook:
             "u_to_rest_lower": np.ascontiguousarray(lo.T, np.float32),
             "u_lip_upper": lip(self.lip_upper, self._w_upper),
             "u_lip_lower": lip(self.lip_lower, self._w_lower),
+            "u_rest_gap": self._rest_gap,
         }
+
+
+def _increasing(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) of a corner-to-corner polyline (K, 2), sorted by x for ``np.interp``."""
+    k = np.argsort(pts[:, 0], kind="stable")
+    return pts[k, 0], pts[k, 1]
 
 
 def _to_rest(posed: np.ndarray, pinv: np.ndarray) -> np.ndarray:

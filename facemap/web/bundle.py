@@ -309,6 +309,7 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
             "pinv_upper": encode_array(mo._pinv_upper, "f64"), "pinv_lower": encode_array(mo._pinv_lower, "f64"),
             "lip_upper": encode_array(mo.lip_upper, "i32"), "lip_lower": encode_array(mo.lip_lower, "i32"),
             "w_upper": encode_array(mo._w_upper, "f64"), "w_lower": encode_array(mo._w_lower, "f64"),
+            "rest_gap": encode_array(mo._rest_gap, "f32"),
         },
         "fringe": {
             "idx": encode_array(idx, "i32"), "prev": encode_array(prev, "i32"), "next": encode_array(nxt, "i32"),

@@ -232,7 +232,8 @@
         return out;
       };
       return { u_to_rest_upper: new Float32Array(colMajor3(up)), u_to_rest_lower: new Float32Array(colMajor3(lo)),
-               u_lip_upper: lip(mo.lip_upper, mo.w_upper), u_lip_lower: lip(mo.lip_lower, mo.w_lower) };
+               u_lip_upper: lip(mo.lip_upper, mo.w_upper), u_lip_lower: lip(mo.lip_lower, mo.w_lower),
+               u_rest_gap: mo.rest_gap };
     }
 
     // facemap/look/eyes.py EyeLook.frame_uniforms (both eyes: 0 image-left, 1 image-right).
@@ -381,6 +382,7 @@
       gl.uniform3fv(u.u_mid, mo.mid);
       gl.uniform3fv(u.u_lip_colour, mo.lip_colour);
       gl.uniform3fv(u.u_teeth_colour, mo.teeth_colour);
+      gl.uniform1fv(u.u_rest_gap, mo.rest_gap);  // constant: MouthLook.frame_uniforms sends it each frame
       gl.uniform4f(u.u_probe, 0, 0, 0, 0);
       for (const name of ['face', 'fringe']) { gl.useProgram(P[name].p); gl.uniform1i(P[name].uni.u_photo, 0); }
 
