@@ -1,9 +1,8 @@
 // The mouth interior, drawn on the cavity triangles before the skin (render/mouth.py
 // explains the layers and computes every uniform).  Back to front: cavity, tongue and
 // lower teeth (on the jaw), upper teeth (on the skull), and over them the lips' rounded corners.
-// The teeth layers show the
-// photo's own mouth where the photo has it open (u_mask.r) and synthetic teeth and
-// gums elsewhere, tinted from the photo; all colours are linear light.
+// The teeth layers show the photo's own mouth where the photo has it open (u_mask.r) and
+// synthetic teeth and gums elsewhere, tinted from the photo; all colours are linear light.
 #include "common.glsl"
 
 #ifdef VERTEX_SHADER
