@@ -90,6 +90,14 @@ vec3 mask_at(vec2 rest) {
     return vec3(m.r * (1.0 - m.a * u_seam_fade), m.g, m.b);
 }
 
+// The rest lips' gap at the posed position x (mouth units), the posed corners mapped onto the rest ones.
+float rest_gap(float x) {
+    float xl = u_lip_upper[0].x, xr = u_lip_upper[LIP_POINTS - 1].x;
+    float f = clamp((x - xl) / max(xr - xl, 1e-4), 0.0, 1.0) * float(LIP_POINTS - 1);
+    int i = int(min(floor(f), float(LIP_POINTS - 2)));
+    return mix(u_rest_gap[i], u_rest_gap[i + 1], f - float(i));
+}
+
 // Rounded corners: how far the cap reaches in from each corner (mouth units), with the opening up
 // to CORNER_LEN; the opening ends CORNER_END of that way in, in a half ellipse as tall as the
 // almond where the cap reaches.
@@ -108,7 +116,9 @@ float corner_reach() {
     float h_mid = lip_y(u_lip_lower, 0.0) - lip_y(u_lip_upper, 0.0);
     float wide = 0.5 * (u_lip_upper[LIP_POINTS - 1].x - u_lip_upper[0].x);  // 1 at rest
     float round_share = clamp((CORNER_WIDE - wide) / (CORNER_WIDE - 1.0), 0.0, 1.0);
-    return min(CORNER_LEN, 1.5 * max(h_mid, 0.0)) * u_seam_fade * round_share;
+    // grown with the parting past the photo's own (a parted photo's opening has its own corners)
+    float past = h_mid - rest_gap(0.5 * (u_lip_upper[0].x + u_lip_upper[LIP_POINTS - 1].x));
+    return min(CORNER_LEN, 1.5 * max(past, 0.0)) * u_seam_fade * round_share;
 }
 
 // 1 where the rounded opening's cap covers the pointed end of the inner contours' almond; `side`
@@ -140,14 +150,6 @@ vec3 corner_lip(float du, float dl, float side, float px) {
     vec3 c = mix(mix(up, lo, smoothstep(-2.0 * px, 2.0 * px, du - dl)), u_lip_colour, 0.5);
     float t = clamp(min(du, dl) / max(0.5 * (du + dl), 1e-3), 0.0, 1.0);
     return c * mix(0.75, 0.55, t);
-}
-
-// The rest lips' gap at the posed position x (mouth units), the posed corners mapped onto the rest ones.
-float rest_gap(float x) {
-    float xl = u_lip_upper[0].x, xr = u_lip_upper[LIP_POINTS - 1].x;
-    float f = clamp((x - xl) / max(xr - xl, 1e-4), 0.0, 1.0) * float(LIP_POINTS - 1);
-    int i = int(min(floor(f), float(LIP_POINTS - 2)));
-    return mix(u_rest_gap[i], u_rest_gap[i + 1], f - float(i));
 }
 
 void main() {
