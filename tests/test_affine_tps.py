@@ -124,6 +124,20 @@ def test_tps_map32_within_a_tenth_of_a_pixel_of_float64():
     assert np.abs(back.map32(q) - back(q)).max() < 0.02
 
 
+def test_tps_grid32_is_the_map_of_the_grid_points():
+    """:meth:`ThinPlateSpline.grid32` on a non-square grid (so that rows and columns cannot be swapped
+    unseen): ``out[i, j]`` is the float64 map of ``(xs[j], ys[i])`` within 0.02 px, next to closed lips."""
+    back, box = _closed_lips_maps()
+    xs = np.linspace(box.x0, box.x1, 37)
+    ys = np.linspace(box.y0, box.y1, 23)
+    g = back.grid32(xs, ys)
+    assert g.shape == (23, 37, 2) and g.dtype == np.float32
+    pts = np.stack(np.meshgrid(xs, ys), axis=-1)
+    assert np.abs(g - back(pts)).max() < 0.02
+    with pytest.raises(ValueError, match="1-D"):
+        back.grid32(pts, ys)
+
+
 def test_tps_call_keeps_leading_shape_and_rejects_bad_points():
     back, box = _closed_lips_maps()
     pts = box.pixel_centres()[:3, :4]

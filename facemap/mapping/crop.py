@@ -60,14 +60,19 @@ class CropBox:
         p = np.asarray(points, dtype=np.float64)
         return np.c_[p[:, 0] / sx + self.x0, p[:, 1] / sy + self.y0]
 
-    def pixel_centres(self) -> np.ndarray:
-        """Image positions (size, size, 2) of the crop's pixel centres."""
+    def pixel_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Image ``x`` (size,) of the crop's pixel-centre columns and ``y`` (size,) of its rows."""
         # the same arithmetic as from_crop, one row and one column of it
         sx, sy = self.scale
         c = np.arange(self.size, dtype=np.float64) + 0.5
+        return c / sx + self.x0, c / sy + self.y0
+
+    def pixel_centres(self) -> np.ndarray:
+        """Image positions (size, size, 2) of the crop's pixel centres."""
+        xs, ys = self.pixel_axes()
         out = np.empty((self.size, self.size, 2))
-        out[..., 0] = (c / sx + self.x0)[None, :]
-        out[..., 1] = (c / sy + self.y0)[:, None]
+        out[..., 0] = xs[None, :]
+        out[..., 1] = ys[:, None]
         return out
 
 

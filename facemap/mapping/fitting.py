@@ -380,16 +380,17 @@ def _dense_map(back, box: CropBox) -> np.ndarray:
     landmarks bends too sharply between the closely spaced lip landmarks to be
     interpolated from a coarser grid (on the corpus, bilinear from a 2-px grid
     was off by up to 3.7 px and Catmull-Rom from it by up to 2.6 px, next to
-    closed lips), so :meth:`facemap.warp.ThinPlateSpline.map32` evaluates it in
-    float32 (within 0.004 px of float64 on the corpus), with OpenBLAS held at
-    one thread (its spinning pool took 4x the CPU time on these small matmuls).
+    closed lips), so :meth:`facemap.warp.ThinPlateSpline.grid32` evaluates it
+    on the crop's pixel grid in float32 (within 0.004 px of float64 on the
+    corpus), with OpenBLAS held at one thread (its spinning pool took 4x the
+    CPU time on these small matmuls).
     """
     from ._spline_solver import single_threaded_blas
 
-    pts = box.pixel_centres()
     if isinstance(back, ThinPlateSpline):
         with single_threaded_blas():
-            return back.map32(pts)
+            return back.grid32(*box.pixel_axes())
+    pts = box.pixel_centres()
     return np.asarray(back(pts.reshape(-1, 2)), np.float32).reshape(pts.shape)
 
 
@@ -416,8 +417,10 @@ def _sample_equalized(gray: np.ndarray, positions: np.ndarray, sigma: float) -> 
     blur = sigma > 0.3
     # 4 sigma covers OpenCV's kernel for uint8 (radius ~3 sigma); +2 for the bilinear neighbour
     reach = int(np.ceil(4.0 * sigma)) + 2 if blur else 2
-    lo = np.floor(p.reshape(-1, 2).min(axis=0)).astype(int) - reach
-    hi = np.ceil(p.reshape(-1, 2).max(axis=0)).astype(int) + reach + 1
+    # per coordinate: numpy reduces an (N, 2) array along axis 0 about 30x slower (1 ms here)
+    px, py = p[..., 0], p[..., 1]
+    lo = np.floor([px.min(), py.min()]).astype(int) - reach
+    hi = np.ceil([px.max(), py.max()]).astype(int) + reach + 1
     x0, y0 = min(max(lo[0], 0), w - 1), min(max(lo[1], 0), h - 1)
     x1, y1 = max(min(hi[0], w), x0 + 1), max(min(hi[1], h), y0 + 1)
     src = gray[y0:y1, x0:x1]
