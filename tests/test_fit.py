@@ -112,6 +112,49 @@ def test_no_face_raises():
         fit(np.full((300, 300, 3), 128, np.uint8), detector="classic")
 
 
+def test_fit_runs_opencv_single_threaded_and_puts_the_count_back():
+    """A fit holds OpenCV at one thread (its pool costs more than it gains on the fit's small images)
+    and restores the caller's count afterwards, also when the fit raises; the fit is the same as with
+    OpenCV's pool (bit-identical nodes).  On Linux the heap thresholds are fixed once
+    (:mod:`facemap.mapping._runtime`)."""
+    from facemap.mapping import _runtime
+    from facemap.mapping.detect_mesh import _nets, blazeface, facemesh
+
+    img = astronaut_bgr()
+    seen = []
+    run = _nets._run
+
+    def spy(name, blob):
+        seen.append(cv2.getNumThreads())
+        return run(name, blob)
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        blazeface._run = facemesh._run = spy
+        a = fit(img)
+        assert seen and set(seen) == {1}
+        assert cv2.getNumThreads() == 2
+        with pytest.raises(NoFaceFound):
+            fit(np.full((300, 300, 3), 128, np.uint8))
+        assert cv2.getNumThreads() == 2
+        with _runtime.single_threaded_cv():
+            with _runtime.single_threaded_cv():  # re-entrant
+                assert cv2.getNumThreads() == 1
+            assert cv2.getNumThreads() == 1
+        assert cv2.getNumThreads() == 2
+    finally:
+        blazeface._run = facemesh._run = run
+        cv2.setNumThreads(before)
+    # the same fit outside the context, OpenCV's pool in use
+    from facemap.mapping.fitting import _fit, load_reference
+
+    b = _fit(img, FitConfig(), load_reference(), 0)
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    if sys.platform.startswith("linux"):  # glibc's heap thresholds were fixed by the first fit
+        assert _runtime.keep_heap() and _runtime._HEAP_SET == [True]
+
+
 def test_several_faces_takes_largest_and_says_so():
     a = astronaut_bgr()[0:300, 80:380]
     small = cv2.resize(a, (240, 240), interpolation=cv2.INTER_AREA)

@@ -40,6 +40,7 @@ import cv2
 import numpy as np
 
 from .._paths import REFERENCE
+from ._runtime import keep_heap, single_threaded_cv
 from .affine import AxisAffine
 from .crop import CropBox, feature_box
 from .detect import DETECTORS, detect
@@ -197,6 +198,14 @@ def fit(image, *, config: FitConfig | None = None, reference: Reference | None =
     if config is not None and kw:
         raise ValueError("pass either config= or keyword fields, not both")
     ref = reference if reference is not None else load_reference()
+    # OpenCV's pool costs more than it gains on a fit's small images, and a heap that hands its top back
+    # to the kernel faults it all in again on the next fit (see facemap.mapping._runtime)
+    keep_heap()
+    with single_threaded_cv():
+        return _fit(image, cfg, ref, face)
+
+
+def _fit(image, cfg: FitConfig, ref: Reference, face: int) -> Fit:
     times: dict[str, float] = {}
     t_all = time.perf_counter()
 
