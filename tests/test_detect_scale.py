@@ -311,7 +311,8 @@ def test_portrait_takes_the_whole_image_pass_only(monkeypatch):
     calls = []
     real = dm.blazeface._detect_window
     monkeypatch.setattr(dm.blazeface, "_detect_window", lambda *a: calls.append(a[1:5]) or real(*a))
-    monkeypatch.setattr(dm.facemesh, "_detect_window", lambda *a: calls.append(a[1:5]) or real(*a))  # turned search
+    real_square = dm.facemesh._detect_square  # the turned search's passes
+    monkeypatch.setattr(dm.facemesh, "_detect_square", lambda *a: calls.append("turned") or real_square(*a))
     dm.detect_mesh(cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR))
     assert len(calls) <= 2, calls
     assert calls[0] == (0, 0, 512, 512)

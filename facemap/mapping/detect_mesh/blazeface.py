@@ -135,11 +135,22 @@ def _letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np
     (pixel-corner convention) lands at ``p * scale + pad`` in the square.
     """
     h, w = image.shape[:2]
+    return _bars(_shrunk(image, size), size, w, h)
+
+
+def _shrunk(image: np.ndarray, size: int) -> np.ndarray:
+    """`image` resized to fit a ``size`` square, aspect kept: the picture of :func:`_letterbox`."""
+    h, w = image.shape[:2]
     k = size / max(h, w)
     nw, nh = max(1, min(size, round(w * k))), max(1, min(size, round(h * k)))
     # INTER_AREA averages every source pixel: a 2000-pixel photo shrunk 16x
     # with bilinear sampling would alias badly.
-    small = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_AREA)
+    return cv2.resize(image, (nw, nh), interpolation=cv2.INTER_AREA)
+
+
+def _bars(small: np.ndarray, size: int, w: int, h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_letterbox` of a ``w x h`` image from its :func:`_shrunk` picture `small`."""
+    nh, nw = small.shape[:2]
     px, py = (size - nw) // 2, (size - nh) // 2
     sq = cv2.copyMakeBorder(small, py, size - nh - py, px, size - nw - px, cv2.BORDER_CONSTANT, value=(0, 0, 0))
     # cv2.resize maps image corners to corners, so the scale per axis is the
@@ -193,6 +204,19 @@ def _detect_window(image: np.ndarray, x0: int, y0: int, x1: int, y1: int, min_sc
     scores (N,), in full-image pixels.
     """
     sq, scale, pad = _letterbox(image[y0:y1, x0:x1], _DET_SIZE)
+    boxes, kps, score = _detect_square(sq, min_score)
+    off = np.array([x0, y0], dtype=float)
+    boxes = (boxes - np.tile(pad, 2)) / np.tile(scale, 2) + np.tile(off, 2)
+    kps = (kps - pad) / scale + off
+    return boxes, kps, score
+
+
+def _detect_square(sq: np.ndarray, min_score: float):
+    """BlazeFace on a letterboxed ``128 x 128`` BGR square, before suppression.
+
+    Returns boxes (N, 4) as ``(x0, y0, x1, y1)``, keypoints (N, 6, 2) and
+    scores (N,), in the square's pixels.
+    """
     rgb = cv2.cvtColor(sq, cv2.COLOR_BGR2RGB)
     # OpenCV's TFLite importer takes NCHW input; the net wants RGB in [-1, 1].
     blob = (rgb.astype(np.float32) * (2.0 / 255.0) - 1.0).transpose(2, 0, 1)[None]
@@ -208,16 +232,13 @@ def _detect_window(image: np.ndarray, x0: int, y0: int, x1: int, y1: int, min_sc
     reg, score, anc = reg[keep].astype(np.float64), score[keep], _ANCHORS[keep]
     # Regressors are in 128-pixel input units relative to the anchor centre
     # (x before y; anchor size fixed at 1), so anchor + reg/128 is in
-    # normalised letterbox units; then undo the letterbox and the window offset.
+    # normalised letterbox units (the caller undoes the letterbox and the window offset).
     r = reg / _DET_SIZE
     cx, cy = r[:, 0] + anc[:, 0], r[:, 1] + anc[:, 1]
     w, h = r[:, 2], r[:, 3]
     boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1)
     kps = r[:, 4:16].reshape(-1, 6, 2) + anc[:, None, :]
-    off = np.array([x0, y0], dtype=float)
-    boxes = (boxes * _DET_SIZE - np.tile(pad, 2)) / np.tile(scale, 2) + np.tile(off, 2)
-    kps = (kps * _DET_SIZE - pad) / scale + off
-    return boxes, kps, score
+    return boxes * _DET_SIZE, kps * _DET_SIZE, score
 
 
 def _tiles(h: int, w: int, side: int) -> list[tuple[int, int, int, int]]:

@@ -70,8 +70,8 @@ from ...errors import NoFaceFound
 from ..mesh_ibug import N_MESH, ibug68_from_mesh
 from ._nets import _run
 from .blazeface import (
-    KEYPOINT_NAMES, _DET_MIN_SCORE, MIN_EYE_DISTANCE, _ro, FaceBox, _check_image, _detect_window, _faces_from,
-    _face_lists, _check_args, detect_faces
+    KEYPOINT_NAMES, _DET_MIN_SCORE, _DET_SIZE, MIN_EYE_DISTANCE, _ro, FaceBox, _bars, _check_image,
+    _detect_square, _faces_from, _face_lists, _check_args, _shrunk, detect_faces
 )
 
 __all__ = [
@@ -313,8 +313,9 @@ def _sane(xy: np.ndarray) -> bool:
     return True
 
 
-def _turned_near(image: np.ndarray, face: FaceBox, k: int) -> FaceBox | None:
-    """BlazeFace on a window around `face` turned `k` quarter turns: the detection nearest `face`, photo pixels."""
+def _turn_square(image: np.ndarray, face: FaceBox):
+    """The window around `face` that :func:`_turned_near` searches, shrunk for BlazeFace once for
+    all three turns: ``(x0, y0, x1, y1, picture)`` (:func:`.blazeface._shrunk`), or None when too small."""
     h, w = image.shape[:2]
     x, y, bw, bh = face.box
     cx, cy = x + bw / 2, y + bh / 2
@@ -323,10 +324,29 @@ def _turned_near(image: np.ndarray, face: FaceBox, k: int) -> FaceBox | None:
     x1, y1 = min(w, int(np.ceil(cx + half))), min(h, int(np.ceil(cy + half)))
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
-    win = np.ascontiguousarray(np.rot90(image[y0:y1, x0:x1], k))
-    th, tw = win.shape[:2]
-    found = [_face_back(f, k, y1 - y0, x1 - x0, (x0, y0))
-             for f in _faces_from(*_detect_window(win, 0, 0, tw, th, _DET_MIN_SCORE))]
+    return x0, y0, x1, y1, _shrunk(image[y0:y1, x0:x1], _DET_SIZE)
+
+
+def _turned_near(image: np.ndarray, face: FaceBox, k: int, square=None) -> FaceBox | None:
+    """BlazeFace on a window around `face` turned `k` quarter turns: the detection nearest `face`, photo pixels.
+
+    The window's shrunk picture (:func:`_turn_square`, or `square` when the caller made it once for
+    the three turns) is what is turned, not the photo's window: the net's input is the same (shrinking
+    and turning commute, but for a rounding of 1 in about 1e-4 of the pixels) at a fifth less of the cost.
+    """
+    square = _turn_square(image, face) if square is None else square
+    if square is None:
+        return None
+    x0, y0, x1, y1, small = square
+    tw, th = (x1 - x0, y1 - y0) if k % 2 == 0 else (y1 - y0, x1 - x0)  # the turned window's size
+    sq, scale, pad = _bars(np.ascontiguousarray(np.rot90(small, k)), _DET_SIZE, tw, th)
+    b, kp, s = _detect_square(sq, _DET_MIN_SCORE)
+    # as _detect_window would have it on the turned window, then back to the photo
+    b = (b - np.tile(pad, 2)) / np.tile(scale, 2)
+    kp = (kp - pad) / scale
+    found = [_face_back(f, k, y1 - y0, x1 - x0, (x0, y0)) for f in _faces_from(b, kp, s)]
+    x, y, bw, bh = face.box
+    cx, cy = x + bw / 2, y + bh / 2
     reach = 0.5 * max(bw, bh)
     near = [f for f in found
             if np.hypot(f.box[0] + f.box[2] / 2 - cx, f.box[1] + f.box[3] / 2 - cy) <= reach]
@@ -348,7 +368,8 @@ def _resolve(image: np.ndarray, face: FaceBox, turn: int = 0) -> _Hit | None:
     hits = [_Hit(face, xy, z, s, turn)] if s >= _MESH_MIN_SCORE else []
     if hits and face.score >= _SURE_UPRIGHT and abs(_roll_deg(xy)) <= _SIDEWAYS and _sane(xy):
         return hits[0]
-    turned = [(f, k) for k in (1, 2, 3) if (f := _turned_near(image, face, k)) is not None]
+    square = _turn_square(image, face)
+    turned = [(f, k) for k in (1, 2, 3) if (f := _turned_near(image, face, k, square)) is not None]
     # The best-scoring detection of those the mesh net confirms as a face in its own frame wins (the
     # first in this order on a tie, as max() keeps it): meshed best first, the first such one is the
     # winner and the lower-scoring ones need no mesh.  Only when none is a face are all meshed.
