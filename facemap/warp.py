@@ -229,14 +229,15 @@ class ThinPlateSpline:
         """``sum_k w_k phi(|u - c_k|)`` on the grid ``(ux[j], uy[i])``: (H, W, 2), computed in ``dt``."""
         dx2 = np.square(ux[:, None] - c[None, :, 0]).astype(dt)  # (W, K)
         dy2 = np.square(uy[:, None] - c[None, :, 1]).astype(dt)  # (H, K)
+        # a point on a centre: phi(0) = 0 either way, and no log(0); adding tiny to a zero term
+        # leaves every other sum as it is
+        np.maximum(dy2, np.finfo(dt).tiny, out=dy2)
         wk = (0.5 * w).astype(dt)
-        tiny = np.finfo(dt).tiny
         nx, k = dx2.shape
         out = np.empty((len(uy), nx, 2), dtype=dt)
         rows = max(1, 4096 // nx)  # blocks of about 4096 points stay in cache
         for i in range(0, len(uy), rows):
             d2 = (dy2[i:i + rows, None, :] + dx2[None, :, :]).reshape(-1, k)
-            np.maximum(d2, tiny, out=d2)  # a point on a centre: phi(0) = 0 either way
             lg = cv2.log(d2)
             lg *= d2
             np.matmul(lg, wk, out=out[i:i + rows].reshape(-1, 2))
