@@ -127,7 +127,9 @@ class ThinPlateSpline:
         shift = (lo + hi) / 2
         scale = float(max(np.max(hi - lo) / 2, 1e-12))
         poly = np.hstack([np.ones((k, 1)), (src - shift) / scale])
-        r = np.linalg.norm(src[:, None, :] - src[None, :, :], axis=2)
+        # per coordinate: the same sums as np.linalg.norm(..., axis=2), several times faster than its reduce over pairs
+        dx, dy = src[:, 0, None] - src[None, :, 0], src[:, 1, None] - src[None, :, 1]
+        r = np.sqrt(dx * dx + dy * dy)
         lhs = np.zeros((k + 3, k + 3))
         lhs[:k, :k] = cls._kernel(r) + smoothing * np.eye(k)
         lhs[:k, k:] = poly
