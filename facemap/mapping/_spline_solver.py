@@ -433,6 +433,15 @@ def normal_equations(grid: Grid, d: LevelData, control: np.ndarray, smoothness: 
     return a.tocsr(), grad + smoothness * (grid.bend @ u)
 
 
+@lru_cache(maxsize=16)
+def _scaled_bend(grid: Grid, smoothness: float) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``smoothness`` times the grid's bending operator, sparse and band-stored (cached: the same
+    grids and weight come back on every registration of a fit)."""
+    band = smoothness * grid.bend_band
+    band.setflags(write=False)
+    return smoothness * grid.bend, band
+
+
 @dataclass
 class LevelStats:
     """What :func:`solve_level` did: iterations (linearisations), rejected trial steps, the energy
@@ -465,8 +474,7 @@ def solve_level(
     """
     stats = LevelStats()
     u = to_vector(grid, control)
-    lam_bend = smoothness * grid.bend
-    lam_band = smoothness * grid.bend_band
+    lam_bend, lam_band = _scaled_bend(grid, smoothness)
     warped, r, r2, inside = warp(grid, d, control)
     bend_u = lam_bend @ u  # the bending gradient at u, kept from the accepted trial step
     bend_e = float(u @ bend_u)
