@@ -217,6 +217,8 @@ def corpus_main(trees: list[str], repeat: int) -> None:
     for w in workers:
         w.stdin.close()
         w.wait()
+    load = os.getloadavg()  # the machine is shared: say what the run met, start and end
+    print(f"# load average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     print()
     print("ratio: facemap's total over dlib's, best wall times; r_cpu: process CPU times (facemap's all threads, "
           "dlib's one)")
