@@ -29,6 +29,18 @@ against after: on the 16 portraits the median fit went from 296 to 145 ms wall (
 against dlib's 78 ms, ratio 3.69 -> 1.86 (CPU 3.51 -> 1.83); per stage crop 97 -> 29 ms, register
 104 -> 35 ms, detect 41 -> 39 ms; NME unchanged (development faces 0.0427 / 0.0325, max 0.038).
 
+Issue 22's second round (2026-12-20) looked at the portraits still near 2x.  joconde, average2 and
+walter2 (BlazeFace 0.83-0.84) and terminator (0.73) are detections below the 0.85 that an upright
+face must score, so their detect stage pays the turned search (three more BlazeFace passes, +7-9 ms);
+picasso, queen20 and bill-murray are the smallest photos (190x208 to 252x220), where dlib is fastest
+(16-21 ms) while the fit's cost hardly depends on the photo's size.  What cost time everywhere was
+not the algorithm: numpy's axis-0 reduce of an (N, 2) array (2 ms in the crop), the dense TPS map
+through a matrix product with an inner dimension of 4 (10 ms; now :meth:`facemap.warp.ThinPlateSpline.grid32`,
+3 ms), glibc handing the heap's top back to the kernel after each fit, so that the next one faulted
+every page in again (register 11.5 -> 16-17 ms under load; :mod:`facemap.mapping._runtime`), and
+OpenCV's thread pool on these small images.  The results are bit-identical but for the dense map
+(within 0.004 px of float64, as before), which moves face nodes by at most 0.0004 eye distances.
+
 Run: ``python bench/fit.py [--loo] [--repeat 3]``, or
 ``python bench/fit.py --corpus [--tree OLD --tree NEW] [--repeat 5]``.
 """

@@ -39,16 +39,15 @@ __all__ = ["curve_lips", "unfold", "untangle", "Untangled"]
 
 def _catmull_rom_closed(keys: np.ndarray, per: int) -> np.ndarray:
     """``per`` points between consecutive keys (K, 2) of a closed curve, keys kept: (K * (per + 1), 2)."""
-    k = len(keys)
-    out = np.empty((k * (per + 1), 2))
-    t = np.arange(per + 1) / (per + 1)
+    keys = np.asarray(keys)
+    # all segments at once (segment i from key i to key i + 1, rows of t within it); the same
+    # arithmetic, term by term, as one segment at a time
+    p0, p1, p2, p3 = (np.roll(keys, -s, axis=0)[:, None, :] for s in (-1, 0, 1, 2))
+    t = (np.arange(per + 1) / (per + 1))[None, :, None]
     t2, t3 = t * t, t * t * t
-    for i in range(k):
-        p0, p1, p2, p3 = keys[(i - 1) % k], keys[i], keys[(i + 1) % k], keys[(i + 2) % k]
-        out[i * (per + 1):(i + 1) * (per + 1)] = 0.5 * (
-            2.0 * p1 + np.outer(t, p2 - p0) + np.outer(t2, 2 * p0 - 5 * p1 + 4 * p2 - p3)
-            + np.outer(t3, -p0 + 3 * p1 - 3 * p2 + p3))
-    return out
+    out = 0.5 * (2.0 * p1 + t * (p2 - p0) + t2 * (2 * p0 - 5 * p1 + 4 * p2 - p3)
+                 + t3 * (-p0 + 3 * p1 - 3 * p2 + p3))
+    return out.reshape(-1, 2)
 
 
 def curve_lips(nodes: np.ndarray, wireframe: Wireframe) -> np.ndarray:
