@@ -40,6 +40,11 @@ through a matrix product with an inner dimension of 4 (10 ms; now :meth:`facemap
 every page in again (register 11.5 -> 16-17 ms under load; :mod:`facemap.mapping._runtime`), and
 OpenCV's thread pool on these small images.  The results are bit-identical but for the dense map
 (within 0.004 px of float64, as before), which moves face nodes by at most 0.0004 eye distances.
+Measured 2026-12-20 (load average 3.0 on the 2 cores, best of 5), main before this round against
+after: on the 16 portraits the median fit went from 42.0 to 31.8 ms (CPU 42.1 to 31.8) against
+dlib's 27.7 ms, ratio median 1.70 -> 1.22, max 2.38 -> 1.81 (picasso; joconde 2.37 -> 1.80); per stage
+crop 12.4 -> 4.7 ms, register 12.9 -> 12.2 ms, detect 13.5 -> 11.9 ms, apply 1.2 -> 0.6 ms; NME
+unchanged (portraits 0.0396 / 0.0312 against dlib, development faces 0.0427 / 0.0325).
 
 Run: ``python bench/fit.py [--loo] [--repeat 3]``, or
 ``python bench/fit.py --corpus [--tree OLD --tree NEW] [--repeat 5]``.
