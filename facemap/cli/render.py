@@ -151,7 +151,6 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: i
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from facemap.rig import POSES
-    from facemap.rig.cache import cached_rig
 
     from render.offscreen import OffscreenRenderer
 
@@ -160,7 +159,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     vec = POSES[args.pose].copy()
     for name, x in overrides.items():
         vec[CONTROL_NAMES.index(name)] = x
-    nodes = cached_rig(wf).pose(vec) if args.pose != "rest" or overrides else None
+    nodes = None  # the rest pose: the fitted nodes themselves, no rig needed
+    if args.pose != "rest" or overrides:
+        from facemap.rig.cache import cached_rig
+
+        nodes = cached_rig(wf).pose(vec)
     # the iris model runs only when the eyes turn (a still at rest shows the photo's own eyes)
     gaze = vec[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
     irises = None

@@ -59,16 +59,44 @@ Coordinates follow ``facemap.types``: image pixels, x right, y down.
 
 from __future__ import annotations
 
-from .assembly import Rig
-from .cache import cached_rig, rig_key
-from .control import CONTROL_NAMES, CONTROLS, N_CONTROLS, clip, controls, neutral
-from .expressions import EXPRESSION_POSES, GAZE_POSES
-from .config import RigConfig
-from .frame import FaceFrame, face_frame
-from .indices import _EXPRESSION_ROWS, _I, _SHARED_FROM, POSES  # noqa: F401 - the private rows: web.bundle, tests
-from .lids import eyeball_parts
-from .limits import FaceNotAnimatable, _corner_controls  # noqa: F401 - _corner_controls: tests
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .assembly import Rig
+    from .cache import cached_rig, rig_key
+    from .config import RigConfig
+    from .control import CONTROL_NAMES, CONTROLS, N_CONTROLS, clip, controls, neutral
+    from .expressions import EXPRESSION_POSES, GAZE_POSES
+    from .frame import FaceFrame, face_frame
+    from .indices import _EXPRESSION_ROWS, _I, _SHARED_FROM, POSES  # noqa: F401 - the private rows: web.bundle, tests
+    from .lids import eyeball_parts
+    from .limits import FaceNotAnimatable, _corner_controls  # noqa: F401 - _corner_controls: tests
+
+# Which module defines each name: imported on first use, so that a command that only reads the
+# controls (a still at rest, ``facemap render --help``) does not pay for the rig's assembly and cache.
+_EXPORTS = {
+    "Rig": "assembly", "cached_rig": "cache", "rig_key": "cache", "RigConfig": "config",
+    "CONTROL_NAMES": "control", "CONTROLS": "control", "N_CONTROLS": "control", "clip": "control",
+    "controls": "control", "neutral": "control", "EXPRESSION_POSES": "expressions", "GAZE_POSES": "expressions",
+    "FaceFrame": "frame", "face_frame": "frame", "_EXPRESSION_ROWS": "indices", "_I": "indices",
+    "_SHARED_FROM": "indices", "POSES": "indices", "eyeball_parts": "lids", "FaceNotAnimatable": "limits",
+    "_corner_controls": "limits",
+}
 
 __all__ = ["Rig", "RigConfig", "FaceNotAnimatable", "FaceFrame", "face_frame", "eyeball_parts", "POSES",
            "CONTROLS", "CONTROL_NAMES", "N_CONTROLS", "controls", "neutral", "clip",
            "EXPRESSION_POSES", "GAZE_POSES", "cached_rig", "rig_key"]
+
+
+def __getattr__(name: str) -> Any:
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'facemap.rig' has no attribute {name!r}")
+    value = getattr(import_module(f".{mod}", __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})
