@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import numpy as np
 import pytest
@@ -259,7 +261,7 @@ def test_stored_glasses_equal_found_ones(astronaut, tmp_path):
         d = tmp_path / ("glassy" if has else "bare")
         fresh = with_glasses(photo, wf)
         first = cached_glasses(photo, wf, directory=d)
-        (stored,) = d.glob("glasses-*.npz")
+        (stored,) = d.glob("glasses-*.json")
         second = cached_glasses(photo, wf, directory=d)
         for got in (first, second):
             assert (GROUP in got.groups) is has
@@ -269,10 +271,22 @@ def test_stored_glasses_equal_found_ones(astronaut, tmp_path):
         if not has:
             assert second is wf  # no frame: the wireframe itself, as with_glasses gives it
         # a stored answer under another key (or a broken file) is not taken: found again, and stored again
-        np.savez(stored, key=np.array("another"), glasses=np.arange(3, dtype=np.int32))
+        good = stored.read_bytes()
+        stored.write_text(json.dumps({"key": "another", "glasses": [0, 1, 2]}))
         again = cached_glasses(photo, wf, directory=d)
         assert (GROUP in again.groups) is has
-        stored.write_bytes(b"not an npz")
-        assert (GROUP in cached_glasses(photo, wf, directory=d).groups) is has
+        assert stored.read_bytes() == good  # stored again
+        for spoiled in (b"not json", b"[1, 2]", json.dumps({**json.loads(good), GROUP: [len(wf.nodes)]}).encode(),
+                        json.dumps({**json.loads(good), GROUP: "abc"}).encode()):
+            stored.write_bytes(spoiled)
+            assert (GROUP in cached_glasses(photo, wf, directory=d).groups) is has
+            assert stored.read_bytes() == good
     # the glassy photo's answer is not the bare one's: the key holds the pixels
-    assert {p.name for p in (tmp_path / "glassy").glob("*.npz")} != {p.name for p in (tmp_path / "bare").glob("*.npz")}
+    assert {p.name for p in (tmp_path / "glassy").glob("*.json")} != {p.name for p in (tmp_path / "bare").glob("*.json")}
+
+
+def test_the_glasses_cache_names_the_finders_groups():
+    """The look cache reads stored glasses without importing the finder: its group names are the finder's."""
+    from facemap.store.lookcache import _GLASSES_GROUPS
+
+    assert _GLASSES_GROUPS == (GROUP, OPAQUE_GROUP)

@@ -7,7 +7,7 @@ pixels, the fitted wireframe, the irises and the code that measures it, so it
 is stored under ``$FACEMAP_CACHE/looks/<key>.pickle`` (beside the fits and
 rigs) and loaded the next time.  :func:`cached_glasses` does the same for the
 glasses a photo's frame shows (:func:`facemap.look.glasses.with_glasses`, about
-35 ms of a still), stored as plain node arrays.
+35 ms of a still), stored as plain node indices (JSON).
 
 The key hashes the photo's array, the wireframe's arrays, the irises and the
 source of every module the look is measured with (``facemap/look/``,
@@ -19,6 +19,7 @@ only files owned by this user are loaded, since a pickle runs code when loaded.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import sys
 from functools import lru_cache
@@ -105,6 +106,11 @@ def cached_look(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = No
     return look
 
 
+#: the groups :func:`facemap.look.glasses.with_glasses` adds (its GROUP and OPAQUE_GROUP; tests/test_glasses.py
+#: holds them equal): named here so that a stored answer is read without importing the glasses finder
+_GLASSES_GROUPS = ("glasses", "glasses_opaque")
+
+
 def cached_glasses(photo_bgr: np.ndarray, wireframe, *, directory: str | os.PathLike | None = None):
     """``with_glasses(photo_bgr, wireframe)``: the groups it adds loaded if stored, else found and stored.
 
@@ -121,39 +127,40 @@ def cached_glasses(photo_bgr: np.ndarray, wireframe, *, directory: str | os.Path
     Wireframe
         Equal to :func:`facemap.look.glasses.with_glasses`'s: ``wireframe`` itself
         when the photo shows no frame, else a copy with the groups ``glasses``
-        (and ``glasses_opaque``).  Stored as an ``.npz`` of int32 node indices
-        (no pickle: any owner's file may be read).
+        (and ``glasses_opaque``).  Stored as JSON lists of node indices (no
+        pickle: any owner's file may be read; JSON, not ``.npz``, so that a still
+        does not import ``zipfile`` for a few hundred numbers).
     """
     from ..errors import FacemapError
-    from ..look.glasses import GROUP, OPAQUE_GROUP, with_glasses
     from ..types import Wireframe
 
-    if GROUP in wireframe.groups:
+    if _GLASSES_GROUPS[0] in wireframe.groups:
         return wireframe
     photo = np.asarray(photo_bgr)
     key = look_key(photo, wireframe, None)
-    path = _directory(directory) / f"glasses-{key}.npz"
+    path = _directory(directory) / f"glasses-{key}.json"
+    n = len(wireframe.nodes)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if str(z["key"]) == key:
-                added = {name: np.asarray(z[name], np.int32) for name in (GROUP, OPAQUE_GROUP) if name in z.files}
+        stored = json.loads(path.read_bytes())
+        if stored["key"] == key:
+            added = {name: np.asarray(stored[name], np.int32) for name in _GLASSES_GROUPS if name in stored}
+            if all(a.ndim == 1 and np.all((a >= 0) & (a < n)) for a in added.values()):
                 if not added:
                     return wireframe
                 return Wireframe(wireframe.nodes, wireframe.triangles, wireframe.layers,
                                  {**wireframe.groups, **added}, wireframe.ibug68)
-    except (OSError, ValueError, KeyError, EOFError):
+    except (OSError, ValueError, KeyError, TypeError):
         pass  # missing, unreadable or stale: look again
-    out = with_glasses(photo, wireframe)
-    added = {name: np.asarray(out.groups[name], np.int32) for name in (GROUP, OPAQUE_GROUP) if name in out.groups}
-    try:
-        import io
+    from ..look.glasses import with_glasses
 
+    out = with_glasses(photo, wireframe)
+    added_lists = {name: np.asarray(out.groups[name]).astype(int).tolist()
+                   for name in _GLASSES_GROUPS if name in out.groups}
+    try:
         from ..files import write_atomic
 
-        buf = io.BytesIO()
-        np.savez(buf, key=np.array(key), **added)
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, buf.getvalue())
+        write_atomic(path, json.dumps({"key": key, **added_lists}).encode())
     except (OSError, FacemapError) as e:
         print(f"facemap: note: cannot store the glasses in {path.parent} ({e})", file=sys.stderr)
     return out
