@@ -26,7 +26,6 @@ drawing with it.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import threading
 import warnings
@@ -206,27 +205,72 @@ def _unbind_current() -> None:
     _state.current = None
 
 
+def _load_library(name: str, sonames: tuple[str, ...]) -> ctypes.CDLL | None:
+    """The shared library ``name``: by its usual sonames first, else where ``ctypes.util.find_library`` finds it.
+
+    The sonames first, since ``find_library`` runs ``ldconfig -p`` (and on a miss
+    the compiler) in subprocesses: about 13 ms, which every still paid when it
+    released its EGL context.  None when neither finds it.
+    """
+    for soname in sonames:
+        try:
+            return ctypes.CDLL(soname)
+        except OSError:
+            continue
+    from ctypes.util import find_library
+
+    path = find_library(name)
+    if path is None:
+        return None
+    try:
+        return ctypes.CDLL(path)
+    except OSError:
+        return None
+
+
 def _egl_unbind() -> None:
     """Release whatever EGL context is current on this thread (no-op without EGL)."""
     global _libegl
     if _libegl is None:
-        try:
-            _libegl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+        lib = _load_library("EGL", ("libEGL.so.1", "libEGL.so"))
+        if lib is None:
+            _libegl = False
+        else:
+            _libegl = lib
             _libegl.eglGetCurrentDisplay.restype = ctypes.c_void_p
             _libegl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
             _libegl.eglMakeCurrent.restype = ctypes.c_uint
-        except OSError:
-            _libegl = False
     if _libegl:
         dpy = _libegl.eglGetCurrentDisplay()
         if dpy:
             _libegl.eglMakeCurrent(dpy, None, None, None)
 
 
+#: The libraries glcontext's EGL backend opens, by their sonames (what ``find_library`` names on Linux)
+_EGL_SONAMES = {"libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
+
+
+def _egl_libraries() -> dict[str, str]:
+    """glcontext's ``libgl``/``libegl`` arguments: the sonames, where both load.
+
+    Without them glcontext asks ``ctypes.util.find_library`` for each, which
+    runs ``ldconfig -p`` in a subprocess twice: about 25 ms of every context
+    made (a still's whole start is a few hundred).  Where a soname does not
+    load (a system naming them otherwise) glcontext looks them up as before;
+    its ``GLCONTEXT_LINUX_LIBGL``/``GLCONTEXT_LINUX_LIBEGL`` settings win either way.
+    """
+    for soname in _EGL_SONAMES.values():
+        try:
+            ctypes.CDLL(soname)  # loaded once: glcontext's dlopen of it then costs nothing
+        except OSError:
+            return {}
+    return dict(_EGL_SONAMES)
+
+
 def _make_egl() -> GLContext:
     _unbind_current()
     try:
-        ctx = moderngl.create_standalone_context(backend="egl", require=GL_REQUIRE)
+        ctx = moderngl.create_standalone_context(backend="egl", require=GL_REQUIRE, **_egl_libraries())
     except Exception as e:  # glcontext raises plain Exceptions with the EGL error text
         raise GLBackendError(f"EGL context failed ({_one_line(e)}); {_HOWTO['egl']}") from None
     return GLContext(ctx, "egl", unbind=_egl_unbind)
@@ -258,15 +302,7 @@ class _OSMesaLoader:
     _SIZE = 16
 
     def __init__(self) -> None:
-        path = ctypes.util.find_library("OSMesa")
-        candidates = [p for p in (path, "libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so") if p]
-        lib = None
-        for c in candidates:
-            try:
-                lib = ctypes.CDLL(c)
-                break
-            except OSError:
-                continue
+        lib = _load_library("OSMesa", ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"))
         if lib is None:
             raise GLBackendError(f"libOSMesa not found; {_HOWTO['osmesa']}")
         self._lib = lib
