@@ -154,9 +154,14 @@ class MeshData:
 def _edges(tris: np.ndarray) -> np.ndarray:
     if len(tris) == 0:
         return np.zeros((0, 2), np.uint32)
-    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]).astype(np.int64)
     e.sort(axis=1)
-    return np.unique(e, axis=0).astype(np.uint32)
+    # np.unique(e, axis=0)'s rows in its order, through one sorted key per edge: np.unique would
+    # import numpy.ma (about 8 ms of a still) to ask whether the array is masked
+    n = int(e.max()) + 1
+    key = np.sort(e[:, 0] * n + e[:, 1])
+    key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+    return np.stack([key // n, key % n], axis=1).astype(np.uint32)
 
 
 def build_mesh(wireframe: Mesh, image_size: tuple[int, int], *, scale: float | None = None) -> MeshData:
@@ -183,8 +188,11 @@ def build_mesh(wireframe: Mesh, image_size: tuple[int, int], *, scale: float | N
         "skin": np.vstack([wf.layer("skin"), wf.layer("surround")]),
     }
     tris = {k: np.ascontiguousarray(v, dtype=np.uint32) for k, v in tris.items()}
-    shared = np.intersect1d(np.unique(np.vstack([tris[k] for k in ("cavity", "upper_teeth", "lower_teeth")])),
-                            np.unique(np.vstack([tris["eyeballs"], tris["skin"]])))
+    # node masks rather than np.unique (which imports numpy.ma): the same sorted shared nodes
+    used = np.zeros((2, len(rest)), bool)
+    used[0, np.vstack([tris[k] for k in ("cavity", "upper_teeth", "lower_teeth")])] = True
+    used[1, np.vstack([tris["eyeballs"], tris["skin"]])] = True
+    shared = np.flatnonzero(used[0] & used[1])
     if len(shared):
         raise ValueError(f"mouth-interior layers share nodes with the skin or eyeballs, e.g. {shared[:5].tolist()}")
     inner = np.vstack([tris[k] for k in DRAW_ORDER if k != "skin"])

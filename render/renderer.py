@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import cv2
 import moderngl
 import numpy as np
-from PIL import Image
 
 from .errors import RenderError
 from .fringe import Fringe, build_fringe
@@ -107,6 +106,8 @@ def linear_photo(rgba: np.ndarray, size: tuple[int, int] | None = None) -> np.nd
         out[..., :3] = _SRGB_TO_U16[rgba[..., :3]]
         return out
     lin = _SRGB_TO_LINEAR[rgba[..., :3]]
+    from PIL import Image  # here: a still at the photo's size does not import Pillow
+
     small = np.empty((h, w, 3), np.float32)
     for c in range(3):  # Pillow resamples 32-bit float images one channel at a time
         small[..., c] = np.asarray(Image.fromarray(np.ascontiguousarray(lin[..., c]), "F").resize(
@@ -251,7 +252,7 @@ class Renderer:
         # per node: rest position (pixels, exact) and which eye, for the eye shader's rest frame
         eye_attr = np.zeros((n, 3), np.float32)
         eye_attr[:, :2] = m.rest
-        eye_attr[np.unique(self._wireframe.layer("eyeball_r")), 2] = 1.0
+        eye_attr[self._wireframe.layer("eyeball_r").ravel(), 2] = 1.0
         self._eye_static = keep(ctx.buffer(eye_attr.tobytes()))
         # (vertex array, program, attributes, index buffer): made once per program set (_layers)
         self._geometry: list[tuple[str, str, list, moderngl.Buffer]] = []
