@@ -26,7 +26,8 @@ from facemap.errors import FacemapError
 
 from render.errors import RenderError
 
-__all__ = ["add_commands", "parse_size", "parse_controls", "load_photo_and_wireframe", "write_image"]
+__all__ = ["add_commands", "parse_size", "parse_controls", "load_photo_and_wireframe", "write_image",
+           "encode_image"]
 
 _POSE_NAMES = ("rest", "jaw-open", "smile", "blink", "sad", "surprised", "angry", "disgusted", "brows-up", "frown",
                "look-left", "look-right", "look-up", "look-down")
@@ -131,6 +132,13 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: i
 
     ``png_compression`` (0-9) trades a PNG's size for encoding time (OpenCV's default otherwise).
     """
+    from facemap.files import write_atomic
+
+    return write_atomic(path, encode_image(path, rgba, png_compression=png_compression))
+
+
+def encode_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: int | None = None) -> bytes:
+    """The file :func:`write_image` writes for ``rgba`` (H, W, 4) at ``path``: its bytes, in the extension's format."""
     import cv2
 
     path = Path(path)
@@ -144,9 +152,37 @@ def write_image(path: str | os.PathLike, rgba: np.ndarray, *, png_compression: i
         ok = False
     if not ok:
         raise RenderError(f"{path}: cannot write images of type {ext!r} (use .png or .jpg)")
-    from facemap.files import write_atomic
+    return buf.tobytes()
 
-    return write_atomic(path, buf.tobytes())
+
+class _Encoding:
+    """:func:`encode_image` in a thread of its own (OpenCV's encoder lets go of the GIL), its bytes from :meth:`result`.
+
+    A still encodes its frame while the renderer releases its GL objects and
+    context, instead of after.
+    """
+
+    def __init__(self, path: str | os.PathLike, rgba: np.ndarray) -> None:
+        import threading
+
+        self._out: bytes | None = None
+        self._error: BaseException | None = None
+        # the renderer's own read-back buffer: releasing the renderer leaves it, and nothing draws into it again
+        self._thread = threading.Thread(target=self._run, args=(path, rgba), name="facemap-encode")
+        self._thread.start()
+
+    def _run(self, path, rgba) -> None:
+        try:
+            self._out = encode_image(path, rgba)
+        except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread
+            self._error = e
+
+    def result(self) -> bytes:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        assert self._out is not None
+        return self._out
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -172,10 +208,12 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
         irises = irises_for(photo, wf)
     with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend, irises=irises) as r:
-        rgba = r.render(nodes, overlay=args.wireframe)
-        out = write_image(args.output, rgba)
+        encoding = _Encoding(args.output, r.render(nodes, overlay=args.wireframe))
         w, h = r.size
         backend = r.backend
+    from facemap.files import write_atomic
+
+    out = write_atomic(args.output, encoding.result())
     what = args.pose + "".join(f" {k}={v:g}" for k, v in overrides.items())
     print(f"rendered {what} {w}x{h} ({backend}) -> {out}")
     return 0
