@@ -36,7 +36,7 @@ import moderngl
 from .errors import GLBackendError
 
 __all__ = ["GLContext", "BACKENDS", "ENV_VAR", "create_offscreen", "rasterise_in_calling_thread", "create_window", "backend_order",
-           "bind_default_framebuffer"]
+           "bind_default_framebuffer", "warm_egl"]
 
 BACKENDS = ("egl", "osmesa", "glfw")
 ENV_VAR = "FACEMAP_GL"
@@ -267,7 +267,69 @@ def _egl_libraries() -> dict[str, str]:
     return dict(_EGL_SONAMES)
 
 
+_EGL_PLATFORM_DEVICE_EXT = 0x313F
+_warming: threading.Thread | None = None
+
+
+def warm_egl(backend: str | None = None) -> None:
+    """Start initialising EGL's display in a thread of its own, for the EGL context made next.
+
+    Initialising the display loads Mesa's driver and LLVM and sets up llvmpipe
+    (most of a bare EGL start); the calls go through ctypes, which lets go of
+    the GIL, so this runs beside the caller's own imports and file reading.
+    The context (:func:`create_offscreen`) then finds the display initialised:
+    it waits for this thread first, and asks for the same display glcontext
+    does (the first EGL device, or ``$GLCONTEXT_DEVICE_INDEX``'s).  Nothing
+    happens unless ``backend`` (or ``$FACEMAP_GL``) leaves EGL first to try.
+    Any failure here is silent: the context's own start reports it.  Call it
+    after :func:`rasterise_in_calling_thread`, if at all (llvmpipe reads
+    ``LP_NUM_THREADS`` when the display is initialised).
+    """
+    global _warming
+    try:
+        first = backend_order(backend)[0]
+    except GLBackendError:
+        return  # create_offscreen says why
+    if first != "egl" or _warming is not None:
+        return
+    _warming = threading.Thread(target=_initialise_egl_display, name="facemap-egl-warm")
+    _warming.start()
+
+
+def _initialise_egl_display() -> None:
+    try:
+        ctypes.CDLL(_EGL_SONAMES["libgl"])  # glcontext loads it for the GL functions: loaded here, it costs nothing then
+        egl = ctypes.CDLL(_EGL_SONAMES["libegl"])
+        egl.eglGetProcAddress.restype = ctypes.c_void_p
+        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+        query = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+        platform = egl.eglGetProcAddress(b"eglGetPlatformDisplayEXT")
+        if not query or not platform:
+            return
+        query_devices = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
+                                         ctypes.POINTER(ctypes.c_int))(query)
+        platform_display = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p)(platform)
+        devices, count = (ctypes.c_void_p * 32)(), ctypes.c_int(0)
+        index = int(os.environ.get("GLCONTEXT_DEVICE_INDEX", "0"))
+        if not query_devices(32, devices, ctypes.byref(count)) or not 0 <= index < count.value:
+            return
+        display = platform_display(_EGL_PLATFORM_DEVICE_EXT, devices[index], None)
+        if display:
+            egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+            egl.eglInitialize(display, None, None)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _wait_for_warming() -> None:
+    global _warming
+    if _warming is not None:
+        _warming.join()
+        _warming = None
+
+
 def _make_egl() -> GLContext:
+    _wait_for_warming()
     _unbind_current()
     try:
         ctx = moderngl.create_standalone_context(backend="egl", require=GL_REQUIRE, **_egl_libraries())

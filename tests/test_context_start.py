@@ -29,6 +29,7 @@ print(json.dumps({"started": started, "renderer": renderer}))
 
 def _run(code: str, cwd: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT))  # run elsewhere, so that this checkout's render is the one imported
+    env.pop("FACEMAP_GL", None)  # EGL is what these tests are about
     r = subprocess.run([sys.executable, "-c", code], env=env, cwd=cwd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.splitlines()[-1])
@@ -48,3 +49,16 @@ def test_a_soname_that_does_not_load_leaves_the_lookup_to_glcontext(tmp_path):
     got = _run(code, tmp_path)
     assert got["renderer"]
     assert got["started"]  # find_library's ldconfig: the old way still works
+
+
+def test_an_egl_display_warmed_in_a_thread_gives_the_same_context(tmp_path):
+    """warm_egl initialises EGL beside the caller's work; the context made next waits for it and works."""
+    code = ("import render.context as c\n"
+            "c.warm_egl('osmesa')\n"
+            "assert c._warming is None  # another backend first: nothing to warm\n"
+            "c.warm_egl(None)\n"
+            "assert c._warming is not None\n" + _CHILD.replace('create_offscreen("egl")', 'create_offscreen(None)')
+            + "assert c._warming is None\n")
+    got = _run(code, tmp_path)
+    assert got["renderer"]
+    assert got["started"] == []

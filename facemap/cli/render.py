@@ -191,6 +191,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from render.offscreen import OffscreenRenderer
 
     overrides = parse_controls(args.controls) if args.controls is not None else {}  # before any slow work
+    from render.context import warm_egl
+
+    warm_egl(args.backend)  # the GL driver loads while the photo, the fit and the renderer's modules do
     photo, wf = load_photo_and_wireframe(args.photo, args.fit, args.refit, args.face)
     vec = POSES[args.pose].copy()
     for name, x in overrides.items():
