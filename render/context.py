@@ -298,7 +298,6 @@ def warm_egl(backend: str | None = None) -> None:
 
 def _initialise_egl_display() -> None:
     try:
-        ctypes.CDLL(_EGL_SONAMES["libgl"])  # glcontext loads it for the GL functions: loaded here, it costs nothing then
         egl = ctypes.CDLL(_EGL_SONAMES["libegl"])
         egl.eglGetProcAddress.restype = ctypes.c_void_p
         egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
