@@ -36,8 +36,8 @@ with open(out, "w") as f:
     json.dump({"code": code, "modules": sorted(sys.modules), "started": started}, f)
 """
 
-NOT_IN_A_STILL = ("PIL", "numpy.ma", "zipfile", "scipy", "facemap.look.glasses", "facemap.rig.assembly",
-                  "facemap.rig.cache", "facemap.mapping", "facemap.speech", "facemap.video")
+NOT_IN_A_STILL = ("PIL", "numpy.ma", "zipfile", "scipy", "traceback", "facemap.look.glasses", "facemap.rig.assembly",
+                  "facemap.rig.cache", "facemap.store.fitcache", "facemap.mapping", "facemap.speech", "facemap.video")
 
 
 def test_a_stored_still_imports_only_what_it_draws_with(tmp_path, astronaut_face):

@@ -10,7 +10,6 @@ import signal
 import sys
 import tempfile
 import threading
-import traceback
 
 from ..errors import REPORTED, Interrupted, UsageError
 
@@ -201,6 +200,8 @@ _SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 def _write_traceback(e: BaseException, argv: list[str] | None) -> str:
     """Write ``e``'s traceback (and the command line) to a new file in the temporary folder; its path."""
+    import traceback  # here: only a bug needs it
+
     text = (f"facemap {' '.join(sys.argv[1:] if argv is None else argv)}\n"
             + "".join(traceback.format_exception(type(e), e, e.__traceback__)))
     try:

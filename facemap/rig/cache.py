@@ -24,7 +24,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from ..files import read_cached_pickle, write_cached_pickle
-from ..store.fitcache import cache_dir as _fit_dir
+from ..store import cache_root
 
 __all__ = ["cached_rig", "rig_key"]
 
@@ -59,7 +59,7 @@ def rig_key(wireframe, config=None) -> str:
 
 
 def _directory(directory) -> Path:
-    return Path(directory) if directory is not None else _fit_dir().parent / "rigs"
+    return Path(directory) if directory is not None else cache_root() / "rigs"
 
 
 def cached_rig(wireframe, config=None, *, directory: str | os.PathLike | None = None):

@@ -49,10 +49,9 @@ __all__ = ["CachedFit", "cache_dir", "cached_fit", "fit_key", "photo_digest", "s
 
 def cache_dir() -> Path:
     """Directory of cached fits: ``$FACEMAP_CACHE/fits`` (default ``~/.cache/facemap/fits``)."""
-    env = os.environ.get("FACEMAP_CACHE")
-    if env:
-        return Path(env) / "fits"
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "facemap" / "fits"
+    from . import cache_root
+
+    return cache_root() / "fits"
 
 
 def photo_digest(path: str | os.PathLike) -> str:

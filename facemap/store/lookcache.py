@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import read_cached_pickle, write_cached_pickle
-from .fitcache import cache_dir as _fit_dir
+from . import cache_root
 
 __all__ = ["cached_look", "cached_glasses", "look_key"]
 
@@ -71,7 +71,7 @@ def look_key(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = None)
 
 
 def _directory(directory) -> Path:
-    return Path(directory) if directory is not None else _fit_dir().parent / "looks"
+    return Path(directory) if directory is not None else cache_root() / "looks"
 
 
 def cached_look(photo_bgr: np.ndarray, wireframe, irises: np.ndarray | None = None, *,
