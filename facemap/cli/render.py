@@ -210,7 +210,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
         from facemap.mapping.iris import irises_for
 
         irises = irises_for(photo, wf)
-    with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend, irises=irises) as r:
+    from facemap.store.lookcache import cached_look
+
+    # the look (what the renderer would ask the provider for) before the context: its reading
+    # joins the photo's and the fit's beside the EGL warm-up
+    look = cached_look(photo, wf, irises)
+    with OffscreenRenderer(photo, wf, size=args.size, msaa=args.msaa, backend=args.backend, irises=irises,
+                           look=look) as r:
         encoding = _Encoding(args.output, r.render(nodes, overlay=args.wireframe))
         w, h = r.size
         backend = r.backend
