@@ -11,8 +11,10 @@ read-only baseline tree gets bytecode too, as a user's install has) and
 stores the rig.  The stills of both checkouts are compared byte for byte.
 
 Run: ``python bench/still.py [--runs 15] [--baseline /work/base]``.  Prints
-the medians per checkout and photo, as a multiple of the bare start, and
-one JSON line.
+the medians per checkout and photo, as a multiple of the bare start; the
+median of each round's still over that round's bare start (steadier when the
+load drifts); the same for CPU time (user + system, the subprocesses the bare
+start's ``ldconfig`` runs included); and one JSON line.
 
 Measured 2026-12-19 (load average 8.4 on the 2 cores, 11 runs), issue 22's start before against
 after (the stored look, one CLI module per command): bare start 0.626 s; astronaut 1.133 -> 0.926 s
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -44,10 +47,16 @@ def _photos() -> dict[str, Path]:
     return photos
 
 
+_CPU: list[float] = []  # the CPU seconds (user + system) of each _timed command, in order
+
+
 def _timed(cmd: list[str], cwd: Path, env: dict) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    _CPU.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd[:5])}... failed: {r.stderr.strip()[-500:]}")
     return dt
@@ -80,14 +89,18 @@ def main() -> None:
         same = {p: (d / f"this-{p}.png").read_bytes() == (d / f"baseline-{p}.png").read_bytes()
                 for p in photos} if "baseline" in checkouts else {}
         bare: list[float] = []
+        bare_cpu: list[float] = []
         times: dict = {(n, p): [] for n in checkouts for p in photos}
+        cpu: dict = {(n, p): [] for n in checkouts for p in photos}
         for _ in range(a.runs):
             bare.append(_timed([sys.executable, "-c", BARE], d, env))
+            bare_cpu.append(_CPU[-1])
             for p, photo in photos.items():
                 for name, co in checkouts.items():
                     times[name, p].append(_timed(
                         [sys.executable, "-m", "facemap", "render", str(photo), "--fit", str(fits[name, p]),
                          "-o", str(d / "o.png")], co, dict(env, PYTHONPATH=str(co))))
+                    cpu[name, p].append(_CPU[-1])
     bare_s = float(np.median(bare))
     out: dict = {"bare_s": round(bare_s, 3), "runs": a.runs, "load": os.getloadavg()[0]}
     print(f"bare EGL start {bare_s:.3f} s (median of {a.runs}); load {os.getloadavg()[0]:.2f}")
@@ -95,8 +108,14 @@ def main() -> None:
         out[name] = {}
         for p in photos:
             m = float(np.median(times[name, p]))
+            # under load the medians drift apart: each round's still against that round's bare start too
+            paired = float(np.median(np.array(times[name, p]) / np.array(bare)))
+            c = float(np.median(np.array(cpu[name, p]) / np.array(bare_cpu)))
             out[name][p] = round(m, 3)
-            print(f"{name:8s} {p:10s} still {m:.3f} s = {m / bare_s:.2f}x the bare start")
+            out[name][p + "_paired"] = round(paired, 3)
+            out[name][p + "_cpu"] = round(c, 3)
+            print(f"{name:8s} {p:10s} still {m:.3f} s = {m / bare_s:.2f}x the bare start "
+                  f"(per round {paired:.2f}x; CPU time {c:.2f}x)")
     if same:
         out["byte_identical"] = same
         print("stills byte-identical to the baseline's: " + ", ".join(f"{p} {s}" for p, s in same.items()))

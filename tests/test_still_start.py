@@ -61,3 +61,25 @@ def test_a_stored_still_imports_only_what_it_draws_with(tmp_path, astronaut_face
     assert got["started"] == []
     a, b = (cv2.imread(str(tmp_path / n), cv2.IMREAD_UNCHANGED) for n in ("first.png", "second.png"))
     assert a is not None and a.shape == (256, 256, 3) and np.array_equal(a, b)
+
+
+def test_a_still_leaves_the_cycle_collector_as_it_found_it(tmp_path, astronaut_face, gl_context):
+    """The still turns Python's cycle collector off while it draws, and on again after (the CLI runs in tests too)."""
+    import gc
+
+    from facemap.cli.main import main
+
+    photo, wf = astronaut_face
+    jpg, fit = tmp_path / "face.jpg", tmp_path / "fit.json"
+    cv2.imwrite(str(jpg), photo)
+    save_fit(Fit(wireframe=wf, width=256, height=256, features=np.zeros((5, 2))), fit)
+    try:
+        for enabled in (True, False):
+            (gc.enable if enabled else gc.disable)()
+            assert main(["render", str(jpg), "--fit", str(fit), "-o", str(tmp_path / "o.png")]) == 0
+            assert gc.isenabled() is enabled
+            assert main(["render", str(jpg), "--fit", str(fit), "-o", str(tmp_path / "o.bad")]) == 1  # an error too
+            assert gc.isenabled() is enabled
+    finally:
+        gc.enable()
+        gl_context.make_current()

@@ -186,6 +186,20 @@ class _Encoding:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
+    import gc
+
+    # One frame and the command is done: Python's cycle collector would only walk the objects of the
+    # modules this imports again and again (about 5% of a still's instructions); on again after it
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return _render_still(args)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _render_still(args: argparse.Namespace) -> int:
     from facemap.rig import POSES
 
     from render.offscreen import OffscreenRenderer
