@@ -19,6 +19,14 @@ start's ``ldconfig`` runs included); and one JSON line.
 Measured 2026-12-19 (load average 8.4 on the 2 cores, 11 runs), issue 22's start before against
 after (the stored look, one CLI module per command): bare start 0.626 s; astronaut 1.133 -> 0.926 s
 (1.81x -> 1.48x the bare start), audrey 1.414 -> 0.980 s (2.26x -> 1.57x); stills byte-identical.
+
+Measured 2026-12-20 (load average 2.8, 21 runs), the starting commit against helper h22still's
+(a plain JPEG read by OpenCV, no Pillow, numpy.ma or ldconfig subprocess, the EGL display
+initialised beside the imports, the frame encoded while the context is released): bare start
+0.254 s; astronaut 0.384 -> 0.353 s (1.51x -> 1.39x; per round 1.65x -> 1.49x; CPU 1.57x -> 1.37x),
+audrey 0.431 -> 0.355 s (1.70x -> 1.40x; per round 1.83x -> 1.63x; CPU 1.71x -> 1.47x); stills
+byte-identical.  Under callgrind (load-free instruction counts): bare 655 M, astronaut 1323 -> 1077 M,
+audrey 1429 -> 1152 M.
 """
 
 from __future__ import annotations
