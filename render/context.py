@@ -26,7 +26,6 @@ drawing with it.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import threading
 import warnings
@@ -37,7 +36,7 @@ import moderngl
 from .errors import GLBackendError
 
 __all__ = ["GLContext", "BACKENDS", "ENV_VAR", "create_offscreen", "rasterise_in_calling_thread", "create_window", "backend_order",
-           "bind_default_framebuffer"]
+           "bind_default_framebuffer", "warm_egl"]
 
 BACKENDS = ("egl", "osmesa", "glfw")
 ENV_VAR = "FACEMAP_GL"
@@ -206,27 +205,133 @@ def _unbind_current() -> None:
     _state.current = None
 
 
+def _load_library(name: str, sonames: tuple[str, ...]) -> ctypes.CDLL | None:
+    """The shared library ``name``: by its usual sonames first, else where ``ctypes.util.find_library`` finds it.
+
+    The sonames first, since ``find_library`` runs ``ldconfig -p`` (and on a miss
+    the compiler) in subprocesses: about 13 ms, which every still paid when it
+    released its EGL context.  None when neither finds it.
+    """
+    for soname in sonames:
+        try:
+            return ctypes.CDLL(soname)
+        except OSError:
+            continue
+    from ctypes.util import find_library
+
+    path = find_library(name)
+    if path is None:
+        return None
+    try:
+        return ctypes.CDLL(path)
+    except OSError:
+        return None
+
+
 def _egl_unbind() -> None:
     """Release whatever EGL context is current on this thread (no-op without EGL)."""
     global _libegl
     if _libegl is None:
-        try:
-            _libegl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+        lib = _load_library("EGL", ("libEGL.so.1", "libEGL.so"))
+        if lib is None:
+            _libegl = False
+        else:
+            _libegl = lib
             _libegl.eglGetCurrentDisplay.restype = ctypes.c_void_p
             _libegl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
             _libegl.eglMakeCurrent.restype = ctypes.c_uint
-        except OSError:
-            _libegl = False
     if _libegl:
         dpy = _libegl.eglGetCurrentDisplay()
         if dpy:
             _libegl.eglMakeCurrent(dpy, None, None, None)
 
 
+#: The libraries glcontext's EGL backend opens, by their sonames (what ``find_library`` names on Linux)
+_EGL_SONAMES = {"libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
+
+
+def _egl_libraries() -> dict[str, str]:
+    """glcontext's ``libgl``/``libegl`` arguments: the sonames, where both load.
+
+    Without them glcontext asks ``ctypes.util.find_library`` for each, which
+    runs ``ldconfig -p`` in a subprocess twice: about 25 ms of every context
+    made (a still's whole start is a few hundred).  Where a soname does not
+    load (a system naming them otherwise) glcontext looks them up as before;
+    its ``GLCONTEXT_LINUX_LIBGL``/``GLCONTEXT_LINUX_LIBEGL`` settings win either way.
+    """
+    for soname in _EGL_SONAMES.values():
+        try:
+            ctypes.CDLL(soname)  # loaded once: glcontext's dlopen of it then costs nothing
+        except OSError:
+            return {}
+    return dict(_EGL_SONAMES)
+
+
+_EGL_PLATFORM_DEVICE_EXT = 0x313F
+_warming: threading.Thread | None = None
+
+
+def warm_egl(backend: str | None = None) -> None:
+    """Start initialising EGL's display in a thread of its own, for the EGL context made next.
+
+    Initialising the display loads Mesa's driver and LLVM and sets up llvmpipe
+    (most of a bare EGL start); the calls go through ctypes, which lets go of
+    the GIL, so this runs beside the caller's own imports and file reading.
+    The context (:func:`create_offscreen`) then finds the display initialised:
+    it waits for this thread first, and asks for the same display glcontext
+    does (the first EGL device, or ``$GLCONTEXT_DEVICE_INDEX``'s).  Nothing
+    happens unless ``backend`` (or ``$FACEMAP_GL``) leaves EGL first to try.
+    Any failure here is silent: the context's own start reports it.  Call it
+    after :func:`rasterise_in_calling_thread`, if at all (llvmpipe reads
+    ``LP_NUM_THREADS`` when the display is initialised).
+    """
+    global _warming
+    try:
+        first = backend_order(backend)[0]
+    except GLBackendError:
+        return  # create_offscreen says why
+    if first != "egl" or _warming is not None:
+        return
+    _warming = threading.Thread(target=_initialise_egl_display, name="facemap-egl-warm")
+    _warming.start()
+
+
+def _initialise_egl_display() -> None:
+    try:
+        egl = ctypes.CDLL(_EGL_SONAMES["libegl"])
+        egl.eglGetProcAddress.restype = ctypes.c_void_p
+        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+        query = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+        platform = egl.eglGetProcAddress(b"eglGetPlatformDisplayEXT")
+        if not query or not platform:
+            return
+        query_devices = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
+                                         ctypes.POINTER(ctypes.c_int))(query)
+        platform_display = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p)(platform)
+        devices, count = (ctypes.c_void_p * 32)(), ctypes.c_int(0)
+        index = int(os.environ.get("GLCONTEXT_DEVICE_INDEX", "0"))
+        if not query_devices(32, devices, ctypes.byref(count)) or not 0 <= index < count.value:
+            return
+        display = platform_display(_EGL_PLATFORM_DEVICE_EXT, devices[index], None)
+        if display:
+            egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+            egl.eglInitialize(display, None, None)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _wait_for_warming() -> None:
+    global _warming
+    if _warming is not None:
+        _warming.join()
+        _warming = None
+
+
 def _make_egl() -> GLContext:
+    _wait_for_warming()
     _unbind_current()
     try:
-        ctx = moderngl.create_standalone_context(backend="egl", require=GL_REQUIRE)
+        ctx = moderngl.create_standalone_context(backend="egl", require=GL_REQUIRE, **_egl_libraries())
     except Exception as e:  # glcontext raises plain Exceptions with the EGL error text
         raise GLBackendError(f"EGL context failed ({_one_line(e)}); {_HOWTO['egl']}") from None
     return GLContext(ctx, "egl", unbind=_egl_unbind)
@@ -258,15 +363,7 @@ class _OSMesaLoader:
     _SIZE = 16
 
     def __init__(self) -> None:
-        path = ctypes.util.find_library("OSMesa")
-        candidates = [p for p in (path, "libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so") if p]
-        lib = None
-        for c in candidates:
-            try:
-                lib = ctypes.CDLL(c)
-                break
-            except OSError:
-                continue
+        lib = _load_library("OSMesa", ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"))
         if lib is None:
             raise GLBackendError(f"libOSMesa not found; {_HOWTO['osmesa']}")
         self._lib = lib
