@@ -53,6 +53,11 @@ def union(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | No
     return x0, y0, x1 - x0, y1 - y0
 
 
+def _box(points: np.ndarray) -> np.ndarray:
+    """(x0, y0, x1, y1) of points (K, 2), K > 0."""
+    return np.concatenate((points.min(axis=0), points.max(axis=0)))
+
+
 class Damage:
     """Dirty rectangles of posed frames against the rest frame, for one renderer and target size.
 
@@ -96,10 +101,40 @@ class Damage:
         self._fringe_rest = rest.fringe.copy()
         self._mouth_rest = {k: np.asarray(v).copy() for k, v in rest.mouth.items()}
         self._eyes_rest = {k: np.asarray(v).copy() for k, v in rest.eyes.items()}
+        # Rest boxes (x0, y0, x1, y1) of the fixed node sets, and the last moved-node and changed-fringe
+        # masks with the nodes they bring in: idle sway moves the same nodes frame after frame, so a
+        # video's frames mostly reuse them (the box is the same as computed afresh; a frame is ~0.3 ms
+        # of numpy calls otherwise, as much as drawing a small face)
+        self._cavity_rest = _box(self._rest[self._cavity])
+        self._eyes_rest_box = _box(self._rest[self._eyeballs])
+        self._photo_memo: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
+        self._fringe_memo: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
 
     @staticmethod
     def _differ(now: dict, rest: dict) -> bool:
         return any(not np.array_equal(np.asarray(v), rest[k]) for k, v in now.items())
+
+    def _photo_nodes(self, moved: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Nodes of the photo triangles with a moved node, and their rest box (None if there are none)."""
+        key = moved.tobytes()
+        if self._photo_memo is None or self._photo_memo[0] != key:
+            hit = moved[self._photo_tris].any(axis=1)
+            # a node mask rather than np.unique: the same points (so the same box), without a sort
+            used = np.zeros(len(moved), bool)
+            used[self._photo_tris[hit]] = True
+            idx = np.flatnonzero(used)
+            self._photo_memo = (key, idx, _box(self._rest[idx]) if len(idx) else None)
+        return self._photo_memo[1], self._photo_memo[2]
+
+    def _fringe_vertices(self, diff: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Vertices of the fringe triangles with a changed vertex, and their rest box (None if none)."""
+        key = diff.tobytes()
+        if self._fringe_memo is None or self._fringe_memo[0] != key:
+            used = np.zeros(len(diff), bool)
+            used[self._fringe_tris[diff[self._fringe_tris].any(axis=1)]] = True
+            idx = np.flatnonzero(used)
+            self._fringe_memo = (key, idx, _box(self._fringe_rest[idx, :2]) if len(idx) else None)
+        return self._fringe_memo[1], self._fringe_memo[2]
 
     def photo_box(self, nodes: np.ndarray) -> tuple[float, float, float, float] | None:
         """(x0, y0, x1, y1) in photo pixels of everything that changed, or None."""
@@ -107,29 +142,25 @@ class Damage:
         moved = np.any(pos != self._rest, axis=1)
         if not moved.any():
             return None
-        parts = []  # point sets whose joint bounding box is the answer
-        hit = moved[self._photo_tris].any(axis=1)
-        if hit.any():
-            # a node mask rather than np.unique: the same points (so the same box), without a sort
-            used = np.zeros(len(pos), bool)
-            used[self._photo_tris[hit]] = True
-            parts += [pos[used], self._rest[used]]
+        boxes = []  # (x0, y0, x1, y1) of point sets, rest and posed: the answer is their union
+        idx, rest_box = self._photo_nodes(moved)
+        if rest_box is not None:
+            boxes += [_box(pos[idx]), rest_box]
         state = self._renderer.frame_state(pos, self._pixel)  # kept for the draw that follows
         if moved[self._cavity].any() or self._differ(state.mouth, self._mouth_rest):
-            parts += [pos[self._cavity], self._rest[self._cavity]]
+            boxes += [_box(pos[self._cavity]), self._cavity_rest]
         if self._differ(state.eyes, self._eyes_rest):
-            parts += [pos[self._eyeballs], self._rest[self._eyeballs]]
+            boxes += [_box(pos[self._eyeballs]), self._eyes_rest_box]
         fv = state.fringe
         diff = np.any(fv != self._fringe_rest, axis=1)
         if diff.any():
-            used = np.zeros(len(fv), bool)
-            used[self._fringe_tris[diff[self._fringe_tris].any(axis=1)]] = True
-            parts += [fv[used, :2], self._fringe_rest[used, :2]]
-        if not parts:
+            fidx, frest = self._fringe_vertices(diff)
+            if frest is not None:
+                boxes += [_box(fv[fidx, :2]), frest]
+        if not boxes:
             return None
-        lo = np.min([q.min(axis=0) for q in parts], axis=0)
-        hi = np.max([q.max(axis=0) for q in parts], axis=0)
-        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+        b = np.array(boxes)
+        return float(b[:, 0].min()), float(b[:, 1].min()), float(b[:, 2].max()), float(b[:, 3].max())
 
     def rect(self, nodes: np.ndarray) -> tuple[int, int, int, int] | None:
         """The dirty rectangle (x, y, w, h) of a pose in target pixels, or None if it equals rest.

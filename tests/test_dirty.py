@@ -85,6 +85,31 @@ def test_dirty_rect_stays_near_the_face(gl, face):
         r.release()
 
 
+def test_dirty_rect_kept_between_frames_equals_a_fresh_one(gl, face):
+    """A Damage reused frame after frame (it keeps the node sets of the last moved-node pattern)
+    gives each pose the rectangle a new Damage gives it, when the pattern changes from frame to
+    frame, comes back, or stays with other positions."""
+    from render.dirty import Damage
+    from render.renderer import Renderer
+
+    photo, fit, rig = face
+    poses = list(_poses(rig, n=12))
+    rng = np.random.default_rng(5)
+    base = poses[5]
+    for _ in range(6):  # the same moved nodes, moved elsewhere; then a few nodes only
+        poses.append(base + rng.normal(0, 0.3, base.shape).astype(np.float32) * (base != rig.rest))
+    few = rig.rest.copy()
+    few[rng.choice(len(few), 3, replace=False)] += 1.5
+    poses += [few, poses[6], few, rig.rest, few]
+    r = Renderer(gl.ctx, photo, fit.wireframe)
+    try:
+        kept = Damage(r, (512, 512), even=True)
+        for k, p in enumerate(poses):
+            assert kept.rect(p) == Damage(r, (512, 512), even=True).rect(p), f"pose {k}"
+    finally:
+        r.release()
+
+
 def test_queued_yuv_encoding_decodes_like_rgba(tmp_path, face, gl):
     """The encoder fed I420 frames through its queue writes the video an RGBA feed gives (to x264's
     rounding of the colour conversion), every frame in order."""
