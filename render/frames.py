@@ -22,6 +22,8 @@ carries 1.5 bytes a pixel instead of 4.
 
 from __future__ import annotations
 
+from typing import Iterable, Iterator
+
 import cv2
 import numpy as np
 
@@ -128,19 +130,58 @@ class DamagedFrames:
 
     def render(self, nodes: np.ndarray) -> np.ndarray:
         """The frame posed at ``nodes`` (N, 2): a ring buffer, valid for ``buffers`` frames."""
+        rect = self.damage.rect(nodes)
+        self._draw(nodes, rect)
+        return self._finish(rect, self._read(rect))
+
+    def render_many(self, poses: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+        """The frames of ``poses`` (each (N, 2)) in order, the same as :meth:`render` gives one by one.
+
+        Each frame is drawn and handed to the GL (:meth:`OffscreenRenderer.flush`)
+        before the work around it is done: the next frame's dirty rectangle
+        while this one rasterises, then the next frame is drawn and flushed
+        before this one is converted, pasted and handed out.  With a
+        rasteriser thread (``LP_NUM_THREADS=1``) that work overlaps the
+        rasterising; without one it is the same work as :meth:`render`'s, in
+        the same order of frames.  A frame handed out is valid for
+        ``buffers`` frames, as :meth:`render`'s.
+        """
+        it = iter(poses)
+        nodes = next(it, None)
+        if nodes is None:
+            return
+        rect = self.damage.rect(nodes)
+        self._draw(nodes, rect)
+        for following in it:
+            after = self.damage.rect(following)  # while this frame rasterises
+            region = self._read(rect)
+            self._draw(following, after)  # the next one rasterises while this one is pasted and encoded
+            yield self._finish(rect, region)
+            rect = after
+        yield self._finish(rect, self._read(rect))
+
+    def _draw(self, nodes: np.ndarray, rect) -> None:
+        if rect is not None:
+            self._r.draw(nodes, rect=rect)
+            self._r.flush()
+
+    def _read(self, rect) -> np.ndarray | None:
+        """The drawn rectangle in this format (a new array), or None for a frame at rest."""
+        if rect is None:
+            return None
+        region = self._r.read(rect=rect)
+        return rgba_to_yuv420p(region) if self.pixel_format == "yuv420p" else region
+
+    def _finish(self, rect, region: np.ndarray | None) -> np.ndarray:
+        """The next ring buffer made into the frame whose dirty ``rect`` holds ``region``."""
         i = self._next
         self._next = (i + 1) % len(self._bufs)
         buf = self._bufs[i]
         old = self._dirty[i]
-        rect = self.damage.rect(nodes)
         if old is not None:  # this buffer still holds an older frame's pixels there
             for part in _outside(old, rect):  # what this frame's rectangle will not overwrite anyway
                 self._restore(buf, part)
-        if rect is not None:
-            self._r.draw(nodes, rect=rect)
-            region = self._r.read(rect=rect)
-            if self.pixel_format == "yuv420p":
-                region = rgba_to_yuv420p(region)
+        if rect is not None and region is not None:
             self._paste(buf, region, rect)
             self.pixels_drawn += rect[2] * rect[3]
         self._dirty[i] = rect

@@ -10,6 +10,8 @@ array, so a long render allocates nothing per frame.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import moderngl
 import numpy as np
 
@@ -22,6 +24,18 @@ __all__ = ["OffscreenRenderer", "render_frame", "MAX_SIZE"]
 
 #: Largest output side accepted (GL limits may be lower).
 MAX_SIZE = 8192
+
+
+def _gl_flush(ctx: moderngl.Context) -> Callable[[], None] | None:
+    """``glFlush`` of ``ctx``'s GL, through the loader moderngl was given (None if it has none)."""
+    import ctypes
+
+    loader = getattr(getattr(ctx, "mglo", None), "_context", None)
+    try:
+        addr = loader.load_opengl_function("glFlush") if loader is not None else 0
+    except Exception:
+        return None
+    return ctypes.CFUNCTYPE(None)(addr) if addr else None
 
 
 def _check_size(size, photo_shape) -> tuple[int, int]:
@@ -80,6 +94,7 @@ class OffscreenRenderer:
         else:
             self._gl = GLContext(context, "external")
         self._closed = False
+        self._flush: Callable[[], None] | None = None
         self._objects: list = []
         self.renderer: Renderer | None = None
         try:
@@ -205,6 +220,21 @@ class OffscreenRenderer:
     def finish(self) -> None:
         """Wait for the GL to finish drawing (for timing)."""
         self.ctx.finish()
+
+    def flush(self) -> None:
+        """Hand the commands drawn so far to the GL without waiting for them (``glFlush``).
+
+        With rasteriser threads (llvmpipe's ``LP_NUM_THREADS`` at least 1)
+        the frame is then rasterised while the caller goes on (a :meth:`read`
+        waits for it); without them llvmpipe rasterises here, in the caller's
+        thread, what the read would have.  moderngl has no flush: the entry
+        point comes from the context's own loader; where there is none this
+        does nothing (the read then flushes).
+        """
+        if self._flush is None:
+            self._gl.make_current()
+            self._flush = _gl_flush(self.ctx) or (lambda: None)
+        self._flush()
 
     def close(self) -> None:
         """Free the GL objects (and the context, if this renderer made it); safe to call twice."""

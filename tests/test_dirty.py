@@ -62,6 +62,31 @@ def test_damaged_frames_equal_full_renders(gl, face, size, msaa, fmt):
         assert frames.pixels_drawn < 0.6 * len(poses) * size[0] * size[1]
 
 
+@pytest.mark.parametrize("fmt", ["rgba", "yuv420p"])
+def test_render_many_equals_render_one_by_one(gl, face, fmt):
+    """Frames made in a stream (each drawn and flushed before the one before is pasted) are the frames
+    render() makes one by one, rest frames among them, and each stays intact for `buffers` frames."""
+    from render.frames import DamagedFrames
+    from render.offscreen import OffscreenRenderer
+
+    photo, fit, rig = face
+    poses = list(_poses(rig, n=10))
+    poses[3:3] = [rig.rest, rig.rest]  # frames at rest draw nothing: the stream must skip them in step
+    poses.append(rig.rest)
+    with OffscreenRenderer(photo, fit.wireframe, size=(320, 240), context=gl) as a, \
+            OffscreenRenderer(photo, fit.wireframe, size=(320, 240), context=gl) as b:
+        one, many = DamagedFrames(a, pixel_format=fmt, buffers=3), DamagedFrames(b, pixel_format=fmt, buffers=3)
+        held = []
+        for k, got in enumerate(many.render_many(iter(poses))):
+            ref = one.render(poses[k]).copy()
+            assert np.array_equal(got, ref), f"pose {k}"
+            held = (held + [(got, ref)])[-3:]
+            for g, r in held:
+                assert np.array_equal(g, r)
+        assert k == len(poses) - 1 and many.frames == len(poses)
+        assert list(many.render_many(iter([]))) == []
+
+
 def test_dirty_rect_stays_near_the_face(gl, face):
     """The jaw and the head move only the face and the band around it; a blink only the eye."""
     from render.dirty import Damage

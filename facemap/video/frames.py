@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -99,7 +100,7 @@ ENCODER_QUEUE = 4
 def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track, *, duration_ms: float,
                  audio: np.ndarray | None = None, sample_rate: int | None = None,
                  settings: VideoSettings = VideoSettings(), progress: Callable[[int, int], None] | None = None,
-                 times: RenderTimes | None = None, context=None, rig=None) -> Path:
+                 times: RenderTimes | None = None, context=None, rig=None, renderer=None) -> Path:
     """Render ``track`` (a ``facemap.speech.ControlTrack``) on the fitted face to ``path``.
 
     Frames are drawn and read back only inside the rectangle that differs from
@@ -129,9 +130,13 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
         The rig of ``fit.wireframe``, if already made (setting one up costs
         seconds; a batch worker makes one per face); default the stored rig of
         this wireframe, or a new one (:func:`facemap.rig.cache.cached_rig`).
+    renderer : render.offscreen.OffscreenRenderer, optional
+        Draw with this renderer (kept open), made by :func:`open_renderer` for
+        this photo, fit and ``settings``: its programs are compiled and its
+        textures uploaded already (a batch worker keeps one per face and
+        size); default a new one.
     """
     from render.frames import DamagedFrames
-    from render.offscreen import OffscreenRenderer
 
     from ..rig.cache import cached_rig
 
@@ -147,22 +152,23 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     nodes = rig.pose_many(controls)
     stats = times if times is not None else RenderTimes()
 
-    if context is None:
-        from render.context import rasterise_in_calling_thread
-
-        rasterise_in_calling_thread()
-    from ..mapping.iris import irises_for
-
-    with OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=settings.msaa, context=context,
-                           irises=irises_for(photo_bgr, fit.wireframe)) as r:
+    if renderer is not None:
+        if tuple(renderer.size) != tuple(size) or renderer.msaa != settings.msaa:
+            raise ValueError(f"the renderer draws {renderer.size[0]}x{renderer.size[1]} msaa {renderer.msaa}, "
+                             f"the video is {size[0]}x{size[1]} msaa {settings.msaa}")
+        drawing = nullcontext(renderer)
+    else:
+        drawing = open_renderer(photo_bgr, fit, size, settings.msaa, context=context)
+    with drawing as r:
         # the writer may hold up to queue + 1 frames while the next is drawn into another buffer
         source = DamagedFrames(r, pixel_format="yuv420p", buffers=ENCODER_QUEUE + 2)
         stats.setup += time.perf_counter() - t_setup
 
         def frames():
-            for i in range(n):
+            made = source.render_many(nodes)  # each frame rasterises while the one before is handed on
+            for _ in range(n):
                 t0 = time.perf_counter()
-                f = source.render(nodes[i])
+                f = next(made)
                 stats.render += time.perf_counter() - t0
                 stats.frames += 1
                 yield f
@@ -175,3 +181,21 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
         stats.encoder_cpu += enc.get("encoder_cpu_s", 0.0)
         stats.pixels += source.pixels_drawn
         return out
+
+
+def open_renderer(photo_bgr: np.ndarray, fit: Fit, size: tuple[int, int], msaa: int = 0, *, context=None):
+    """The offscreen renderer :func:`render_video` draws ``fit`` with at ``size`` (W, H); close it when done.
+
+    Without ``context`` it makes its own, with llvmpipe rasterising in the
+    drawing thread (:func:`render.context.rasterise_in_calling_thread`).
+    """
+    from render.offscreen import OffscreenRenderer
+
+    from ..mapping.iris import irises_for
+
+    if context is None:
+        from render.context import rasterise_in_calling_thread
+
+        rasterise_in_calling_thread()
+    return OffscreenRenderer(photo_bgr, fit.wireframe, size=size, msaa=msaa, context=context,
+                             irises=irises_for(photo_bgr, fit.wireframe))
