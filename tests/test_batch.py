@@ -157,6 +157,34 @@ def test_batch_video_is_the_speak_video(local_run, inputs, tmp_path):
     assert ref.read_bytes() == (out / "cues.mp4").read_bytes()
 
 
+def test_a_worker_keeps_its_renderer_and_makes_the_same_videos(inputs, tmp_path):
+    """One worker's jobs of a face at a size share one renderer (programs compiled once), at another
+    size a second; each video is byte for byte the one a fresh worker makes of the job alone."""
+    from facemap.batch.worker import Worker
+
+    lines = [{"photo": "astronaut.jpg", "text": t, **SMALL, "output": f"{k}.mp4"}
+             for k, t in enumerate((HELLO, MORNING, HELLO))]
+    lines.append({"photo": "astronaut.jpg", "text": MORNING, "size": "128x96", "fps": 10, "output": "3.mp4"})
+    jobs = parse_jobs("\n".join(json.dumps(x) for x in lines), source="t", base=inputs, fmt="jsonl")
+    kept = Worker()
+    try:
+        got = []
+        for job in jobs:
+            kept.run(job, tmp_path / job.output)
+            got.append((tmp_path / job.output).read_bytes())
+        assert len(kept._renderers) == 2
+    finally:
+        kept.close()
+    assert got[0] == got[2] and got[0] != got[1]
+    for job, data in zip(jobs[1:4:2], got[1:4:2]):  # the second job of a kept renderer, and another size
+        fresh = Worker()
+        try:
+            fresh.run(job, tmp_path / "fresh.mp4")
+        finally:
+            fresh.close()
+        assert (tmp_path / "fresh.mp4").read_bytes() == data, job.output
+
+
 def test_resume_skips_what_is_made_and_redoes_a_changed_job(local_run, inputs, tmp_path):
     import shutil
 

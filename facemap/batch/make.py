@@ -105,7 +105,7 @@ def say(job: Job) -> Spoken:
 
 
 def make_video(job: Job, photo, fit, output: str | os.PathLike, *, spoken: Spoken | None = None, context=None,
-               rig=None, times: StageTimes | None = None) -> Path:
+               rig=None, renderer=None, times: StageTimes | None = None) -> Path:
     """Render ``job`` on the fitted face to ``output`` (written atomically).
 
     Parameters
@@ -122,6 +122,9 @@ def make_video(job: Job, photo, fit, output: str | os.PathLike, *, spoken: Spoke
         GL context to draw with (left open); default a new one for this video.
     rig : facemap.rig.Rig, optional
         The rig of ``fit.wireframe``, if already made; default a new one.
+    renderer : render.offscreen.OffscreenRenderer, optional
+        A renderer of this face at the job's size (``facemap.video.frames.open_renderer``),
+        kept open; default a new one.
     times : StageTimes, optional
         Filled with the seconds spent per stage.
 
@@ -147,7 +150,8 @@ def make_video(job: Job, photo, fit, output: str | os.PathLike, *, spoken: Spoke
     st.speech += t1 - t0
     rt = RenderTimes()
     path = render_video(output, photo, fit, rested.track, duration_ms=rested.duration_ms, audio=audio,
-                        sample_rate=s.sample_rate, settings=settings, times=rt, context=context, rig=rig)
+                        sample_rate=s.sample_rate, settings=settings, times=rt, context=context, rig=rig,
+                        renderer=renderer)
     st.render += rt.render
     st.encode += time.perf_counter() - t1 - rt.render
     st.frames += rt.frames

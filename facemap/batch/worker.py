@@ -89,6 +89,8 @@ class Worker:
         self._gl = None
         self._faces: dict[tuple, Face] = {}
         self._rigs: dict[int, tuple] = {}  # id(fit) -> (fit, Rig): the fit is kept so its id stays its own
+        # (id(fit), size, msaa) -> (fit, GL context, OffscreenRenderer), the most recently used last
+        self._renderers: dict[tuple, tuple] = {}
         self.jobs_run = 0
         self._speech = None
 
@@ -189,7 +191,8 @@ class Worker:
             if fitted is not None:
                 fitted(face.hit)  # the fit and the rig are stored: the photo's other jobs may start
             spoken = self.speech.say(job)  # as a fresh process makes it (see facemap.batch.speechfork)
-            make_video(job, face.photo, face.fit, output, spoken=spoken, context=self.gl, rig=rig, times=st)
+            make_video(job, face.photo, face.fit, output, spoken=spoken, context=self.gl, rig=rig,
+                       renderer=self.renderer(face, job), times=st)
         except Exception as e:
             raise JobFailure(one_line(e), is_transient(e)) from e
         self.jobs_run += 1
@@ -208,7 +211,34 @@ class Worker:
                 times.extra["rig"] = round(time.perf_counter() - t0, 4)
         return self._rigs[key][1]
 
+    def renderer(self, face: Face, job: Job):
+        """An offscreen renderer of ``face`` at ``job``'s size and msaa, kept for the worker's later jobs.
+
+        Its programs are compiled, and llvmpipe's shader code generated at
+        its first frame, once per face and size rather than once per job: at
+        a short job's size that is a fifth of the job's CPU time
+        (``bench/batch.py``).  The :data:`KEPT_RENDERERS` most recently used are kept.
+        """
+        from ..video.frames import open_renderer, output_size
+
+        size = output_size(face.fit, job.size)
+        key = (id(face.fit), size, job.msaa)
+        gl = self.gl
+        kept = self._renderers.pop(key, None)
+        if kept is not None and (kept[0] is not face.fit or kept[1] is not gl):  # another fit, or a new context
+            kept[2].close()
+            kept = None
+        if kept is None:
+            kept = (face.fit, gl, open_renderer(face.photo, face.fit, size, job.msaa, context=gl))
+        self._renderers[key] = kept
+        while len(self._renderers) > KEPT_RENDERERS:
+            self._renderers.pop(next(iter(self._renderers)))[2].close()
+        return kept[2]
+
     def close(self) -> None:
+        for kept in self._renderers.values():
+            kept[2].close()
+        self._renderers.clear()
         if self._gl is not None and not self._gl.released:
             self._gl.release()
         self._gl = None
@@ -216,6 +246,9 @@ class Worker:
             self._speech.close()
         self._speech = None
 
+
+#: Offscreen renderers a worker keeps (GL textures of a photo each, 8 bytes a pixel and a smaller copy).
+KEPT_RENDERERS = 4
 
 _local = threading.local()
 
