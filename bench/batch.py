@@ -9,8 +9,13 @@ empty output folder.  The local runs' times include starting the worker
 processes (as ``facemap batch`` does); the cluster is started first and its
 start-up is reported apart (on a real cluster it is already running).
 Prints one JSON line: jobs per minute of each configuration, the fit
-cache's misses and hits, the speed-up of 2 local workers over 1, and where
-the workers' time went (seconds summed over jobs, per stage).
+cache's misses and hits, the speed-up of 2 local workers over 1, where
+the workers' time went (seconds summed over jobs, per stage), and an account
+(``account``): when each worker took its first job (its start-up), the share
+of the workers' time spent in jobs, the photos' first fits and rig set-ups,
+and a warm job's stages (medians); with the cores one worker keeps busy
+(``cores_busy``: CPU seconds of the workers and their children over the wall
+time), two workers on two cores can be at most ``2 / cores_busy`` times as fast.
 """
 
 from __future__ import annotations
@@ -58,25 +63,66 @@ def _stages(records) -> dict:
 
 
 def _run(label: str, jobs, work: Path, config) -> dict:
+    import threading
+
     from facemap.batch import run_batch
 
     out = work / f"out-{label}"
     out.mkdir()
     _fresh_cache(work, label)
+    events: list[tuple[float, str, dict]] = []
+    lock = threading.Lock()
     c0 = _child_cpu()
     t0 = time.perf_counter()
-    result = run_batch(jobs, out, replace(config, cache_dir=str(work / f"cache-{label}" / "fits")))
+
+    def on_event(kind, job, info):
+        with lock:
+            events.append((time.perf_counter() - t0, kind, dict(info, output=job.output)))
+
+    result = run_batch(jobs, out, replace(config, cache_dir=str(work / f"cache-{label}" / "fits")), on_event=on_event)
     seconds = time.perf_counter() - t0
     s = result.summary
     if s.failed:
         raise SystemExit(f"{label}: {s.failed} jobs failed: " + "; ".join(r.error for r in result.records if r.error))
     cpu = _child_cpu() - c0
     res = {"seconds": round(seconds, 2), "jobs_per_min": round(60.0 * s.done / seconds, 1),
-           "fits_made": s.fits_made, "fit_hits": s.fit_hits, "stage_seconds": _stages(result.records)}
+           "fits_made": s.fits_made, "fit_hits": s.fit_hits, "stage_seconds": _stages(result.records),
+           "account": _account(result.records, events, seconds)}
     if cpu > 0:  # worker processes (and their ffmpeg and speech children), once they have exited
         res["worker_cpu_s"] = round(cpu, 2)
         res["cores_busy"] = round(cpu / seconds, 2)
     return res
+
+
+def _account(records, events, seconds: float) -> dict:
+    """Where a configuration's time went, per job (medians) and per worker.
+
+    ``first_job_at_s``: when each worker took its first job (process start, imports and GL context,
+    or the cluster's first hand-over), median over workers; ``busy_share``: the workers' time in jobs
+    over workers x wall; ``cold_s``: fit and rig set-up of each photo's first job (summed);
+    ``warm_job_s``: a job whose fit and rig were stored, median per stage (``other``: the job's
+    seconds less its stages: loading the face, hashing the video, the worker's messages).
+    """
+    import statistics
+
+    first: dict = {}
+    for t, kind, info in events:
+        if kind == "started" and info.get("worker") not in first:
+            first[info.get("worker")] = t
+    in_jobs = sum(r.seconds for r in records)
+    warm = [r for r in records if r.fit == "hit"]
+    keys = ("speech", "setup", "render", "encode", "encoder_cpu")
+    per = {k: statistics.median(float(r.stages.get(k, 0.0)) for r in warm) for k in keys} if warm else {}
+    if warm:
+        per["job"] = statistics.median(r.seconds for r in warm)
+        per["other"] = statistics.median(r.seconds - sum(float(r.stages.get(k, 0.0)) for k in
+                                                         ("speech", "fit", "rig", "render", "encode")) for r in warm)
+    workers = max(1, len(first))
+    return {"workers": len(first), "first_job_at_s": round(statistics.median(first.values()), 3) if first else None,
+            "busy_share": round(in_jobs / (workers * seconds), 2),
+            "cold_s": round(sum(float(r.stages.get("fit", 0.0)) + float(r.stages.get("rig", 0.0))
+                                for r in records if r.fit == "miss"), 3),
+            "warm_jobs": len(warm), "warm_job_s": {k: round(v, 4) for k, v in per.items()}}
 
 
 def _fresh_cache(work: Path, label: str) -> None:
