@@ -20,7 +20,8 @@ stage at a time, and times each alone (wall seconds and CPU seconds):
 (d) the whole: ``facemap speak`` itself in fresh processes (median of ``--runs``,
     after one warm-up that stores the fit and rig).
 
-Times print as wall/CPU seconds.  Each stage's real-time multiple is the
+Times print as wall/CPU seconds, each the least of ``--runs`` runs (the
+machine's other load only adds to them); the whole also as the median.  Each stage's real-time multiple is the
 speech's length (the sentence's TTS audio, 8.8 s, as ``bench/speak.py``
 counts it) over that stage's CPU seconds (what it takes alone on an idle
 core; the wall times also carry whatever else the machine runs; for two x264
@@ -152,15 +153,18 @@ def measure(photo: Path, size, runs: int, env: dict, d: Path) -> dict:
             raise SystemExit(f"stages of {photo.name} {size} failed: {r.stderr.strip()[-800:]}")
         kids.append(json.loads(r.stdout.strip().splitlines()[-1]))
     base = kids[0]
-    st = {k: {m: statistics.median(k_["stages"][k][m] for k_ in kids) for m in base["stages"][k]}
+    # a floor: the least each figure came to over the runs (another program's load only adds to it)
+    st = {k: {m: min(k_["stages"][k][m] for k_ in kids) for m in base["stages"][k]}
           for k in base["stages"]}
     speech = base["speech_s"]
     startup = ["imports", "tts", "fit_load", "timeline", "rig_pose", "gl_setup"]
     su_wall = sum(st[k]["wall"] for k in startup)
     su_cpu = sum(st[k]["cpu"] for k in startup)
     whole_s = statistics.median(whole)
+    best_s = min(whole)
     out = {"photo": photo.name, "size": f"{size[0]}x{size[1]}", "frames": base["frames"], "speech_s": round(speech, 2),
            "whole_s": round(whole_s, 3), "whole_x": round(speech / whole_s, 2),
+           "whole_best_s": round(best_s, 3), "whole_best_x": round(speech / best_s, 2),
            "stages": {k: {m: round(v, 4) for m, v in s.items()} for k, s in st.items()},
            "startup_s": round(su_wall, 3)}
     # a stage alone on an idle core takes its CPU time (the wall times above also carry the other
@@ -207,7 +211,8 @@ def main() -> None:
                 rows.append(row)
                 s = row["stages"]
                 print(f"{row['photo']} {row['size']} ({row['frames']} frames, speech {row['speech_s']} s): "
-                      f"whole {row['whole_s']} s = {row['whole_x']}x", flush=True)
+                      f"whole {row['whole_s']} s = {row['whole_x']}x (median; fastest {row['whole_best_s']} s = "
+                      f"{row['whole_best_x']}x)", flush=True)
                 print("   start-up " + ", ".join(f"{k} {s[k]['wall'] * 1e3:.0f}/{s[k]['cpu'] * 1e3:.0f}" for k in
                                                  ("imports", "tts", "fit_load", "timeline", "rig_pose", "gl_setup"))
                       + f" ms wall/CPU = {row['startup_s']}/{row['startup_cpu_s']} s -> {row['x_alone']['startup']}x alone")
