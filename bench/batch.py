@@ -125,6 +125,20 @@ def _account(records, events, seconds: float) -> dict:
             "warm_jobs": len(warm), "warm_job_s": {k: round(v, 4) for k, v in per.items()}}
 
 
+def _account_line(label: str, r: dict) -> str:
+    """The account of one configuration, in words (stderr; the JSON line stays last on stdout)."""
+    a, w = r["account"], r["account"]["warm_job_s"]
+    line = (f"{label}: {r['jobs_per_min']} jobs/min; first job at {a['first_job_at_s']} s (worker start-up), workers "
+            f"{a['busy_share']:.0%} of the time in jobs, cold fits + rigs {a['cold_s']} s")
+    if w:
+        line += (f"; a warm job {w['job'] * 1e3:.0f} ms: speech {w['speech'] * 1e3:.0f}, set-up {w['setup'] * 1e3:.0f}, "
+                 f"render {w['render'] * 1e3:.0f}, encode {w['encode'] * 1e3:.0f} (ffmpeg CPU {w['encoder_cpu'] * 1e3:.0f}), "
+                 f"other {w['other'] * 1e3:.0f}")
+    if "cores_busy" in r:
+        line += f"; {r['cores_busy']} cores busy"
+    return line
+
+
 def _fresh_cache(work: Path, label: str) -> None:
     # every cache of the configuration's own (the fits and rigs are passed as cache_dir; the looks, which
     # facemap.store.lookcache keeps under $FACEMAP_CACHE, follow the environment the workers inherit)
@@ -168,6 +182,8 @@ def main(argv=None) -> None:
             res["dask_2"] = _run("dask2", jobs, work, BatchConfig(scheduler=cluster.scheduler_address))
         res["speedup_local_2_vs_1"] = round(res["local_2"]["jobs_per_min"] / res["local_1"]["jobs_per_min"], 2)
         res["loadavg_after"] = [round(x, 2) for x in os.getloadavg()]
+        for k in ("local_1", "local_2", "dask_2"):
+            print(_account_line(k, res[k]), file=sys.stderr)
         print(json.dumps(res))
     finally:
         shutil.rmtree(work, ignore_errors=True)
