@@ -12,7 +12,7 @@ from facemap.wireframe import default_wireframe
 
 LO = np.array([v[1] for v in CONTROLS.values()], np.float32)
 HI = np.array([v[2] for v in CONTROLS.values()], np.float32)
-HEAD = [CONTROL_NAMES.index(n) for n in ("head_dx", "head_dy", "head_roll")]
+HEAD = [CONTROL_NAMES.index(n) for n in ("head_dx", "head_dy", "head_roll", "head_yaw", "head_pitch")]
 
 
 @pytest.fixture(scope="module", params=["template", "astronaut"])

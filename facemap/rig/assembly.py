@@ -14,9 +14,10 @@ from .lids import _LidFields, eyeball_parts
 from .limits import _FoldLimits
 from .mouth import _MouthFields
 from .muscles import _MuscleFields
+from .turn import _HeadTurn
 
 
-class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
+class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _FoldLimits):
     """Poses a fitted wireframe from control vectors.
 
     Parameters
@@ -33,11 +34,13 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         Rest-pose node positions, pixels.
     frame : FaceFrame
         The face's axes; ``frame.scale`` is the inter-ocular distance in pixels.
-    lip_limit, jaw_limit, head_limit : float
+    lip_limit, jaw_limit, head_limit, turn_limit : float
         Factors in (0, 1] applied to the lip (width, round, upper raise, lower
-        drop), jaw and head amplitudes so that no skin triangle folds on this
-        photo at any corner of those controls' box (1 unless the face is
-        cramped by the border).
+        drop), jaw, head (shift and roll) and turn (yaw and pitch) amplitudes so
+        that no skin triangle folds on this photo at any corner of those
+        controls' box (1 unless the face is cramped by the border).  The turn's
+        is found last, with the head's corners in force, so the shift and roll
+        keep the range they had before the turn existed.
     expression_limit : float
         The same for the expressions (not the gaze): every corner of each
         region's controls keeps its skin triangles at half the fold budget, or
@@ -124,9 +127,11 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         self._bases_full = img
         self._head_w = self._head_weights()
         self._pivot = fr.origin + fr.scale * cfg.head_roll_pivot * fr.v
+        self._depth = self._node_depth()
         self.lip_limit = 1.0
         self.jaw_limit = 1.0
         self.head_limit = 1.0
+        self.turn_limit = 1.0
         self.expression_limit = 1.0
         self._check_rest()
         # the limits in order: each is found with those before it in force, and the speech
@@ -141,6 +146,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
         self.lip_limit = self._ratio_limit(self._lip_ratio, budget)
         self._set_bases(img)
         self.head_limit = self._ratio_limit(self._head_ratio, budget)
+        self.turn_limit = self._turn_limit(budget)
         self.expression_limit = self._expression_limit()
         self._set_bases(img)
         self._check_limits()
@@ -269,6 +275,10 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _FoldLimits):
     # ------------------------------------------------------------- head motion
 
     def _apply_head(self, p: np.ndarray, c: np.ndarray) -> np.ndarray:
+        # the turn first (about the rest face's axes), then the roll and the shift of the turned face;
+        # a zero turn leaves p untouched, so a track without one poses as before, bit for bit
+        if np.any(c[:, _I["head_yaw"]]) or np.any(c[:, _I["head_pitch"]]):
+            p = self._turn(p, c)
         fr, lim = self.frame, self.head_limit
         t = lim * fr.scale * (c[:, _I["head_dx"], None] * fr.u + c[:, _I["head_dy"], None] * fr.v)  # (F, 2)
         theta = lim * np.deg2rad(c[:, _I["head_roll"]].astype(np.float64))  # (F,)

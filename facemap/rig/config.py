@@ -68,7 +68,20 @@ class RigConfig:
         frame holds stay; the skin above them still lifts.  Without the group
         it changes nothing.
     head_roll_pivot : float
-        Head roll pivot below the eye line (along v), inter-ocular units.
+        Head roll pivot below the eye line (along v), inter-ocular units; the
+        nod's (``head_pitch``) axis is at this height too.
+    turn_depth : float
+        Depth of the turn's and the nod's axes (``head_yaw``, ``head_pitch``)
+        behind the eye line, inter-ocular units, in [0, 3].  A real head turns
+        about the neck, about 1 behind; seen orthographically that is this
+        turn plus a shift across the image of ``(1 - turn_depth) sin(yaw)``,
+        which ``head_dx`` and ``head_dy`` already move (the retargeting solves
+        them together).  About the cheeks' depth the turn itself hardly shifts
+        the face, so on a cramped photo it does not share the shift's fold
+        budget (on the corpus 1.0 would leave it a fifth of its range).
+    nose_depth : float
+        Height of the generic head's nose tip over its cheeks, inter-ocular
+        units, in [0, 0.5]: what makes a turn move the nose across the face.
     lip_seal : float
         How far the inner lip contours pass each other at ``lip_close=1``
         (pressed lips), inter-ocular units.
@@ -141,6 +154,8 @@ class RigConfig:
     lid_row3_follow: float = 0.0
     rigid_glasses: bool = True
     head_roll_pivot: float = 0.7
+    turn_depth: float = 0.25
+    nose_depth: float = 0.2
     lip_seal: float = 0.004
     min_area_ratio: float = 0.2
     brow_up: float = 0.065
@@ -199,5 +214,9 @@ class RigConfig:
             raise ValueError(f"RigConfig.jaw_pivot must be in [-0.5, 1] inter-ocular units, got {self.jaw_pivot}")
         if not 0.0 <= self.blink_lower_share < 1.0:
             raise ValueError(f"RigConfig.blink_lower_share must be in [0, 1), got {self.blink_lower_share}")
+        if not 0.0 <= self.turn_depth <= 3.0:
+            raise ValueError(f"RigConfig.turn_depth must be in [0, 3] inter-ocular units, got {self.turn_depth}")
+        if not 0.0 <= self.nose_depth <= 0.5:
+            raise ValueError(f"RigConfig.nose_depth must be in [0, 0.5] inter-ocular units, got {self.nose_depth}")
         if not 0.0 < self.min_area_ratio < 1.0:
             raise ValueError(f"RigConfig.min_area_ratio must be in (0, 1), got {self.min_area_ratio}")

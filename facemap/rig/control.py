@@ -45,6 +45,10 @@ CONTROLS: dict[str, tuple[float, float, float]] = {
     # +1 = looking down in the image (irises low, upper lids lower a little);
     # -1 = looking up (irises high, upper lids lift).
     "gaze_y": (0.0, -1.0, 1.0),
+    # Head turn and nod (issue 19), degrees, a 2.5D rotation on a generic head depth
+    # (facemap/rig/turn.py); appended last so every earlier control keeps its index in saved tracks.
+    "head_yaw": (0.0, -30.0, 30.0),  # + = the nose turns towards the image's right
+    "head_pitch": (0.0, -20.0, 20.0),  # + = a nod down (the face looks down)
 }
 CONTROL_NAMES: tuple[str, ...] = tuple(CONTROLS)
 N_CONTROLS = len(CONTROL_NAMES)

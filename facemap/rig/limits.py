@@ -69,6 +69,40 @@ class _FoldLimits:
         return self._min_area_ratio(_corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"],
                                                     with_zero=True))
 
+    def _turn_limit(self, threshold: float) -> float:
+        """The turn's fold limit, as :meth:`_ratio_limit` finds one, on the corners that come close.
+
+        The corners are the turn's and the nod's (with 0) at every corner of the head's shift and
+        roll (already limited), and at every corner of the mouth's speech controls and the smile:
+        unlike the other regions' fields the turn moves every node, and its parallax (the nose
+        over the upper lip) squeezes the band under the nose that the lips' shapes squeeze.
+        Those with the turn at 0 give what a zero limit leaves; the bisection poses only the
+        corners within 1.5x of the bound at full amplitude (a few dozen to a hundred of the 1638), then checks all.
+        """
+        c = np.vstack([_head_corners(), _turn_mouth_corners()])
+        turned = (c[:, _I["head_yaw"]] != 0) | (c[:, _I["head_pitch"]] != 0)
+        self.turn_limit = 1.0
+        r = self._area_ratios(c)
+        if r.min() >= threshold:
+            return 1.0
+        r0 = float(r[~turned].min())  # what the turn at 0 leaves: those rows do not depend on it
+        if not r0 > 0.0:
+            return 1.0  # a fold this knob cannot undo: _check_limits decides
+        bound = min(threshold, 0.5 * r0)
+        close = c[turned & (r < 1.5 * bound)]
+
+        def ok(lim: float, cc: np.ndarray = close) -> bool:
+            self.turn_limit = lim
+            return bool(self._area_ratios(cc).min() >= bound)
+
+        lim = self._safe_limit(ok, steps=7)
+        while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
+            lim *= 0.8
+        if not ok(lim, c):
+            lim = 0.0
+        self.turn_limit = lim
+        return lim
+
     def _ratio_limit(self, ratio, threshold: float, steps: int = 14) -> float:
         """Largest factor in [0, 1] at which ``ratio(factor)`` (the smallest area ratio) keeps ``threshold``.
 
@@ -139,8 +173,8 @@ class _FoldLimits:
     def _check_limits(self) -> None:
         """The limits found must leave every region's corners unfolded; a face where no limit can is an error."""
         eyes, mouth = self._region_corners()
-        head = _corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"], with_zero=True)
-        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth, head))
+        worst = min(float(self._area_ratios(cc).min())
+                    for cc in (eyes, mouth, _head_corners(), _turn_mouth_corners()))
         if not worst > _FOLD_FLOOR:
             raise FaceNotAnimatable(
                 f"this face cannot be animated without folding its mesh (smallest posed-to-rest triangle area "
@@ -161,6 +195,17 @@ class _FoldLimits:
             lo, hi = (mid, hi) if ok(mid) else (lo, mid)
         ok(lo)
         return lo
+
+
+def _head_corners() -> np.ndarray:
+    """Every corner (and the middle) of the head's shift, roll, turn and nod, with the jaw shut and open."""
+    return _corner_controls(["head_dx", "head_dy", "head_roll", "head_yaw", "head_pitch"], ["jaw_open"],
+                            with_zero=True)
+
+
+def _turn_mouth_corners() -> np.ndarray:
+    """The turn's and the nod's ends (and 0) with every corner of the mouth's speech controls and the smile."""
+    return _corner_controls(["head_yaw", "head_pitch"], ["jaw_open", "smile"] + _LIP_CORNERS, with_zero=True)
 
 
 def _corner_controls(main: list[str], others: list[str], with_zero: bool = False) -> np.ndarray:

@@ -8,6 +8,7 @@ poses each frame itself with ``facemap.rig.Rig.pose_many``'s formula::
     p = rest + c @ bases + jaw_open**2 * jaw_arc
     p[lid] += blink * psi @ (p[lid_lo] - p[lid_up] - (1 - blink) * g0)   # per eye
     p += lip_close * phi @ (p[pairs_lo] - p[pairs_up] + seal)
+    p = turn(p, head_yaw, head_pitch)              # 2.5D on the rig's depth, faded by head_w
     p = head(p, head_dx, head_dy, head_roll)       # rigid, faded by head_w
 
 with every array taken from a live :class:`~facemap.rig.Rig` (nothing copied
@@ -117,6 +118,18 @@ def model_pose(rig_data: dict, controls: np.ndarray) -> np.ndarray:
     p += c[:, a["lip_close"], None, None] * np.einsum("np,fpd->fnd", a["phi"].astype(np.float64), gap)
     h = a["head"]
     u, v, lim, pivot = np.array(h["u"]), np.array(h["v"]), h["limit"], np.array(h["pivot"])
+    tn = a["turn"]
+    yaw = np.deg2rad(tn["limit"] * c[:, tn["yaw"]])[:, None]
+    pitch = np.deg2rad(tn["limit"] * c[:, tn["pitch"]])[:, None]
+    if np.any(yaw) or np.any(pitch):  # facemap.rig.turn: (u, z) about a vertical axis, then (v, z)
+        q = (p - np.array(tn["origin"])) / h["scale"]
+        fa, fb = q @ u, q @ v
+        lever = a["depth"] + tn["axis"]
+        fa1 = fa * np.cos(yaw) + lever * np.sin(yaw)
+        lever1 = lever * np.cos(yaw) - fa * np.sin(yaw)
+        fb1 = tn["pivot_v"] + (fb - tn["pivot_v"]) * np.cos(pitch) + lever1 * np.sin(pitch)
+        w = a["head_w"][None]
+        p = p + h["scale"] * ((w * (fa1 - fa))[..., None] * u + (w * (fb1 - fb))[..., None] * v)
     t = lim * h["scale"] * (c[:, h["dx"], None] * u + c[:, h["dy"], None] * v)
     ang = (lim * np.deg2rad(c[:, h["roll"]]))[:, None] * a["head_w"][None]
     cs, sn = np.cos(ang), np.sin(ang)
@@ -212,6 +225,10 @@ def _rig_data(rig: Rig) -> dict:
         "head": {"dx": idx["head_dx"], "dy": idx["head_dy"], "roll": idx["head_roll"],
                  "limit": float(rig.head_limit), "scale": float(fr.scale), "u": _floats(fr.u), "v": _floats(fr.v),
                  "pivot": _floats(rig._pivot)},
+        "depth": encode_array(rig._depth, "f64"),  # (N,) face units: the turn's generic head
+        "turn": {"yaw": idx["head_yaw"], "pitch": idx["head_pitch"], "limit": float(rig.turn_limit),
+                 "origin": _floats(fr.origin), "axis": float(rig.config.turn_depth),
+                 "pivot_v": float(rig.config.head_roll_pivot)},
         "lid_close": [],
     }
     # blinks close whatever lid gap the other controls left (a bilinear term, like lip_close)

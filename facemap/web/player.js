@@ -169,7 +169,22 @@
         }
       }
       out = out || new Float32Array(n2);
-      const h = r.head, w = r.head_w;
+      const h = r.head, w = r.head_w, tn = r.turn;
+      const yaw = tn.limit * c[tn.yaw] * Math.PI / 180, pitch = tn.limit * c[tn.pitch] * Math.PI / 180;
+      if (yaw !== 0 || pitch !== 0) {
+        // facemap/rig/turn.py: (u, z) turned about a vertical axis, then (v, z) about a horizontal one
+        const cy = Math.cos(yaw), sy = Math.sin(yaw), cp = Math.cos(pitch), sp = Math.sin(pitch);
+        const ox = tn.origin[0], oy = tn.origin[1], s = h.scale, u = h.u, v = h.v, bc = tn.pivot_v;
+        for (let n = 0; n < N; ++n) {
+          const qx = (p[2 * n] - ox) / s, qy = (p[2 * n + 1] - oy) / s;
+          const fa = qx * u[0] + qy * u[1], fb = qx * v[0] + qy * v[1], lever = r.depth[n] + tn.axis;
+          const fa1 = fa * cy + lever * sy, lever1 = lever * cy - fa * sy;
+          const fb1 = bc + (fb - bc) * cp + lever1 * sp;
+          const da = w[n] * (fa1 - fa) * s, db = w[n] * (fb1 - fb) * s;
+          p[2 * n] += da * u[0] + db * v[0];
+          p[2 * n + 1] += da * u[1] + db * v[1];
+        }
+      }
       const tx = h.limit * h.scale * (c[h.dx] * h.u[0] + c[h.dy] * h.v[0]);
       const ty = h.limit * h.scale * (c[h.dx] * h.u[1] + c[h.dy] * h.v[1]);
       const theta = h.limit * c[h.roll] * Math.PI / 180;
