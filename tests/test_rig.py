@@ -13,6 +13,7 @@ from facemap.wireframe import default_wireframe
 LO = np.array([v[1] for v in CONTROLS.values()], np.float32)
 HI = np.array([v[2] for v in CONTROLS.values()], np.float32)
 HEAD = [CONTROL_NAMES.index(n) for n in ("head_dx", "head_dy", "head_roll", "head_yaw", "head_pitch")]
+TURN = HEAD[3:]
 
 
 @pytest.fixture(scope="module", params=["template", "astronaut"])
@@ -89,6 +90,7 @@ def test_lip_close_presses_the_lips_past_each_other_whatever_the_jaw_does(rig):
     wf = rig.wireframe
     up, lo = wf.group("upper_lip_inner")[1:-1], wf.group("lower_lip_inner")[1:-1]
     c = random_controls(300, 3)
+    c[:, TURN] = 0  # the turn maps the seal as it maps the face (tests/test_rig_turn.py)
     c[:, CONTROL_NAMES.index("lip_close")] = 1.0
     c[::3, CONTROL_NAMES.index("jaw_open")] = 1.0
     p = rig.pose_many(c)

@@ -7,7 +7,7 @@ import pytest
 
 from facemap.rig import Rig
 from facemap.rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls
-from facemap.rig.limits import _FOLD_FLOOR, _head_corners, _turn_mouth_corners
+from facemap.rig.limits import _FOLD_FLOOR
 from facemap.types import signed_areas
 from facemap.web.bundle import _rig_data, check_rig_model
 from facemap.wireframe import default_wireframe
@@ -73,11 +73,19 @@ def test_turned_lips_stay_pressed_eyes_shut_and_teeth_rigid(rig):
     for yaw, pitch in ((-30, -20), (30, 20), (25, -10)):
         p = rig.pose(controls(lip_close=1, blink_l=1, blink_r=1, jaw_open=0.5, head_yaw=yaw, head_pitch=pitch))
         q = rig.pose(controls(lip_close=1, blink_l=1, blink_r=1, jaw_open=0.5))
-        # the pressed lips' overlap and the closed lids' contact carry over (they share their depths)
-        np.testing.assert_allclose(p[lo] - p[up], q[lo] - q[up], atol=0.02)  # px
+        # the pressed lips' overlap and the closed lids' contact carry over: the turn is one smooth map of
+        # the plane, so a pair of nodes a pose brought together stays together, their small offset only
+        # sheared by the map's slope (up to a quarter at a full turn, under the nose); a turn by each node's rest depth
+        # instead would part them by up to a pixel
+        def same(d, d0):
+            err = np.linalg.norm(d - d0, axis=1)
+            assert np.all(err <= 0.3 * np.linalg.norm(d0, axis=1) + 0.02), err.max()
+
+        same(p[lo] - p[up], q[lo] - q[up])
+        assert np.all((p[lo] - p[up]) @ rig.frame.v < 0)  # still pressed past each other
         for side in ("l", "r"):
             lu, ll = rig._lid_close[side][:2]
-            np.testing.assert_allclose(p[ll] - p[lu], q[ll] - q[lu], atol=0.02)
+            same(p[ll] - p[lu], q[ll] - q[lu])
         for name in ("upper_teeth", "lower_teeth"):  # an affine image of the rest row: the renderer fits one
             t = wf.group(name)
             a = np.c_[rig.rest[t], np.ones(len(t))].astype(np.float64)
@@ -85,11 +93,11 @@ def test_turned_lips_stay_pressed_eyes_shut_and_teeth_rigid(rig):
             assert np.abs(a @ m - p[t]).max() < 1e-2, name
 
 
-def test_fold_free_at_every_corner_of_the_turn_with_the_head_and_the_mouth(rig):
+def test_fold_free_at_every_corner_of_the_turn_with_the_head_and_the_regions(rig):
     assert 0.3 < rig.turn_limit <= 1.0  # the turn is limited, not switched off
     t = rig.wireframe.triangles[np.concatenate([rig.wireframe.layers["skin"], rig.wireframe.layers["surround"]])]
     a0 = signed_areas(rig.rest, t)
-    for corners in (_head_corners(), _turn_mouth_corners()):
+    for corners in np.array_split(rig._turn_corners(), 8):  # every corner the turn limit holds
         p = rig.pose_many(corners).astype(np.float64)
         r = np.stack([signed_areas(q, t) / a0 for q in p]).min(axis=1)
         assert r.min() > _FOLD_FLOOR

@@ -73,13 +73,14 @@ class _FoldLimits:
         """The turn's fold limit, as :meth:`_ratio_limit` finds one, on the corners that come close.
 
         The corners are the turn's and the nod's (with 0) at every corner of the head's shift and
-        roll (already limited), and at every corner of the mouth's speech controls and the smile:
-        unlike the other regions' fields the turn moves every node, and its parallax (the nose
-        over the upper lip) squeezes the band under the nose that the lips' shapes squeeze.
-        Those with the turn at 0 give what a zero limit leaves; the bisection poses only the
-        corners within 1.5x of the bound at full amplitude (a few dozen to a hundred of the 1638), then checks all.
+        roll (already limited), and at every corner of the mouth's speech controls and the smile.
+        The turn is one smooth map of the image plane (:meth:`_HeadTurn._posed_depth`), so it
+        folds no triangle a pose has made thin; what it does is stretch and squeeze by its own
+        slope, most at the surround (where it fades out, as the shift does) and on the nose's
+        sides over the upper lip.  Those with the turn at 0 give what a zero limit leaves; the
+        bisection poses only the corners within 1.5x of the bound at full amplitude, then checks all.
         """
-        c = np.vstack([_head_corners(), _turn_mouth_corners()])
+        c = self._turn_corners()
         turned = (c[:, _I["head_yaw"]] != 0) | (c[:, _I["head_pitch"]] != 0)
         self.turn_limit = 1.0
         r = self._area_ratios(c)
@@ -170,11 +171,15 @@ class _FoldLimits:
             ok(lim, c)
         return lim
 
+    def _turn_corners(self) -> np.ndarray:
+        """The corners :meth:`_turn_limit` holds fold-free, (K, C): the head's, and the turn's with the mouth's."""
+        mouth = _corner_controls(["head_yaw", "head_pitch"], ["jaw_open", "smile"] + _LIP_CORNERS, with_zero=True)
+        return np.vstack([_head_corners(), mouth])
+
     def _check_limits(self) -> None:
         """The limits found must leave every region's corners unfolded; a face where no limit can is an error."""
         eyes, mouth = self._region_corners()
-        worst = min(float(self._area_ratios(cc).min())
-                    for cc in (eyes, mouth, _head_corners(), _turn_mouth_corners()))
+        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth, self._turn_corners()))
         if not worst > _FOLD_FLOOR:
             raise FaceNotAnimatable(
                 f"this face cannot be animated without folding its mesh (smallest posed-to-rest triangle area "
@@ -201,11 +206,6 @@ def _head_corners() -> np.ndarray:
     """Every corner (and the middle) of the head's shift, roll, turn and nod, with the jaw shut and open."""
     return _corner_controls(["head_dx", "head_dy", "head_roll", "head_yaw", "head_pitch"], ["jaw_open"],
                             with_zero=True)
-
-
-def _turn_mouth_corners() -> np.ndarray:
-    """The turn's and the nod's ends (and 0) with every corner of the mouth's speech controls and the smile."""
-    return _corner_controls(["head_yaw", "head_pitch"], ["jaw_open", "smile"] + _LIP_CORNERS, with_zero=True)
 
 
 def _corner_controls(main: list[str], others: list[str], with_zero: bool = False) -> np.ndarray:

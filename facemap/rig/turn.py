@@ -8,7 +8,8 @@ distance at the face outline, and the slope never steepens past 0.4, so a
 turn folds no cheek) plus the nose, a Gaussian ridge over the bridge and the
 tip (``nose_depth`` at the tip).  The interior layers (mouth cavity, teeth,
 eyeball fans) take the depth of the skin over them, so they ride with their
-lips and lids.
+lips and lids.  Each node takes the depth where it is posed (not where it was
+at rest), so the turn is one smooth map of the image plane.
 
 ``head_yaw`` turns (u, z) about a vertical axis ``turn_depth`` behind the eye
 line (the neck), ``head_pitch`` turns (v, z) about a horizontal one at the same
@@ -30,6 +31,12 @@ from .indices import _I
 _HEAD_A, _HEAD_B, _HEAD_V0 = 1.0, 1.4, 0.4
 # the nose ridge: half-widths across (u) and along (v) the face, its top a little above the tip
 _NOSE_SU, _NOSE_SV, _NOSE_UP = 0.16, 0.25, 0.08
+
+
+def head_shape(nose_tip: np.ndarray, nose: float, radius: float = 1.0) -> list[float]:
+    """:func:`head_depth`'s numbers, flat: ``[A, B, v0, radius, nose u, nose v, su, sv, nose]`` (the page's copy)."""
+    return [_HEAD_A, _HEAD_B, _HEAD_V0, float(radius), float(nose_tip[0]), float(nose_tip[1] - _NOSE_UP),
+            _NOSE_SU, _NOSE_SV, float(nose)]
 
 
 def head_depth(f0: np.ndarray, nose_tip: np.ndarray, nose: float, radius: float = 1.0) -> np.ndarray:
@@ -61,30 +68,41 @@ def head_depth(f0: np.ndarray, nose_tip: np.ndarray, nose: float, radius: float 
 
 
 class _HeadTurn:
-    """Mixin of :class:`Rig`: the depth of every node and the yaw and pitch it turns by."""
+    """Mixin of :class:`Rig`: the yaw and pitch of the posed nodes on the generic head's depth."""
 
     def _node_depth(self) -> np.ndarray:
-        """Depth (N,) of every node at rest, face units (:func:`head_depth`).
+        """Depth (N,) of every node at rest, face units (:meth:`_posed_depth` of the rest face).
 
-        The nodes that meet when the lips press (the inner contours' facing
-        pairs) or the lids close share a depth, their pair's mean: the turn then
-        moves them alike and a pressed mouth or a closed eye stays shut in a turn.
-        Each row of teeth lies on a plane (below).
+        Also sets up the teeth's planes: each row of teeth is rigid (the renderer
+        draws it by one affine map of the rest teeth), so it takes a plane, the best
+        fit of the head's depth over its rest nodes, and a turn moves it by an
+        affine map too.
         """
-        cfg, f0 = self.config, self._f0
-        z = head_depth(f0, f0[self.wireframe.ibug68[30]], cfg.nose_depth)
-        pairs = [(self._pairs_up, self._pairs_lo)] + [(v[0], v[1]) for v in self._lid_close.values()]
-        for up, lo in pairs:
-            m = 0.5 * (z[up] + z[lo])
-            z[up] = m
-            z[lo] = m
-        # each row of teeth is rigid (the renderer draws it by one affine map of the rest teeth): on
-        # a plane, the best fit of the head's depth over it, a turn moves it by an affine map too
+        f0 = self._f0
+        self._nose_tip = f0[self.wireframe.ibug68[30]].copy()
+        self._teeth_planes: list[tuple[np.ndarray, np.ndarray]] = []
+        z = head_depth(f0, self._nose_tip, self.config.nose_depth)
         for name in ("upper_teeth", "lower_teeth"):
             if name in self.wireframe.groups:
                 idx = self.wireframe.group(name).astype(np.int64)
                 a = np.c_[f0[idx], np.ones(len(idx))]
-                z[idx] = a @ np.linalg.lstsq(a, z[idx], rcond=None)[0]
+                self._teeth_planes.append((idx, np.linalg.lstsq(a, z[idx], rcond=None)[0]))
+        return self._posed_depth(f0[None, :, 0], f0[None, :, 1])[0]
+
+    def _posed_depth(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Depth (F, N) at the posed nodes' face-unit positions ``a``, ``b`` (F, N).
+
+        The depth is the head's where each node *is*, not where it was at rest: the
+        turn is then one smooth map of the image plane, the same for every node,
+        so nodes a pose brings together (pressed lips, a closed lid, the thin
+        triangles at a stretched mouth's corners) turn alike and fold nothing;
+        only the map's own stretch (its slope, at most ~0.8 on the nose's
+        sides) changes their areas.
+        """
+        z = head_depth(np.stack([a, b], axis=-1).reshape(-1, 2), self._nose_tip, self.config.nose_depth)
+        z = z.reshape(a.shape)
+        for idx, coef in self._teeth_planes:
+            z[:, idx] = a[:, idx] * coef[0] + b[:, idx] * coef[1] + coef[2]
         return z
 
     def _turn(self, p: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -93,8 +111,8 @@ class _HeadTurn:
         yaw = lim * np.deg2rad(c[:, _I["head_yaw"]].astype(np.float64))[:, None]  # (F, 1)
         pitch = lim * np.deg2rad(c[:, _I["head_pitch"]].astype(np.float64))[:, None]
         q = (p - fr.origin) / fr.scale
-        a, b = q @ fr.u, q @ fr.v  # (F, N) face units: the posed nodes, the rest depth
-        lever = self._depth + self.config.turn_depth  # (N,) in front of the axes
+        a, b = q @ fr.u, q @ fr.v  # (F, N) face units
+        lever = self._posed_depth(a, b) + self.config.turn_depth  # in front of the axes
         cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
         # the displacements written so that a zero angle gives exactly 0 (a row of a batch that
         # does not turn poses bit for bit as it would alone)

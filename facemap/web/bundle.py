@@ -43,6 +43,7 @@ import numpy as np
 
 from facemap.rig.control import CONTROL_NAMES, CONTROLS, clip
 from facemap.rig import Rig
+from facemap.rig.turn import head_shape
 from facemap.types import Wireframe
 
 __all__ = ["FaceBundle", "face_bundle", "track_payload", "audio_payload", "encode_array", "decode_array",
@@ -124,7 +125,13 @@ def model_pose(rig_data: dict, controls: np.ndarray) -> np.ndarray:
     if np.any(yaw) or np.any(pitch):  # facemap.rig.turn: (u, z) about a vertical axis, then (v, z)
         q = (p - np.array(tn["origin"])) / h["scale"]
         fa, fb = q @ u, q @ v
-        lever = a["depth"] + tn["axis"]
+        ha, hb, v0, rad, nu, nv, su, sv, nose = tn["shape"]
+        z = rad * (1.0 / np.sqrt(1.0 + (fa / ha) ** 2 + ((fb - v0) / hb) ** 2) - 1.0)
+        z = z + nose * np.exp(-0.5 * (((fa - nu) / su) ** 2 + ((fb - nv) / sv) ** 2))
+        for t in tn["teeth"]:
+            i, k = decode_array(t["nodes"]), t["plane"]
+            z[:, i] = fa[:, i] * k[0] + fb[:, i] * k[1] + k[2]
+        lever = z + tn["axis"]
         fa1 = fa * np.cos(yaw) + lever * np.sin(yaw)
         lever1 = lever * np.cos(yaw) - fa * np.sin(yaw)
         fb1 = tn["pivot_v"] + (fb - tn["pivot_v"]) * np.cos(pitch) + lever1 * np.sin(pitch)
@@ -225,10 +232,12 @@ def _rig_data(rig: Rig) -> dict:
         "head": {"dx": idx["head_dx"], "dy": idx["head_dy"], "roll": idx["head_roll"],
                  "limit": float(rig.head_limit), "scale": float(fr.scale), "u": _floats(fr.u), "v": _floats(fr.v),
                  "pivot": _floats(rig._pivot)},
-        "depth": encode_array(rig._depth, "f64"),  # (N,) face units: the turn's generic head
+        # the turn's generic head (facemap.rig.turn), its depth taken where each node is posed
         "turn": {"yaw": idx["head_yaw"], "pitch": idx["head_pitch"], "limit": float(rig.turn_limit),
                  "origin": _floats(fr.origin), "axis": float(rig.config.turn_depth),
-                 "pivot_v": float(rig.config.head_roll_pivot)},
+                 "pivot_v": float(rig.config.head_roll_pivot),
+                 "shape": head_shape(rig._nose_tip, rig.config.nose_depth),
+                 "teeth": [{"nodes": encode_array(i, "i32"), "plane": _floats(k)} for i, k in rig._teeth_planes]},
         "lid_close": [],
     }
     # blinks close whatever lid gap the other controls left (a bilinear term, like lip_close)

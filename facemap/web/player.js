@@ -175,9 +175,22 @@
         // facemap/rig/turn.py: (u, z) turned about a vertical axis, then (v, z) about a horizontal one
         const cy = Math.cos(yaw), sy = Math.sin(yaw), cp = Math.cos(pitch), sp = Math.sin(pitch);
         const ox = tn.origin[0], oy = tn.origin[1], s = h.scale, u = h.u, v = h.v, bc = tn.pivot_v;
+        const [ha, hb, v0, rad, nu, nv, su, sv, nose] = tn.shape;
+        const plane = this._teethPlane || (this._teethPlane = new Int32Array(N).fill(-1));
+        tn.teeth.forEach((t, k) => { for (const i of t.nodes) plane[i] = k; });
         for (let n = 0; n < N; ++n) {
           const qx = (p[2 * n] - ox) / s, qy = (p[2 * n + 1] - oy) / s;
-          const fa = qx * u[0] + qy * u[1], fb = qx * v[0] + qy * v[1], lever = r.depth[n] + tn.axis;
+          const fa = qx * u[0] + qy * u[1], fb = qx * v[0] + qy * v[1];
+          // the head's depth where the node is posed (a plane for each row of teeth)
+          let z;
+          if (plane[n] >= 0) {
+            const k = tn.teeth[plane[n]].plane;
+            z = fa * k[0] + fb * k[1] + k[2];
+          } else {
+            const ea = fa / ha, eb = (fb - v0) / hb, na = (fa - nu) / su, nb = (fb - nv) / sv;
+            z = rad * (1 / Math.sqrt(1 + ea * ea + eb * eb) - 1) + nose * Math.exp(-0.5 * (na * na + nb * nb));
+          }
+          const lever = z + tn.axis;
           const fa1 = fa * cy + lever * sy, lever1 = lever * cy - fa * sy;
           const fb1 = bc + (fb - bc) * cp + lever1 * sp;
           const da = w[n] * (fa1 - fa) * s, db = w[n] * (fb1 - fb) * s;
