@@ -1,7 +1,7 @@
 """Self-reenactment on the corpus's franck.mp4: how close does the puppet come to the real frames?
 
 Usage: python bench/reenact.py [--video franck.mp4] [--frames 300] [--out DIR] [--stills 40,120,200]
-       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate] [--warp-parts]
+       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate] [--no-turn] [--warp-parts]
 
 The first frame is written to a PNG and fitted (``facemap.fit`` through the
 fit cache); frames 0..N are tracked (frame 0 is the neutral) and drive the
@@ -197,6 +197,8 @@ def main() -> None:
     ap.add_argument("--ridge", type=float, help="RetargetConfig.ridge (default its default)")
     ap.add_argument("--blend-ridge", type=float, help="RetargetConfig.blend_ridge (default its default)")
     ap.add_argument("--no-calibrate", action="store_true", help="retarget without the tracker calibration")
+    ap.add_argument("--no-turn", action="store_true", help="retarget without the head's turn and nod (head_yaw, "
+                    "head_pitch): the puppet as before issue 19")
     ap.add_argument("--warp-parts", action="store_true",
                     help="two more warp rows: only the mouth's 20 points moved, and the mouth's and jaw line's")
     ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
@@ -217,6 +219,8 @@ def main() -> None:
     cal = None if a.no_calibrate else face_calibration(photo, fit, rig)
     kw = {k: v for k, v in (("shaper_ridge", a.shaper_ridge), ("ridge", a.ridge), ("blend_ridge", a.blend_ridge))
           if v is not None}
+    if a.no_turn:
+        kw["turn"] = False
     controls = drive(rig, driver, config=RetargetConfig(**kw), calibration=cal)
     h, w = real[0].shape[:2]
     settings = VideoSettings(fps=float(fps), size=(w // 2 * 2, h // 2 * 2))
@@ -270,7 +274,7 @@ def main() -> None:
         print(f"  {r['name']:30s}" + "".join(f"{r['closed_points'][np.subtract(v, 48)].mean():13.4f}"
                                         for v in PARTS.values()))
     c = controls.values
-    names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "gaze_x")
+    names = ("jaw_open", "lip_close", "smile", "blink_l", "blink_r", "head_roll", "head_yaw", "head_pitch", "gaze_x")
     from facemap.rig.control import CONTROL_NAMES
 
     print("controls (min/mean/max): " + ", ".join(

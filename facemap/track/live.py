@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from .eyes import LOOK_DOWN, LookDownHold
 from .filters import OneEuroFilter
 from .retarget import Calibration, RetargetConfig, Retargeter
 from .tracker import Tracker
@@ -30,6 +31,8 @@ __all__ = ["LivePuppet", "run_camera_puppet"]
 
 _SCALE = np.array([CONTROLS[n][2] - CONTROLS[n][1] for n in CONTROL_NAMES])
 _LO = np.array([CONTROLS[n][1] for n in CONTROL_NAMES])
+_GAZE = np.array([CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")])
+_BLINKS = np.array([CONTROL_NAMES.index("blink_l"), CONTROL_NAMES.index("blink_r")])
 _HI = np.array([CONTROLS[n][2] for n in CONTROL_NAMES])
 #: Frames without a face after which the neutral is forgotten.
 _LOST_RESET = 15
@@ -67,6 +70,7 @@ class LivePuppet:
         self._seen = 0
         self._lost = 0
         self._gaze_hold = np.zeros(2)
+        self._look_down = LookDownHold(fps)  # a narrowing longer than a blink: a look-down (retarget's rule)
         self._hold = hold_lost
         self._last = None
         self.controls = np.zeros(N_CONTROLS, np.float32)
@@ -89,19 +93,23 @@ class LivePuppet:
             self._lost = 0
             if self._rt is None and self._seen >= self.config.neutral_frame:
                 self._rt = Retargeter(self.rig, t.ibug68, self.config, neutral_gaze=t.gaze,
-                                      calibration=self.calibration)
+                                      calibration=self.calibration, neutral_mesh=t.mesh3d)
                 self._neutral_ear = t.ear
                 self._neutral_iris = t.iris
             self._seen += 1
             if self._rt is None:
                 target = np.zeros(N_CONTROLS)
             else:
-                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear, t.iris, self._neutral_iris)
-                g = target[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]]
+                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear, t.iris, self._neutral_iris,
+                                        t.mesh3d)
+                g = target[_GAZE]
                 if np.any(np.isnan(g)):
                     g = self._gaze_hold
                 self._gaze_hold = g
-                target[[CONTROL_NAMES.index("gaze_x"), CONTROL_NAMES.index("gaze_y")]] = g
+                target[_GAZE] = g
+                if self._look_down(target[_BLINKS]):
+                    target[_BLINKS] = np.minimum(target[_BLINKS], LOOK_DOWN["lid"])
+                    target[_GAZE[1]] = LOOK_DOWN["gaze"]
         out = self._filter(target) if self._filter is not None else target
         self.controls = np.clip(out, _LO, _HI).astype(np.float32)
         return self.controls

@@ -2,13 +2,11 @@
 
 For each frame:
 
-1. **Head.**  A least-squares similarity (Umeyama 1991) of the driver's
-   stable points (eye corners, nose bridge and base) maps the neutral frame's
-   landmarks onto this frame's.  Its rotation is the head roll; the motion of
-   the neutral's eye midpoint, in the neutral's face units (eye line and its
-   perpendicular, over the eye distance), is the head shift.  Both go through
-   the inverse of the rig's own head response (measured on the target by
-   posing ``head_dx``, ``head_dy``, ``head_roll``), a bounded 3 x 3 solve.
+1. **Head.**  :mod:`facemap.track.headpose`: a similarity of the driver's
+   stable points gives the head shift and roll, a rigid 3D fit of Face Mesh's
+   stable vertices (with their depth) the turn and the nod, all through the
+   inverse of the rig's own head response.  What the rig's turn does to the
+   landmarks (the nose across the face) is taken off the expression's target.
 2. **Expression.**  The frame's landmarks, brought back by the inverse
    similarity, minus the neutral's, are the driver's displacements in face
    units.  The rig's 68 iBUG nodes are posed at small steps of every
@@ -50,12 +48,13 @@ from scipy.optimize import lsq_linear
 
 from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from ..rig import face_frame
-from .eyes import gaze_scale, iris_shown
+from .eyes import LOOK_DOWN, gaze_scale, iris_shown, look_down_frames
 from .filters import OneEuroConfig, one_euro
+from .headpose import HEAD_CONTROLS, STABLE as _STABLE, head_response, rotation_3d, similarity, turn_angles
 from .tracker import DriverError, DriverTrack
 
 __all__ = ["FIT_CONTROLS", "HEAD_CONTROLS", "Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate",
-           "face_calibration", "retarget"]
+           "face_calibration", "retarget", "similarity"]
 
 #: Controls solved from the landmarks' non-rigid motion.
 #: The blends surprise, anger and disgust are left out: on landmarks they are sums of these
@@ -63,12 +62,9 @@ __all__ = ["FIT_CONTROLS", "HEAD_CONTROLS", "Calibration", "RetargetConfig", "Re
 #: makes the solution ambiguous.
 FIT_CONTROLS: tuple[str, ...] = ("jaw_open", "lip_width", "lip_round", "upper_lip_raise", "lower_lip_drop",
                                  "lip_close", "smile", "blink_l", "blink_r", "brow_raise", "brow_frown", "sad")
-HEAD_CONTROLS: tuple[str, ...] = ("head_dx", "head_dy", "head_roll")
 _BLENDS = ("sad", "surprise", "anger", "disgust", "brow_frown")
 #: The lip shapers, each moving a few lip points a little and overlapping the jaw on landmarks.
 _SHAPERS = ("lip_width", "lip_round", "upper_lip_raise", "lower_lip_drop", "lip_close")
-#: iBUG points of the head similarity: nose bridge and base, eye corners.
-_STABLE = np.array([27, 28, 29, 30, 31, 33, 35, 36, 39, 42, 45])
 _I = {n: i for i, n in enumerate(CONTROL_NAMES)}
 _LO = np.array([CONTROLS[n][1] for n in CONTROL_NAMES])
 _HI = np.array([CONTROLS[n][2] for n in CONTROL_NAMES])
@@ -108,6 +104,9 @@ class RetargetConfig:
         Linearisations of the rig per frame (1-4).
     head : bool
         Retarget head shift and roll (else they stay 0).
+    turn : bool
+        Retarget the head's turn and nod too (``head_yaw``, ``head_pitch``;
+        where the driver's mesh depth is known), with ``head``.
     gaze : bool
         Retarget gaze from the tracker's dark-blob offsets (else 0).
     gaze_gain : float
@@ -124,6 +123,7 @@ class RetargetConfig:
     step: float = 0.1
     iterations: int = 2
     head: bool = True
+    turn: bool = True
     gaze: bool = True
     gaze_gain: float = 1.0
     filter: OneEuroConfig | None = field(default_factory=OneEuroConfig)
@@ -219,38 +219,6 @@ def blink_from_ear(ear: np.ndarray, neutral_ear: np.ndarray, closed_ratio: np.nd
     return np.clip((b - _BLINK_DEADZONE) / (1.0 - _BLINK_DEADZONE), 0.0, 1.0) ** 2
 
 
-def similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Least-squares similarity ``dst ~ s R src + t`` (Umeyama 1991).
-
-    Parameters
-    ----------
-    src, dst : ndarray of shape (K, 2)
-
-    Returns
-    -------
-    s : float
-    R : ndarray of shape (2, 2)
-        A rotation (no reflection).
-    t : ndarray of shape (2,)
-
-    References
-    ----------
-    Umeyama, IEEE PAMI 13(4), 1991.
-    """
-    src = np.asarray(src, dtype=np.float64)
-    dst = np.asarray(dst, dtype=np.float64)
-    ms, md = src.mean(0), dst.mean(0)
-    a, b = src - ms, dst - md
-    cov = b.T @ a / len(src)
-    u, sv, vt = np.linalg.svd(cov)
-    d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    S = np.diag([1.0, d])
-    R = u @ S @ vt
-    var = (a ** 2).sum() / len(src)
-    s = float((sv * np.diag(S)).sum() / max(var, 1e-12))
-    return s, R, md - s * R @ ms
-
-
 class Retargeter:
     """Controls for one target rig from one driver's neutral landmarks.
 
@@ -267,11 +235,16 @@ class Retargeter:
         How the tracker sees the target (:func:`calibrate`): the fit then
         models what the tracker would report, ``rig(c) + bias @ c``, and the
         blinks use the target's closed-eye ratio.
+    neutral_mesh : ndarray of shape (K, 3), optional
+        The neutral's ``STABLE_MESH`` vertices with depth (``TrackedFrame.mesh3d``):
+        with a frame's, the head's turn and nod are measured.
     """
 
     def __init__(self, rig, neutral: np.ndarray, config: RetargetConfig | None = None,
-                 neutral_gaze: np.ndarray | None = None, calibration: Calibration | None = None) -> None:
+                 neutral_gaze: np.ndarray | None = None, calibration: Calibration | None = None,
+                 neutral_mesh: np.ndarray | None = None) -> None:
         self.rig = rig
+        self.neutral_mesh = None if neutral_mesh is None else np.asarray(neutral_mesh, np.float64)
         self.calibration = calibration
         self.config = config or RetargetConfig()
         self.neutral = np.asarray(neutral, dtype=np.float64)
@@ -296,7 +269,7 @@ class Retargeter:
         self._ridge = np.diag(ridge)
         self._rest = self._face(rig.pose_many(np.zeros((1, N_CONTROLS), np.float32))[0])
         self._rest_jacobian: tuple[np.ndarray, np.ndarray] | None = None
-        self._head_m = self._head_response()
+        self._head_m = head_response(rig, self._ibug, self._frame)
         self._gaze_travel = self._gaze_response()
         # the driver's eye width over its eye distance, per eye, for the gaze's units
         self._eye_w = np.array([np.hypot(*(self.neutral[39] - self.neutral[36])),
@@ -319,20 +292,19 @@ class Retargeter:
         J = ((f[1:] - f[0]).reshape(k, -1) / (sign * h)[:, None]).T
         return f[0], J
 
-    def _head_response(self) -> np.ndarray:
-        """3 x 3: (eye-mid shift u, v in face units, roll degrees) per unit of head_dx, head_dy, head_roll."""
-        steps = {"head_dx": 0.1, "head_dy": 0.1, "head_roll": 5.0}
-        batch = np.zeros((4, N_CONTROLS), np.float32)
-        for j, n in enumerate(HEAD_CONTROLS):
-            batch[j + 1, _I[n]] = steps[n]
-        f = [self._face(p) for p in self.rig.pose_many(batch)]
-        m = np.zeros((3, 3))
-        for j, n in enumerate(HEAD_CONTROLS):
-            mid = 0.5 * (f[j + 1][36] + f[j + 1][45]) - 0.5 * (f[0][36] + f[0][45])
-            e = f[j + 1][45] - f[j + 1][36]
-            m[:2, j] = mid / steps[n]
-            m[2, j] = np.degrees(np.arctan2(e[1], e[0])) / steps[n]
-        return m
+    def _turn_offset(self, c: np.ndarray) -> np.ndarray:
+        """(68, 2): what the rig's turn alone (c's yaw and pitch) does to its landmarks, as the driver's are seen.
+
+        The driver's landmarks are brought back by their own similarity, which
+        leaves a turn's parallax (the nose across the eyes, the far cheek
+        narrowed); the rig's turn, brought back the same way, is that part,
+        so the expression controls do not take it for a mouth's shape.
+        """
+        turn = np.zeros((1, N_CONTROLS), np.float32)
+        turn[0, [_I["head_yaw"], _I["head_pitch"]]] = c[[_I["head_yaw"], _I["head_pitch"]]]
+        f = self._face(self.rig.pose_many(turn)[0])
+        s, R, t = similarity(self._rest[_STABLE], f[_STABLE])
+        return (f - t) @ R / s - self._rest
 
     def _gaze_response(self) -> np.ndarray:
         """(2,): the irises' travel in face units at gaze_x = 1 (along u) and gaze_y = 1 (along v)."""
@@ -349,7 +321,7 @@ class Retargeter:
     # --- per frame --------------------------------------------------------------
     def solve(self, ibug68: np.ndarray, gaze: np.ndarray | None = None, ear: np.ndarray | None = None,
               neutral_ear: np.ndarray | None = None, iris: np.ndarray | None = None,
-              neutral_iris: np.ndarray | None = None) -> np.ndarray:
+              neutral_iris: np.ndarray | None = None, mesh: np.ndarray | None = None) -> np.ndarray:
         """The unfiltered control vector of one driver frame.
 
         Parameters
@@ -368,6 +340,9 @@ class Retargeter:
             (``TrackedFrame.iris``): where the iris shows (``IRIS_SHOWN``)
             the eyes' narrowing is a look-down's (the upper lid follows the
             iris), not a blink, and the gaze is measured through it.
+        mesh : ndarray of shape (K, 3), optional
+            The frame's ``STABLE_MESH`` vertices with depth: with the
+            neutral's, the turn and the nod (``head_yaw``, ``head_pitch``).
 
         Returns
         -------
@@ -381,16 +356,21 @@ class Retargeter:
         if cfg.head:
             o = s * R @ self._origin + t - self._origin
             shift = np.array([o @ self._u, o @ self._v]) / self._scale
-            roll = np.degrees(np.arctan2(R[1, 0], R[0, 0]))
-            hi = np.array([_I[n] for n in HEAD_CONTROLS])
-            r = lsq_linear(self._head_m, np.array([shift[0], shift[1], roll]), bounds=(_LO[hi], _HI[hi]))
-            c[hi] = r.x
+            meas = np.array([shift[0], shift[1], np.degrees(np.arctan2(R[1, 0], R[0, 0])), 0.0, 0.0])
+            use = np.arange(3)
+            if cfg.turn and mesh is not None and self.neutral_mesh is not None:
+                meas[3:] = turn_angles(rotation_3d(self.neutral_mesh, mesh))
+                use = np.arange(5)
+            hi = np.array([_I[n] for n in HEAD_CONTROLS])[use]
+            c[hi] = lsq_linear(self._head_m[np.ix_(use, use)], meas[use], bounds=(_LO[hi], _HI[hi])).x
         back = (p - t) @ R / s  # R^T (p - t) / s, row-wise
         q = back - self._origin
         d = np.stack([q @ self._u, q @ self._v], axis=1) / self._scale  # the frame, neutral's face units
         q0 = self.neutral - self._origin
         d0 = np.stack([q0 @ self._u, q0 @ self._v], axis=1) / self._scale
         target = self._rest + (d - d0)  # where the target's nodes should be, target face units
+        if c[_I["head_yaw"]] or c[_I["head_pitch"]]:
+            target -= self._turn_offset(c)
         fit = self._fit
         cur = np.zeros(N_CONTROLS)
         for it in range(cfg.iterations):
@@ -559,10 +539,17 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
         raise DriverError(f"--neutral-frame {k} is past the driver's last frame ({n - 1})")
     if not driver.found[k]:
         raise DriverError(f"the driver's neutral frame {k} shows no face; choose another --neutral-frame")
-    rt = Retargeter(rig, driver.ibug68[k], cfg, neutral_gaze=driver.gaze[k], calibration=calibration)
+    mesh = driver.mesh3d if driver.mesh3d is not None else [None] * n
+    rt = Retargeter(rig, driver.ibug68[k], cfg, neutral_gaze=driver.gaze[k], calibration=calibration,
+                    neutral_mesh=mesh[k])
     iris = driver.iris if driver.iris is not None else [None] * n
-    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k], iris[i], iris[k])
-                    for i in range(n)])
+    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k], iris[i], iris[k],
+                             mesh[i]) for i in range(n)])
+    # a narrowing longer than a blink is the lids following a look-down: half-lowered lids, low irises
+    down = look_down_frames(raw[:, [_I["blink_l"], _I["blink_r"]]], driver.fps)
+    raw[np.ix_(down, [_I["blink_l"], _I["blink_r"]])] = np.minimum(raw[np.ix_(down, [_I["blink_l"], _I["blink_r"]])],
+                                                                   LOOK_DOWN["lid"])
+    raw[down, _I["gaze_y"]] = LOOK_DOWN["gaze"]
     for j in (_I["gaze_x"], _I["gaze_y"]):  # hold gaze through closed eyes
         col = raw[:, j]
         last = 0.0

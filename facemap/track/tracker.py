@@ -46,12 +46,11 @@ from ..mapping import detect_mesh as _dm
 from ..mapping.detect_mesh import blazeface as _bf
 from ..mapping.detect_mesh import facemesh as _fm
 from ..mapping.mesh_ibug import ibug68_from_mesh
+from .eyes import EYES, iris_visible
+from .headpose import STABLE_MESH
 
 __all__ = ["DriverError", "TrackedFrame", "Tracker", "TrackerConfig", "eye_aspect_ratio", "eye_gaze", "iris_visible"]
 
-#: iBUG indices of each eye's six points (p1 outer/inner corner, p2 p3 upper lid, p4 corner, p5 p6 lower lid);
-#: "l" is the eye on the image's left.
-EYES = {"l": np.arange(36, 42), "r": np.arange(42, 48)}
 
 
 class DriverError(FacemapError):
@@ -113,6 +112,9 @@ class TrackedFrame:
         Per eye, the dark (iris and pupil) area showing between the lids,
         in squared eye widths (:func:`iris_visible`): what tells a look-down
         (the lids narrow, the iris shows) from a blink (the iris is covered).
+    mesh3d : ndarray of shape (K, 3), optional
+        The ``facemap.track.headpose.STABLE_MESH`` vertices with Face Mesh's
+        depth, (x, y, z) pixels (z away from the camera): the head's turn.
     """
 
     ibug68: np.ndarray
@@ -125,6 +127,7 @@ class TrackedFrame:
     ear: np.ndarray
     gaze: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
     iris: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    mesh3d: np.ndarray | None = None
 
 
 def eye_aspect_ratio(ibug68: np.ndarray) -> np.ndarray:
@@ -206,61 +209,6 @@ def eye_gaze(gray: np.ndarray, ibug68: np.ndarray) -> np.ndarray:
         c = np.array([(wgt * (xs + 0.5)).sum(), (wgt * (ys + 0.5)).sum()]) / wgt.sum()
         d = c - e.mean(0)
         out[k] = [d @ u / width, d @ v / width]
-    return out
-
-
-def iris_visible(image_bgr: np.ndarray, ibug68: np.ndarray) -> np.ndarray:
-    """The dark area showing inside each eye: the iris and pupil between the lids.
-
-    Around each eye a box of 1.6 x 1.2 eye widths is taken; the skin's
-    brightness is the median of the red channel (skin is brightest in red,
-    an iris of any colour dark) outside the eye's six-point polygon, and the
-    pixels inside the polygon (stretched 1.4 x across the eye line: Face
-    Mesh places the lids inside the real ones, and hardly closes them) darker
-    than 0.55 of it are counted.  In a look-down the upper lid follows the
-    iris and the eye narrows as in a half blink, but the iris still shows; in
-    a blink it is covered and only the lashes' line is left.
-
-    Parameters
-    ----------
-    image_bgr : ndarray of shape (H, W, 3), uint8
-    ibug68 : ndarray of shape (68, 2)
-        Landmarks, pixels.
-
-    Returns
-    -------
-    ndarray of shape (2,)
-        Per eye (image-left, image-right): the dark area in squared eye
-        widths (about 0.1 for an open eye; compare a frame with the
-        neutral's); 0 for an eye too small to measure.
-    """
-    red = image_bgr[..., 2]
-    h, w = red.shape
-    p = np.asarray(ibug68, dtype=np.float64)
-    out = np.zeros(2)
-    for k, side in enumerate(("l", "r")):
-        e = p[EYES[side]]
-        width = float(np.hypot(*(e[3] - e[0])))
-        if width < 6.0:
-            continue
-        c = e.mean(0)
-        x0, y0 = np.floor(c - [0.8 * width, 0.6 * width]).astype(int)
-        x1, y1 = np.ceil(c + [0.8 * width, 0.6 * width]).astype(int)
-        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
-        if x1 - x0 < 4 or y1 - y0 < 4:
-            continue
-        u = (e[3] - e[0]) / width
-        v = np.array([-u[1], u[0]])
-        q = e - c
-        poly = c + np.outer(q @ u, u) + 1.4 * np.outer(q @ v, v)
-        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.fillConvexPoly(mask, np.round(poly - [x0, y0]).astype(np.int32), 1)
-        patch = red[y0:y1, x0:x1]
-        inside = mask.astype(bool)
-        if inside.all() or not inside.any():
-            continue
-        skin = float(np.median(patch[~inside]))
-        out[k] = np.count_nonzero(patch[inside] < 0.55 * skin) / width ** 2
     return out
 
 
@@ -374,15 +322,15 @@ class Tracker:
         # detect_mesh's search of turned copies is not needed)
         hit = None
         for face in faces[:3]:
-            xy, _, score = _fm._mesh_once(image, _fm._roi_from_detection(face))
+            xy, z, score = _fm._mesh_once(image, _fm._roi_from_detection(face))
             if score >= self.config.min_presence:
-                hit = xy, score
+                hit = xy, z, score
                 break
         if hit is None:
             return None
-        xy, score = hit
-        xy2, _, score2 = _fm._mesh_once(image, _fm._roi_from_mesh(xy))
-        return (xy2, score2) if score2 >= self.config.min_presence else (xy, score)
+        xy, z, score = hit
+        xy2, z2, score2 = _fm._mesh_once(image, _fm._roi_from_mesh(xy))
+        return (xy2, z2, score2) if score2 >= self.config.min_presence else (xy, z, score)
 
     def step(self, frame_bgr: np.ndarray, *, gaze: bool | None = None) -> TrackedFrame | None:
         """Track one frame.
@@ -406,16 +354,16 @@ class Tracker:
         detected = False
         res = None
         if self._last is not None:
-            xy, _, score = _fm._mesh_once(image, _fm._roi_from_mesh(self._last))
+            xy, z, score = _fm._mesh_once(image, _fm._roi_from_mesh(self._last))
             if score >= self.config.min_presence:
-                res = (xy, score)
+                res = (xy, z, score)
         if res is None:
             detected = True
             res = self._detect(image)
             if res is None:
                 self._last = None
                 return None
-        xy, score = res
+        xy, z, score = res
         self._last = xy
         pts = xy.astype(np.float32)
         lm = ibug68_from_mesh(pts)
@@ -425,7 +373,7 @@ class Tracker:
         return TrackedFrame(ibug68=lm, points=pts, score=float(score), detected=detected,
                             roll=float(np.degrees(np.arctan2(d[1], d[0]))), scale=float(np.hypot(*d)),
                             centre=0.5 * (a + b), ear=eye_aspect_ratio(lm), gaze=g,
-                            iris=iris_visible(image, lm))
+                            iris=iris_visible(image, lm), mesh3d=np.c_[xy[STABLE_MESH], z[STABLE_MESH]])
 
     def _gaze(self, image: np.ndarray, lm: np.ndarray) -> np.ndarray:
         g = iris_gaze(image, lm) if self._iris else None
@@ -506,6 +454,9 @@ class DriverTrack:
     iris : ndarray of shape (F, 2), optional
         The dark area showing in each eye (see :class:`TrackedFrame`);
         None: not measured (the blinks then come from the lids alone).
+    mesh3d : ndarray of shape (F, K, 3), optional
+        The stable mesh vertices with depth (see :class:`TrackedFrame`);
+        None: not measured (no turn or nod is retargeted).
     """
 
     fps: float
@@ -515,6 +466,7 @@ class DriverTrack:
     found: np.ndarray
     size: tuple[int, int]
     iris: np.ndarray | None = None
+    mesh3d: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.ibug68)
@@ -541,7 +493,7 @@ def track_frames(frames, fps: float, *, config: TrackerConfig | None = None, nam
         No frame, or no face in the first frame.
     """
     tr = Tracker(config)
-    lm, ear, gaze, found, iris = [], [], [], [], []
+    lm, ear, gaze, found, iris, mesh = [], [], [], [], [], []
     size = None
     for i, f in enumerate(frames):
         if size is None:
@@ -555,19 +507,22 @@ def track_frames(frames, fps: float, *, config: TrackerConfig | None = None, nam
             ear.append(ear[-1])
             gaze.append(gaze[-1])
             iris.append(iris[-1])
+            mesh.append(mesh[-1])
             found.append(False)
         else:
             lm.append(t.ibug68)
             ear.append(t.ear)
             gaze.append(t.gaze)
             iris.append(t.iris)
+            mesh.append(t.mesh3d)
             found.append(True)
         if progress is not None:
             progress(i + 1)
     if size is None:
         raise DriverError(f"{name}: no frames")
     return DriverTrack(fps=float(fps), ibug68=np.stack(lm).astype(np.float32), ear=np.stack(ear),
-                       gaze=np.stack(gaze), found=np.array(found), size=size, iris=np.stack(iris))
+                       gaze=np.stack(gaze), found=np.array(found), size=size, iris=np.stack(iris),
+                       mesh3d=np.stack(mesh).astype(np.float32))
 
 
 def track_video(path, *, max_frames: int | None = None, config: TrackerConfig | None = None,
