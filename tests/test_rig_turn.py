@@ -8,6 +8,7 @@ import pytest
 from facemap.rig import Rig
 from facemap.rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS, controls
 from facemap.rig.limits import _FOLD_FLOOR
+from facemap.rig.turn import head_clamp, head_depth
 from facemap.types import signed_areas
 from facemap.web.bundle import _rig_data, check_rig_model
 from facemap.wireframe import default_wireframe
@@ -40,31 +41,38 @@ def _face(rig: Rig, p: np.ndarray) -> np.ndarray:
     return rig.frame.to_face(p[..., rig.wireframe.ibug68, :])
 
 
+def _turned(rig: Rig, f0: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
+    """The module docstring's turn of face-unit points (K, 2) with w = 1: pulled in (head_clamp), their
+    depth there, (u, z) turned by yaw about the axis turn_depth behind, then (v, z) by pitch."""
+    ca, cb = head_clamp(f0[:, 0], f0[:, 1])
+    lever = head_depth(np.c_[ca, cb], rig._nose_tip, rig.config.nose_depth) + rig.config.turn_depth
+    y, p = np.deg2rad(rig.turn_limit * yaw), np.deg2rad(rig.turn_limit * pitch)
+    da = ca * (np.cos(y) - 1) + lever * np.sin(y)
+    lever1 = lever * np.cos(y) - ca * np.sin(y)
+    db = (cb - rig.config.head_roll_pivot) * (np.cos(p) - 1) + lever1 * np.sin(p)
+    return f0 + np.c_[da, db]
+
+
 def test_yaw_turns_the_nose_across_the_eyes_and_pitch_nods_it_down(rig):
     rest = _face(rig, rig.rest)
-    z = rig._depth[rig.wireframe.ibug68]
-    eyes_z = 0.5 * (z[36] + z[45])
     for deg in (-20.0, 20.0):
         f = _face(rig, rig.pose(controls(head_yaw=deg)))
-        th = np.deg2rad(rig.turn_limit * deg)
         mid, mid0 = 0.5 * (f[36] + f[45]), 0.5 * (rest[36] + rest[45])
-        # the nose tip stands (z30 - z_eyes) in front of the eyes: it moves across them by that times
-        # sin(yaw), towards the image's right for a positive yaw
+        # the nose tip stands in front of the eyes: it moves across them, towards the image's right
+        # for a positive yaw, and the eye line foreshortens
         across = (f[30, 0] - mid[0]) - (rest[30, 0] - mid0[0])
-        want = (z[30] - eyes_z) * np.sin(th) + (rest[30, 0] - mid0[0]) * (np.cos(th) - 1)
         assert np.sign(across) == np.sign(deg) and abs(across) > 0.03
-        assert across == pytest.approx(want, abs=2e-3)
-        # the eye line foreshortens by cos(yaw), up to the two corners' depth difference
-        width = f[45, 0] - f[36, 0]
-        assert width == pytest.approx(np.cos(th) + (z[45] - z[36]) * np.sin(th), abs=2e-3)
+        assert f[45, 0] - f[36, 0] < rest[45, 0] - rest[36, 0]
+        np.testing.assert_allclose(f, _turned(rig, rest, deg, 0.0), atol=1e-4)  # the documented map
     for deg in (-15.0, 15.0):
         f = _face(rig, rig.pose(controls(head_pitch=deg)))
-        th = np.deg2rad(rig.turn_limit * deg)
         drop = (f[30, 1] - 0.5 * (f[36, 1] + f[45, 1])) - (rest[30, 1] - 0.5 * (rest[36, 1] + rest[45, 1]))
         assert np.sign(drop) == np.sign(deg) and abs(drop) > 0.02  # a nod down brings the nose down the face
-        # the face's height (eyes to chin) foreshortens: cos(pitch) up to the depth difference
         h, h0 = f[8, 1] - 0.5 * (f[36, 1] + f[45, 1]), rest[8, 1] - 0.5 * (rest[36, 1] + rest[45, 1])
-        assert h == pytest.approx(h0 * np.cos(th) + (z[8] - eyes_z) * np.sin(th), abs=2e-3)
+        assert h < h0  # the face's height (eyes to chin) foreshortens either way
+        np.testing.assert_allclose(f, _turned(rig, rest, 0.0, deg), atol=1e-4)
+    np.testing.assert_allclose(_face(rig, rig.pose(controls(head_yaw=12, head_pitch=-9))),
+                               _turned(rig, rest, 12.0, -9.0), atol=1e-4)
 
 
 def test_turned_lips_stay_pressed_eyes_shut_and_teeth_rigid(rig):

@@ -254,10 +254,11 @@ def test_rig_pose_mouth_uniforms_and_strips_in_javascript_match_python(browser, 
     looks = [mo]
     try:
         from facemap.look.eyes import eye_look
+        from facemap.mapping.iris import irises_for
     except ImportError:  # a renderer without its own eye layers draws the eyeballs with the photo
         pass
     else:
-        looks.append(eye_look(photo, wf))
+        looks.append(eye_look(photo, wf, irises_for(photo, wf)))  # as the page's bundle builds it
     for g, w in zip(got, want):
         for look in looks:
             for name, value in look.frame_uniforms(w).items():

@@ -146,9 +146,10 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         self.lip_limit = self._ratio_limit(self._lip_ratio, budget)
         self._set_bases(img)
         self.head_limit = self._ratio_limit(self._head_ratio, budget)
-        self.turn_limit = self._turn_limit(budget)
         self.expression_limit = self._expression_limit()
         self._set_bases(img)
+        # the turn last, with the smile (one of its corners' controls) at the expressions' limit
+        self.turn_limit = self._turn_limit(budget)
         self._check_limits()
 
     # ------------------------------------------------------------------ public

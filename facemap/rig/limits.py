@@ -9,6 +9,12 @@ from ..errors import FacemapError
 from .indices import _EXPRESSION_ROWS, _FOLD_FLOOR, _I, _LIP_CORNERS, _LIP_ROWS
 
 
+# a turn limit below this leaves a face that turns by under 3 degrees at full yaw, and one cramped enough
+# that its slivers (joconde's jaw line at an open, wide, smiling and sad mouth: 0.04) fold at corners
+# the limit's own do not reach: such a face does not turn at all
+_MIN_TURN = 0.1
+
+
 class FaceNotAnimatable(FacemapError):
     """The fitted face cannot be posed without folding its mesh, whatever the control limits."""
 
@@ -99,7 +105,7 @@ class _FoldLimits:
         lim = self._safe_limit(ok, steps=7)
         while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
             lim *= 0.8
-        if not ok(lim, c):
+        if not ok(lim, c) or lim < _MIN_TURN:
             lim = 0.0
         self.turn_limit = lim
         return lim

@@ -31,12 +31,24 @@ from .indices import _I
 _HEAD_A, _HEAD_B, _HEAD_V0 = 1.0, 1.4, 0.4
 # the nose ridge: half-widths across (u) and along (v) the face, its top a little above the tip
 _NOSE_SU, _NOSE_SV, _NOSE_UP = 0.16, 0.25, 0.08
+# the turn's reach: beyond this (in the head's half-axes) a node turns as the head's edge does, so the
+# hair and the background around the face move with its edge, fading out to the border (as a shift
+# does), instead of turning as if the plane were a head of their own (soft: r / (1 + r^K)^(1/K))
+_REACH_K = 4.0
+
+
+def head_clamp(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Face-unit points (a, b) pulled radially inside the head's outline (half-axes A, B about (0, v0)), softly."""
+    r = np.sqrt((a / _HEAD_A) ** 2 + ((b - _HEAD_V0) / _HEAD_B) ** 2)
+    s = (1.0 + r ** _REACH_K) ** (-1.0 / _REACH_K)
+    return a * s, _HEAD_V0 + (b - _HEAD_V0) * s
 
 
 def head_shape(nose_tip: np.ndarray, nose: float, radius: float = 1.0) -> list[float]:
-    """:func:`head_depth`'s numbers, flat: ``[A, B, v0, radius, nose u, nose v, su, sv, nose]`` (the page's copy)."""
+    """:func:`head_depth`'s and :func:`head_clamp`'s numbers, flat (the page's copy):
+    ``[A, B, v0, radius, nose u, nose v, su, sv, nose, K]``."""
     return [_HEAD_A, _HEAD_B, _HEAD_V0, float(radius), float(nose_tip[0]), float(nose_tip[1] - _NOSE_UP),
-            _NOSE_SU, _NOSE_SV, float(nose)]
+            _NOSE_SU, _NOSE_SV, float(nose), _REACH_K]
 
 
 def head_depth(f0: np.ndarray, nose_tip: np.ndarray, nose: float, radius: float = 1.0) -> np.ndarray:
@@ -112,6 +124,10 @@ class _HeadTurn:
         pitch = lim * np.deg2rad(c[:, _I["head_pitch"]].astype(np.float64))[:, None]
         q = (p - fr.origin) / fr.scale
         a, b = q @ fr.u, q @ fr.v  # (F, N) face units
+        ca, cb = head_clamp(a, b)
+        for idx, _ in self._teeth_planes:  # the teeth are well inside the head, and rigid: not pulled in
+            ca[:, idx], cb[:, idx] = a[:, idx], b[:, idx]
+        a, b = ca, cb
         lever = self._posed_depth(a, b) + self.config.turn_depth  # in front of the axes
         cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
         # the displacements written so that a zero angle gives exactly 0 (a row of a batch that

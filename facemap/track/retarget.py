@@ -146,6 +146,7 @@ class RetargetConfig:
 CLOSED_EAR_RATIO = 0.62
 _BLINK_DEADZONE = 0.2
 _GAZE_DEADZONE = 0.15  # gaze control units
+_TURN_DEADZONE = 1.0  # degrees of the measured turn and nod
 
 
 @dataclass(frozen=True, eq=False)
@@ -359,7 +360,9 @@ class Retargeter:
             meas = np.array([shift[0], shift[1], np.degrees(np.arctan2(R[1, 0], R[0, 0])), 0.0, 0.0])
             use = np.arange(3)
             if cfg.turn and mesh is not None and self.neutral_mesh is not None:
-                meas[3:] = turn_angles(rotation_3d(self.neutral_mesh, mesh))
+                # Face Mesh's depth jitters by a degree or so on a still head: shrink that away
+                ang = np.array(turn_angles(rotation_3d(self.neutral_mesh, mesh)))
+                meas[3:] = np.sign(ang) * np.clip(np.abs(ang) - _TURN_DEADZONE, 0.0, None)
                 use = np.arange(5)
             hi = np.array([_I[n] for n in HEAD_CONTROLS])[use]
             c[hi] = lsq_linear(self._head_m[np.ix_(use, use)], meas[use], bounds=(_LO[hi], _HI[hi])).x

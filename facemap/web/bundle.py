@@ -125,11 +125,16 @@ def model_pose(rig_data: dict, controls: np.ndarray) -> np.ndarray:
     if np.any(yaw) or np.any(pitch):  # facemap.rig.turn: (u, z) about a vertical axis, then (v, z)
         q = (p - np.array(tn["origin"])) / h["scale"]
         fa, fb = q @ u, q @ v
-        ha, hb, v0, rad, nu, nv, su, sv, nose = tn["shape"]
+        ha, hb, v0, rad, nu, nv, su, sv, nose, rk = tn["shape"]
+        teeth = [decode_array(t["nodes"]) for t in tn["teeth"]]
+        pull = (1.0 + np.sqrt((fa / ha) ** 2 + ((fb - v0) / hb) ** 2) ** rk) ** (-1.0 / rk)  # head_clamp
+        for i in teeth:
+            pull[:, i] = 1.0
+        fa, fb = fa * pull, v0 + (fb - v0) * pull
         z = rad * (1.0 / np.sqrt(1.0 + (fa / ha) ** 2 + ((fb - v0) / hb) ** 2) - 1.0)
         z = z + nose * np.exp(-0.5 * (((fa - nu) / su) ** 2 + ((fb - nv) / sv) ** 2))
-        for t in tn["teeth"]:
-            i, k = decode_array(t["nodes"]), t["plane"]
+        for i, t in zip(teeth, tn["teeth"]):
+            k = t["plane"]
             z[:, i] = fa[:, i] * k[0] + fb[:, i] * k[1] + k[2]
         lever = z + tn["axis"]
         fa1 = fa * np.cos(yaw) + lever * np.sin(yaw)

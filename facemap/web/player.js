@@ -175,12 +175,17 @@
         // facemap/rig/turn.py: (u, z) turned about a vertical axis, then (v, z) about a horizontal one
         const cy = Math.cos(yaw), sy = Math.sin(yaw), cp = Math.cos(pitch), sp = Math.sin(pitch);
         const ox = tn.origin[0], oy = tn.origin[1], s = h.scale, u = h.u, v = h.v, bc = tn.pivot_v;
-        const [ha, hb, v0, rad, nu, nv, su, sv, nose] = tn.shape;
+        const [ha, hb, v0, rad, nu, nv, su, sv, nose, rk] = tn.shape;
         const plane = this._teethPlane || (this._teethPlane = new Int32Array(N).fill(-1));
         tn.teeth.forEach((t, k) => { for (const i of t.nodes) plane[i] = k; });
         for (let n = 0; n < N; ++n) {
           const qx = (p[2 * n] - ox) / s, qy = (p[2 * n + 1] - oy) / s;
-          const fa = qx * u[0] + qy * u[1], fb = qx * v[0] + qy * v[1];
+          let fa = qx * u[0] + qy * u[1], fb = qx * v[0] + qy * v[1];
+          if (plane[n] < 0) {  // head_clamp: beyond the head's edge a node turns as the edge does
+            const ea = fa / ha, eb = (fb - v0) / hb, pull = Math.pow(1 + Math.pow(Math.hypot(ea, eb), rk), -1 / rk);
+            fa *= pull;
+            fb = v0 + (fb - v0) * pull;
+          }
           // the head's depth where the node is posed (a plane for each row of teeth)
           let z;
           if (plane[n] >= 0) {
