@@ -9,6 +9,12 @@ from ..errors import FacemapError
 from .indices import _EXPRESSION_ROWS, _FOLD_FLOOR, _I, _LIP_CORNERS, _LIP_ROWS
 
 
+# a turn limit below this leaves a face that turns by under 3 degrees at full yaw, and one cramped enough
+# that its slivers (joconde's jaw line at an open, wide, smiling and sad mouth: 0.04) fold at corners
+# the limit's own do not reach: such a face does not turn at all
+_MIN_TURN = 0.1
+
+
 class FaceNotAnimatable(FacemapError):
     """The fitted face cannot be posed without folding its mesh, whatever the control limits."""
 
@@ -68,6 +74,41 @@ class _FoldLimits:
         self.head_limit = lim
         return self._min_area_ratio(_corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"],
                                                     with_zero=True))
+
+    def _turn_limit(self, threshold: float) -> float:
+        """The turn's fold limit, as :meth:`_ratio_limit` finds one, on the corners that come close.
+
+        The corners are the turn's and the nod's (with 0) at every corner of the head's shift and
+        roll (already limited), and at every corner of the mouth's speech controls and the smile.
+        The turn is one smooth map of the image plane (:meth:`_HeadTurn._posed_depth`), so it
+        folds no triangle a pose has made thin; what it does is stretch and squeeze by its own
+        slope, most at the surround (where it fades out, as the shift does) and on the nose's
+        sides over the upper lip.  Those with the turn at 0 give what a zero limit leaves; the
+        bisection poses only the corners within 1.5x of the bound at full amplitude, then checks all.
+        """
+        c = self._turn_corners()
+        turned = (c[:, _I["head_yaw"]] != 0) | (c[:, _I["head_pitch"]] != 0)
+        self.turn_limit = 1.0
+        r = self._area_ratios(c)
+        if r.min() >= threshold:
+            return 1.0
+        r0 = float(r[~turned].min())  # what the turn at 0 leaves: those rows do not depend on it
+        if not r0 > 0.0:
+            return 1.0  # a fold this knob cannot undo: _check_limits decides
+        bound = min(threshold, 0.5 * r0)
+        close = c[turned & (r < 1.5 * bound)]
+
+        def ok(lim: float, cc: np.ndarray = close) -> bool:
+            self.turn_limit = lim
+            return bool(self._area_ratios(cc).min() >= bound)
+
+        lim = self._safe_limit(ok, steps=7)
+        while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
+            lim *= 0.8
+        if not ok(lim, c) or lim < _MIN_TURN:
+            lim = 0.0
+        self.turn_limit = lim
+        return lim
 
     def _ratio_limit(self, ratio, threshold: float, steps: int = 14) -> float:
         """Largest factor in [0, 1] at which ``ratio(factor)`` (the smallest area ratio) keeps ``threshold``.
@@ -136,11 +177,15 @@ class _FoldLimits:
             ok(lim, c)
         return lim
 
+    def _turn_corners(self) -> np.ndarray:
+        """The corners :meth:`_turn_limit` holds fold-free, (K, C): the head's, and the turn's with the mouth's."""
+        mouth = _corner_controls(["head_yaw", "head_pitch"], ["jaw_open", "smile"] + _LIP_CORNERS, with_zero=True)
+        return np.vstack([_head_corners(), mouth])
+
     def _check_limits(self) -> None:
         """The limits found must leave every region's corners unfolded; a face where no limit can is an error."""
         eyes, mouth = self._region_corners()
-        head = _corner_controls(["head_dx", "head_dy", "head_roll"], ["jaw_open"], with_zero=True)
-        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth, head))
+        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth, self._turn_corners()))
         if not worst > _FOLD_FLOOR:
             raise FaceNotAnimatable(
                 f"this face cannot be animated without folding its mesh (smallest posed-to-rest triangle area "
@@ -161,6 +206,12 @@ class _FoldLimits:
             lo, hi = (mid, hi) if ok(mid) else (lo, mid)
         ok(lo)
         return lo
+
+
+def _head_corners() -> np.ndarray:
+    """Every corner (and the middle) of the head's shift, roll, turn and nod, with the jaw shut and open."""
+    return _corner_controls(["head_dx", "head_dy", "head_roll", "head_yaw", "head_pitch"], ["jaw_open"],
+                            with_zero=True)
 
 
 def _corner_controls(main: list[str], others: list[str], with_zero: bool = False) -> np.ndarray:

@@ -8,6 +8,7 @@ poses each frame itself with ``facemap.rig.Rig.pose_many``'s formula::
     p = rest + c @ bases + jaw_open**2 * jaw_arc
     p[lid] += blink * psi @ (p[lid_lo] - p[lid_up] - (1 - blink) * g0)   # per eye
     p += lip_close * phi @ (p[pairs_lo] - p[pairs_up] + seal)
+    p = turn(p, head_yaw, head_pitch)              # 2.5D on the rig's depth, faded by head_w
     p = head(p, head_dx, head_dy, head_roll)       # rigid, faded by head_w
 
 with every array taken from a live :class:`~facemap.rig.Rig` (nothing copied
@@ -42,6 +43,7 @@ import numpy as np
 
 from facemap.rig.control import CONTROL_NAMES, CONTROLS, clip
 from facemap.rig import Rig
+from facemap.rig.turn import head_shape
 from facemap.types import Wireframe
 
 __all__ = ["FaceBundle", "face_bundle", "track_payload", "audio_payload", "encode_array", "decode_array",
@@ -117,6 +119,29 @@ def model_pose(rig_data: dict, controls: np.ndarray) -> np.ndarray:
     p += c[:, a["lip_close"], None, None] * np.einsum("np,fpd->fnd", a["phi"].astype(np.float64), gap)
     h = a["head"]
     u, v, lim, pivot = np.array(h["u"]), np.array(h["v"]), h["limit"], np.array(h["pivot"])
+    tn = a["turn"]
+    yaw = np.deg2rad(tn["limit"] * c[:, tn["yaw"]])[:, None]
+    pitch = np.deg2rad(tn["limit"] * c[:, tn["pitch"]])[:, None]
+    if np.any(yaw) or np.any(pitch):  # facemap.rig.turn: (u, z) about a vertical axis, then (v, z)
+        q = (p - np.array(tn["origin"])) / h["scale"]
+        fa, fb = q @ u, q @ v
+        ha, hb, v0, rad, nu, nv, su, sv, nose, rk = tn["shape"]
+        teeth = [decode_array(t["nodes"]) for t in tn["teeth"]]
+        pull = (1.0 + np.sqrt((fa / ha) ** 2 + ((fb - v0) / hb) ** 2) ** rk) ** (-1.0 / rk)  # head_clamp
+        for i in teeth:
+            pull[:, i] = 1.0
+        fa, fb = fa * pull, v0 + (fb - v0) * pull
+        z = rad * (1.0 / np.sqrt(1.0 + (fa / ha) ** 2 + ((fb - v0) / hb) ** 2) - 1.0)
+        z = z + nose * np.exp(-0.5 * (((fa - nu) / su) ** 2 + ((fb - nv) / sv) ** 2))
+        for i, t in zip(teeth, tn["teeth"]):
+            k = t["plane"]
+            z[:, i] = fa[:, i] * k[0] + fb[:, i] * k[1] + k[2]
+        lever = z + tn["axis"]
+        fa1 = fa * np.cos(yaw) + lever * np.sin(yaw)
+        lever1 = lever * np.cos(yaw) - fa * np.sin(yaw)
+        fb1 = tn["pivot_v"] + (fb - tn["pivot_v"]) * np.cos(pitch) + lever1 * np.sin(pitch)
+        w = a["head_w"][None]
+        p = p + h["scale"] * ((w * (fa1 - fa))[..., None] * u + (w * (fb1 - fb))[..., None] * v)
     t = lim * h["scale"] * (c[:, h["dx"], None] * u + c[:, h["dy"], None] * v)
     ang = (lim * np.deg2rad(c[:, h["roll"]]))[:, None] * a["head_w"][None]
     cs, sn = np.cos(ang), np.sin(ang)
@@ -212,6 +237,12 @@ def _rig_data(rig: Rig) -> dict:
         "head": {"dx": idx["head_dx"], "dy": idx["head_dy"], "roll": idx["head_roll"],
                  "limit": float(rig.head_limit), "scale": float(fr.scale), "u": _floats(fr.u), "v": _floats(fr.v),
                  "pivot": _floats(rig._pivot)},
+        # the turn's generic head (facemap.rig.turn), its depth taken where each node is posed
+        "turn": {"yaw": idx["head_yaw"], "pitch": idx["head_pitch"], "limit": float(rig.turn_limit),
+                 "origin": _floats(fr.origin), "axis": float(rig.config.turn_depth),
+                 "pivot_v": float(rig.config.head_roll_pivot),
+                 "shape": head_shape(rig._nose_tip, rig.config.nose_depth),
+                 "teeth": [{"nodes": encode_array(i, "i32"), "plane": _floats(k)} for i, k in rig._teeth_planes]},
         "lid_close": [],
     }
     # blinks close whatever lid gap the other controls left (a bilinear term, like lip_close)

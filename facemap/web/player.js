@@ -169,7 +169,40 @@
         }
       }
       out = out || new Float32Array(n2);
-      const h = r.head, w = r.head_w;
+      const h = r.head, w = r.head_w, tn = r.turn;
+      const yaw = tn.limit * c[tn.yaw] * Math.PI / 180, pitch = tn.limit * c[tn.pitch] * Math.PI / 180;
+      if (yaw !== 0 || pitch !== 0) {
+        // facemap/rig/turn.py: (u, z) turned about a vertical axis, then (v, z) about a horizontal one
+        const cy = Math.cos(yaw), sy = Math.sin(yaw), cp = Math.cos(pitch), sp = Math.sin(pitch);
+        const ox = tn.origin[0], oy = tn.origin[1], s = h.scale, u = h.u, v = h.v, bc = tn.pivot_v;
+        const [ha, hb, v0, rad, nu, nv, su, sv, nose, rk] = tn.shape;
+        const plane = this._teethPlane || (this._teethPlane = new Int32Array(N).fill(-1));
+        tn.teeth.forEach((t, k) => { for (const i of t.nodes) plane[i] = k; });
+        for (let n = 0; n < N; ++n) {
+          const qx = (p[2 * n] - ox) / s, qy = (p[2 * n + 1] - oy) / s;
+          let fa = qx * u[0] + qy * u[1], fb = qx * v[0] + qy * v[1];
+          if (plane[n] < 0) {  // head_clamp: beyond the head's edge a node turns as the edge does
+            const ea = fa / ha, eb = (fb - v0) / hb, pull = Math.pow(1 + Math.pow(Math.hypot(ea, eb), rk), -1 / rk);
+            fa *= pull;
+            fb = v0 + (fb - v0) * pull;
+          }
+          // the head's depth where the node is posed (a plane for each row of teeth)
+          let z;
+          if (plane[n] >= 0) {
+            const k = tn.teeth[plane[n]].plane;
+            z = fa * k[0] + fb * k[1] + k[2];
+          } else {
+            const ea = fa / ha, eb = (fb - v0) / hb, na = (fa - nu) / su, nb = (fb - nv) / sv;
+            z = rad * (1 / Math.sqrt(1 + ea * ea + eb * eb) - 1) + nose * Math.exp(-0.5 * (na * na + nb * nb));
+          }
+          const lever = z + tn.axis;
+          const fa1 = fa * cy + lever * sy, lever1 = lever * cy - fa * sy;
+          const fb1 = bc + (fb - bc) * cp + lever1 * sp;
+          const da = w[n] * (fa1 - fa) * s, db = w[n] * (fb1 - fb) * s;
+          p[2 * n] += da * u[0] + db * v[0];
+          p[2 * n + 1] += da * u[1] + db * v[1];
+        }
+      }
       const tx = h.limit * h.scale * (c[h.dx] * h.u[0] + c[h.dy] * h.v[0]);
       const ty = h.limit * h.scale * (c[h.dx] * h.u[1] + c[h.dy] * h.v[1]);
       const theta = h.limit * c[h.roll] * Math.PI / 180;
