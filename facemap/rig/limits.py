@@ -90,6 +90,7 @@ class _FoldLimits:
         turned = (c[:, _I["head_yaw"]] != 0) | (c[:, _I["head_pitch"]] != 0)
         self.turn_limit = 1.0
         r = self._area_ratios(c)
+        self._turn_worst = float(r.min())  # every corner's at the limit found: _check_limits reads it
         if r.min() >= threshold:
             return 1.0
         r0 = float(r[~turned].min())  # what the turn at 0 leaves: those rows do not depend on it
@@ -102,11 +103,19 @@ class _FoldLimits:
             self.turn_limit = lim
             return bool(self._area_ratios(cc).min() >= bound)
 
+        def worst(lim: float) -> float:  # every corner, at this limit
+            self.turn_limit = lim
+            return float(self._area_ratios(c).min())
+
         lim = self._safe_limit(ok, steps=7)
-        while lim > 1e-3 and not ok(lim, c):  # the rest of the corners, once
+        w = worst(lim)  # the rest of the corners, once
+        while lim > 1e-3 and not w >= bound:
             lim *= 0.8
-        if not ok(lim, c) or lim < _MIN_TURN:
+            w = worst(lim)
+        if not w >= bound or lim < _MIN_TURN:
             lim = 0.0
+            w = worst(0.0)
+        self._turn_worst = w
         self.turn_limit = lim
         return lim
 
@@ -185,7 +194,8 @@ class _FoldLimits:
     def _check_limits(self) -> None:
         """The limits found must leave every region's corners unfolded; a face where no limit can is an error."""
         eyes, mouth = self._region_corners()
-        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth, self._turn_corners()))
+        # the turn's corners were posed at its limit as it was found (_turn_limit): not again
+        worst = min(min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth)), self._turn_worst)
         if not worst > _FOLD_FLOOR:
             raise FaceNotAnimatable(
                 f"this face cannot be animated without folding its mesh (smallest posed-to-rest triangle area "
