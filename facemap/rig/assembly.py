@@ -131,7 +131,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         self.lip_limit = 1.0
         self.jaw_limit = 1.0
         self.head_limit = 1.0
-        self.turn_limit = 1.0
+        self._turn_lim: float | None = None  # found on first use (turn_limit): most tracks never turn
         self.expression_limit = 1.0
         self._check_rest()
         # the limits in order: each is found with those before it in force, and the speech
@@ -148,8 +148,6 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         self.head_limit = self._ratio_limit(self._head_ratio, budget)
         self.expression_limit = self._expression_limit()
         self._set_bases(img)
-        # the turn last, with the smile (one of its corners' controls) at the expressions' limit
-        self.turn_limit = self._turn_limit(budget)
         self._check_limits()
 
     # ------------------------------------------------------------------ public
@@ -186,6 +184,21 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         c = np.asarray(controls, dtype=np.float32)
         if c.ndim != 2 or c.shape[1] != N_CONTROLS:
             raise ValueError(f"controls must have shape (F, {N_CONTROLS}), got {c.shape}")
+        return self._pose(c, None)
+
+    @property
+    def turn_limit(self) -> float:
+        """Factor in [0, 1] applied to ``head_yaw`` and ``head_pitch`` so that no skin triangle folds
+        at any corner of the turn with the head's and the mouth's controls (0: this face does not
+        turn).  Found on first use and kept: speech never turns the head, so a rig built for it
+        does not pay the search (about 1,600 posed corners)."""
+        lim = self._turn_lim
+        if lim is None:  # two threads may both search: they find the same value
+            lim = self._turn_lim = self._turn_limit(self.config.min_area_ratio)
+        return lim
+
+    def _pose(self, c: np.ndarray, turn_limit: float | None) -> np.ndarray:
+        """:meth:`pose_many` of checked controls (F, C) float32, the turn at ``turn_limit`` (None: the rig's)."""
         c = clip(c)
         f = c.shape[0]
         if np.any(c[:, _SHARED_FROM]):
@@ -208,7 +221,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         # lip_close: close the gap left by everything else (bilinear term).
         gap = p[:, self._pairs_lo] - p[:, self._pairs_up] + self._seal  # (F, P, 2)
         p += c[:, _I["lip_close"], None, None] * np.einsum("np,fpd->fnd", self._phi, gap)
-        return self._apply_head(p, c)
+        return self._apply_head(p, c, turn_limit)
 
     def jaw_opening(self, controls: np.ndarray) -> np.ndarray:
         """The jaw's opening (F,) in [0, 1] for control vectors (F, C): ``jaw_open`` plus surprise's share."""
@@ -275,11 +288,11 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
 
     # ------------------------------------------------------------- head motion
 
-    def _apply_head(self, p: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def _apply_head(self, p: np.ndarray, c: np.ndarray, turn_limit: float | None = None) -> np.ndarray:
         # the turn first (about the rest face's axes), then the roll and the shift of the turned face;
         # a zero turn leaves p untouched, so a track without one poses as before, bit for bit
         if np.any(c[:, _I["head_yaw"]]) or np.any(c[:, _I["head_pitch"]]):
-            p = self._turn(p, c)
+            p = self._turn(p, c, self.turn_limit if turn_limit is None else turn_limit)
         fr, lim = self.frame, self.head_limit
         t = lim * fr.scale * (c[:, _I["head_dx"], None] * fr.u + c[:, _I["head_dy"], None] * fr.v)  # (F, 2)
         theta = lim * np.deg2rad(c[:, _I["head_roll"]].astype(np.float64))  # (F,)

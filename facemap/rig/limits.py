@@ -34,9 +34,12 @@ class _FoldLimits:
     def _min_area_ratio(self, c: np.ndarray) -> float:
         return float(self._area_ratios(c).min())
 
-    def _area_ratios(self, c: np.ndarray) -> np.ndarray:
-        """Smallest posed-to-rest area ratio of any skin triangle, per control vector (F,)."""
-        p = self.pose_many(c)
+    def _area_ratios(self, c: np.ndarray, *, turn_limit: float | None = None) -> np.ndarray:
+        """Smallest posed-to-rest area ratio of any skin triangle, per control vector (F,).
+
+        ``turn_limit`` poses the turn at that limit instead of the rig's (a trial of :meth:`_turn_limit`).
+        """
+        p = self._pose(np.asarray(c, dtype=np.float32), turn_limit)
         # only triangles with a moving corner can change area (most of the skin stays put
         # for any one region's controls): a few times less work for the checks
         moved = np.any(p != self.rest, axis=(0, 2))
@@ -85,38 +88,35 @@ class _FoldLimits:
         slope, most at the surround (where it fades out, as the shift does) and on the nose's
         sides over the upper lip.  Those with the turn at 0 give what a zero limit leaves; the
         bisection poses only the corners within 1.5x of the bound at full amplitude, then checks all.
+        Each trial limit is passed to the posing, never stored on the rig: ``Rig.turn_limit``
+        finds it on first use, from whichever thread, and other threads pose meanwhile.
+        A face whose corners fold even with the turn at 0, or below the fold floor at the limit
+        found, does not turn (0).
         """
         c = self._turn_corners()
         turned = (c[:, _I["head_yaw"]] != 0) | (c[:, _I["head_pitch"]] != 0)
-        self.turn_limit = 1.0
-        r = self._area_ratios(c)
-        self._turn_worst = float(r.min())  # every corner's at the limit found: _check_limits reads it
+        r = self._area_ratios(c, turn_limit=1.0)
         if r.min() >= threshold:
             return 1.0
         r0 = float(r[~turned].min())  # what the turn at 0 leaves: those rows do not depend on it
-        if not r0 > 0.0:
-            return 1.0  # a fold this knob cannot undo: _check_limits decides
+        if not r0 > _FOLD_FLOOR:
+            return 0.0  # a fold this knob cannot undo
         bound = min(threshold, 0.5 * r0)
         close = c[turned & (r < 1.5 * bound)]
 
-        def ok(lim: float, cc: np.ndarray = close) -> bool:
-            self.turn_limit = lim
-            return bool(self._area_ratios(cc).min() >= bound)
+        def ok(lim: float) -> bool:
+            return bool(self._area_ratios(close, turn_limit=lim).min() >= bound)
 
         def worst(lim: float) -> float:  # every corner, at this limit
-            self.turn_limit = lim
-            return float(self._area_ratios(c).min())
+            return float(self._area_ratios(c, turn_limit=lim).min())
 
         lim = self._safe_limit(ok, steps=7)
         w = worst(lim)  # the rest of the corners, once
         while lim > 1e-3 and not w >= bound:
             lim *= 0.8
             w = worst(lim)
-        if not w >= bound or lim < _MIN_TURN:
-            lim = 0.0
-            w = worst(0.0)
-        self._turn_worst = w
-        self.turn_limit = lim
+        if not w >= bound or lim < _MIN_TURN or not w > _FOLD_FLOOR:
+            return 0.0
         return lim
 
     def _ratio_limit(self, ratio, threshold: float, steps: int = 14) -> float:
@@ -194,8 +194,8 @@ class _FoldLimits:
     def _check_limits(self) -> None:
         """The limits found must leave every region's corners unfolded; a face where no limit can is an error."""
         eyes, mouth = self._region_corners()
-        # the turn's corners were posed at its limit as it was found (_turn_limit): not again
-        worst = min(min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth)), self._turn_worst)
+        # (the turn's corners are held by its own limit, found on first use: Rig.turn_limit)
+        worst = min(float(self._area_ratios(cc).min()) for cc in (eyes, mouth))
         if not worst > _FOLD_FLOOR:
             raise FaceNotAnimatable(
                 f"this face cannot be animated without folding its mesh (smallest posed-to-rest triangle area "

@@ -117,9 +117,9 @@ class _HeadTurn:
             z[:, idx] = a[:, idx] * coef[0] + b[:, idx] * coef[1] + coef[2]
         return z
 
-    def _turn(self, p: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """Posed nodes (F, N, 2) turned by the controls' (F, C) yaw and pitch (float64 out)."""
-        fr, lim = self.frame, self.turn_limit
+    def _turn(self, p: np.ndarray, c: np.ndarray, lim: float) -> np.ndarray:
+        """Posed nodes (F, N, 2) turned by the controls' (F, C) yaw and pitch times ``lim`` (float64 out)."""
+        fr = self.frame
         yaw = lim * np.deg2rad(c[:, _I["head_yaw"]].astype(np.float64))[:, None]  # (F, 1)
         pitch = lim * np.deg2rad(c[:, _I["head_pitch"]].astype(np.float64))[:, None]
         q = (p - fr.origin) / fr.scale
