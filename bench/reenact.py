@@ -1,7 +1,7 @@
 """Self-reenactment on the corpus's franck.mp4: how close does the puppet come to the real frames?
 
 Usage: python bench/reenact.py [--video franck.mp4] [--frames 300] [--out DIR] [--stills 40,120,200]
-       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate] [--no-turn] [--warp-parts]
+       [--ridge R] [--shaper-ridge R] [--blend-ridge R] [--no-calibrate] [--no-turn] [--no-detail] [--warp-parts]
 
 The first frame is written to a PNG and fitted (``facemap.fit`` through the
 fit cache); frames 0..N are tracked (frame 0 is the neutral) and drive the
@@ -25,7 +25,8 @@ over the eye distance): *closed* below ``OPEN`` (0.02), *open* above, so the
 lips' shape (closed frames) and the interior's look (open frames) are told
 apart.
 
-Rows: the puppet; the still photo (frame 0 shown throughout); a plain
+Rows: the puppet; the puppet's controls alone (the same control track
+without its shape detail, :mod:`facemap.rig.detail`); the still photo (frame 0 shown throughout); a plain
 piecewise-affine warp of the photo to each real frame's 68 landmarks (cv2
 per-triangle warps over a Delaunay triangulation of the 68 points and the
 image's border; no mouth interior); the perfect copy (the real frames
@@ -199,6 +200,8 @@ def main() -> None:
     ap.add_argument("--no-calibrate", action="store_true", help="retarget without the tracker calibration")
     ap.add_argument("--no-turn", action="store_true", help="retarget without the head's turn and nod (head_yaw, "
                     "head_pitch): the puppet as before issue 19")
+    ap.add_argument("--no-detail", action="store_true", help="retarget the controls alone (no shape detail, "
+                    "facemap.rig.detail): no 'controls alone' row then")
     ap.add_argument("--warp-parts", action="store_true",
                     help="two more warp rows: only the mouth's 20 points moved, and the mouth's and jaw line's")
     ap.add_argument("--stills", default="", help="frame numbers to write side by side (real | puppet | warp)")
@@ -221,13 +224,20 @@ def main() -> None:
           if v is not None}
     if a.no_turn:
         kw["turn"] = False
+    if a.no_detail:
+        kw["detail"] = False
     controls = drive(rig, driver, config=RetargetConfig(**kw), calibration=cal)
     h, w = real[0].shape[:2]
     settings = VideoSettings(fps=float(fps), size=(w // 2 * 2, h // 2 * 2))
     render_video(out / "puppet.mp4", photo, fit, controls.control_track(), duration_ms=controls.duration_ms,
-                 settings=settings, rig=rig)
+                 settings=settings, rig=rig, detail=controls.detail)
     puppet = decode(out / "puppet.mp4")
     t_puppet = time.perf_counter() - t0
+    alone = None
+    if controls.detail is not None:  # the same controls without the shape detail: what the detail is worth
+        render_video(out / "puppet_controls.mp4", photo, fit, controls.control_track(),
+                     duration_ms=controls.duration_ms, settings=settings, rig=rig)
+        alone = decode(out / "puppet_controls.mp4")
 
     still = [photo] * len(real)
     warped = [photo] + [paw(photo, real_lm[0], lm) if lm is not None else photo for lm in real_lm[1:]]
@@ -237,7 +247,10 @@ def main() -> None:
     copy = decode(copy_path)
 
     canon = canonical(real_lm[0])
-    rows = [score("puppet", puppet, real, real_lm, canon),
+    rows = [score("puppet", puppet, real, real_lm, canon)]
+    if alone is not None:
+        rows.append(score("puppet, controls alone", alone, real, real_lm, canon))
+    rows += [
             score("still photo", still, real, real_lm, canon),
             score("piecewise-affine warp", warped, real, real_lm, canon),
             score("perfect copy (re-encoded)", copy, real, real_lm, canon)]
@@ -248,14 +261,16 @@ def main() -> None:
             rows.append(score(name, part, real, real_lm, canon))
     if a.stills:
         for i in (int(x) for x in a.stills.split(",")):
-            row = np.hstack([real[i], puppet[i], warped[i]])
-            cv2.putText(row, f"{i}: real | puppet | warp", (4, 16), 0, 0.45, (0, 255, 0), 1)
+            row = np.hstack([real[i], puppet[i]] + ([alone[i]] if alone is not None else []) + [warped[i]])
+            label = "real | puppet | controls alone | warp" if alone is not None else "real | puppet | warp"
+            cv2.putText(row, f"{i}: {label}", (4, 16), 0, 0.45, (0, 255, 0), 1)
             cv2.imwrite(str(out / f"still_{i:04d}.png"), cv2.resize(row, None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC))
             lm = real_lm[i]
             if lm is not None:
                 mc = [mouth_crop(f[i], lm_i, *canon) if lm_i is not None else np.zeros((BOX[1], BOX[0], 3), np.uint8)
-                      for f, lm_i in ((real, lm), (puppet, landmarks_of(puppet[i:i + 1])[0]),
-                                      (warped, landmarks_of(warped[i:i + 1])[0]))]
+                      for f, lm_i in [(real, lm), (puppet, landmarks_of(puppet[i:i + 1])[0])]
+                      + ([(alone, landmarks_of(alone[i:i + 1])[0])] if alone is not None else [])
+                      + [(warped, landmarks_of(warped[i:i + 1])[0])]]
                 cv2.imwrite(str(out / f"mouth_{i:04d}.png"), cv2.resize(np.hstack(mc), None, fx=4, fy=4,
                                                                          interpolation=cv2.INTER_NEAREST))
     la = os.getloadavg()

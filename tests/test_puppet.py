@@ -185,7 +185,7 @@ def test_track_file_subset_of_controls_rests_the_others():
 @pytest.mark.parametrize("text, match", [
     ("not json", "not a JSON control track"),
     ('{"format": "other"}', "not a control track"),
-    ('{"format": "facemap-controls", "version": 2}', "version 2"),
+    ('{"format": "facemap-controls", "version": 3}', "version 3"),
     ('{"format": "facemap-controls", "version": 1, "fps": 0, "controls": ["jaw_open"], "frames": [[0]]}', "fps"),
     ('{"format": "facemap-controls", "version": 1, "fps": 24, "controls": ["jaw"], "frames": [[0]]}',
      "unknown control 'jaw'"),
@@ -248,8 +248,11 @@ def test_puppet_keeps_the_drivers_frames_fps_and_sound(tmp_path, driver_video):
 
     photo, fit = load_photo_and_fit(face, quiet=True)
     rig = cached_rig(fit.wireframe)
-    whole = drive(rig, track_video(drv), calibration=face_calibration(photo, fit, rig)).values
-    np.testing.assert_allclose(t.values, whole, atol=2e-4)
+    whole = drive(rig, track_video(drv), calibration=face_calibration(photo, fit, rig))
+    np.testing.assert_allclose(t.values, whole.values, atol=2e-4)
+    # with the shape detail the controls leave (stored with 4 decimals)
+    assert t.detail is not None and np.abs(t.detail).max() > 1e-3
+    np.testing.assert_allclose(t.detail, whole.detail, atol=3e-4)
 
     # the same performance on another face, frame for frame
     from skimage import data
@@ -333,10 +336,14 @@ def test_live_puppet_matches_the_offline_track(driver_video, franck_face):
     drv, _ = driver_video
     _, fit = franck_face
     rig = cached_rig(fit.wireframe)
-    offline = drive(rig, track_video(drv)).values
+    offline = drive(rig, track_video(drv))
     live = LivePuppet(rig, 25.0)
-    online = np.stack([live.step(f) for f in read_video_frames(drv)])
-    np.testing.assert_allclose(online, offline, atol=1e-4)
+    online, detail = [], []
+    for f in read_video_frames(drv):
+        online.append(live.step(f))
+        detail.append(live.detail)
+    np.testing.assert_allclose(np.stack(online), offline.values, atol=1e-4)
+    np.testing.assert_allclose(np.stack(detail), offline.detail, atol=1e-4)
 
 
 def test_puppet_camera_window_under_xvfb(xvfb_display, driver_video):

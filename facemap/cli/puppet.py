@@ -39,6 +39,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-calibrate", action="store_true",
                    help="skip measuring how the tracker sees the photo's face (faster start; the "
                         "mouth then opens a little less than the driver's)")
+    p.add_argument("--no-detail", action="store_true",
+                   help="the controls alone: leave out the shape detail (what the driver's jaw line, nose and "
+                        "mouth do beyond them)")
     p.add_argument("--no-sound", action="store_true", help="leave the driver's sound out")
     add_fit_options(p)
     p.add_argument("--size", type=parse_video_size,
@@ -55,7 +58,8 @@ def _config(args):
 
     if args.neutral_frame < 0:
         raise FacemapError(f"--neutral-frame must be >= 0, got {args.neutral_frame}")
-    return RetargetConfig(neutral_frame=args.neutral_frame, head=not args.no_head, gaze=not args.no_gaze)
+    return RetargetConfig(neutral_frame=args.neutral_frame, head=not args.no_head, gaze=not args.no_gaze,
+                          detail=not args.no_detail)
 
 
 def _check_args(args) -> None:
@@ -156,7 +160,7 @@ def _puppet_file(args, cfg) -> int:
             lost = int((~driver.found).sum())
             render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms,
                          audio=audio, sample_rate=rate, settings=settings, rig=rig,
-                         progress=bar.update_to)
+                         progress=bar.update_to, detail=frames.detail)
     finally:
         bar.close()
     if args.controls_out:
@@ -182,6 +186,7 @@ def animate_controls(args) -> int:
         audio, rate = read_audio(args.audio)
     photo, fit = load_photo_and_fit(args.photo, args.fit, refit=args.refit)
     render_video(args.output, photo, fit, frames.control_track(), duration_ms=frames.duration_ms, audio=audio,
-                 sample_rate=rate, settings=VideoSettings(fps=frames.fps, size=args.size, msaa=args.msaa))
+                 sample_rate=rate, settings=VideoSettings(fps=frames.fps, size=args.size, msaa=args.msaa),
+                 detail=None if args.no_detail else frames.detail)
     print(f"wrote {args.output} ({len(frames)} frames at {frames.fps:g} fps)")
     return 0

@@ -74,6 +74,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeline", help="timeline file")
     p.add_argument("--controls", metavar="TRACK.json", help="a control track instead of a timeline (facemap "
                                                              "puppet --controls-out): replayed frame for frame at its fps")
+    p.add_argument("--no-detail", action="store_true",
+                   help="with --controls: replay the controls alone, without the track's shape detail")
     p.add_argument("--audio", help="sound to put in the video")
     p.add_argument("--timeline-fps", type=number(1, 1000, unit="frames per second"), default=24.0,
                    help="frame rate of a Moho .dat (default 24)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .control import N_CONTROLS, clip
+from .detail import DETAIL_POINTS, _ShapeDetail
 from ..types import Wireframe, signed_areas
 from .config import RigConfig
 from .frame import face_frame
@@ -17,7 +18,7 @@ from .muscles import _MuscleFields
 from .turn import _HeadTurn
 
 
-class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _FoldLimits):
+class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _FoldLimits, _ShapeDetail):
     """Poses a fitted wireframe from control vectors.
 
     Parameters
@@ -170,12 +171,20 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
             raise ValueError(f"controls must have shape ({N_CONTROLS},), got {c.shape}")
         return self.pose_many(c[None])[0]
 
-    def pose_many(self, controls: np.ndarray) -> np.ndarray:
+    def pose_many(self, controls: np.ndarray, *, detail: np.ndarray | None = None) -> np.ndarray:
         """Node positions for F control vectors at once.
 
         Parameters
         ----------
         controls : array_like of shape (F, C)
+        detail : array_like of shape (F, K, 2), optional
+            Offsets of the iBUG landmarks ``facemap.rig.detail.DETAIL_POINTS``
+            (K of them) beyond what the controls pose, face units (along the
+            eye line, towards the chin), in the face's own frame (before the
+            head's motion): what a tracked driver's face does that the
+            controls cannot say (:mod:`facemap.rig.detail`).  Each is clipped
+            to ``DETAIL_MAX``; a frame whose detail would fold a skin triangle
+            gets less of it.  None or zeros: the controls' pose, bit for bit.
 
         Returns
         -------
@@ -184,7 +193,14 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         c = np.asarray(controls, dtype=np.float32)
         if c.ndim != 2 or c.shape[1] != N_CONTROLS:
             raise ValueError(f"controls must have shape (F, {N_CONTROLS}), got {c.shape}")
-        return self._pose(c, None)
+        if detail is None:
+            return self._pose(c, None)
+        d = np.asarray(detail, dtype=np.float32)
+        if d.shape != (len(c), len(DETAIL_POINTS), 2):
+            raise ValueError(f"detail must have shape ({len(c)}, {len(DETAIL_POINTS)}, 2), got {d.shape}")
+        if not np.all(np.isfinite(d)):
+            raise ValueError("detail contains NaN or infinite numbers")
+        return self._pose_detailed(clip(c), d)
 
     @property
     def turn_limit(self) -> float:
@@ -200,6 +216,10 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
     def _pose(self, c: np.ndarray, turn_limit: float | None) -> np.ndarray:
         """:meth:`pose_many` of checked controls (F, C) float32, the turn at ``turn_limit`` (None: the rig's)."""
         c = clip(c)
+        return self._apply_head(self._pose_face(c), c, turn_limit)
+
+    def _pose_face(self, c: np.ndarray) -> np.ndarray:
+        """The face's own pose (F, N, 2) of clipped controls (F, C): everything but the head's motion."""
         f = c.shape[0]
         if np.any(c[:, _SHARED_FROM]):
             c = self._shared_muscles(c)
@@ -221,7 +241,7 @@ class Rig(_HarmonicFills, _MouthFields, _LidFields, _MuscleFields, _HeadTurn, _F
         # lip_close: close the gap left by everything else (bilinear term).
         gap = p[:, self._pairs_lo] - p[:, self._pairs_up] + self._seal  # (F, P, 2)
         p += c[:, _I["lip_close"], None, None] * np.einsum("np,fpd->fnd", self._phi, gap)
-        return self._apply_head(p, c, turn_limit)
+        return p
 
     def jaw_opening(self, controls: np.ndarray) -> np.ndarray:
         """The jaw's opening (F,) in [0, 1] for control vectors (F, C): ``jaw_open`` plus surprise's share."""

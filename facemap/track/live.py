@@ -24,7 +24,8 @@ import numpy as np
 from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from .eyes import LOOK_DOWN, LookDownHold
 from .filters import OneEuroFilter
-from .retarget import Calibration, RetargetConfig, Retargeter
+from ..rig.detail import DETAIL_MAX, DETAIL_POINTS
+from .retarget import DETAIL_SCALE, Calibration, RetargetConfig, Retargeter
 from .tracker import Tracker
 
 __all__ = ["LivePuppet", "run_camera_puppet"]
@@ -64,6 +65,8 @@ class LivePuppet:
         self.calibration = calibration
         self.tracker = Tracker()
         self._filter = OneEuroFilter(fps, self.config.filter, scale=_SCALE) if self.config.filter else None
+        self._detail_filter = (OneEuroFilter(fps, self.config.filter, scale=DETAIL_SCALE)
+                               if self.config.filter and self.config.detail else None)
         self._rt: Retargeter | None = None
         self._neutral_ear = None
         self._neutral_iris = None
@@ -74,6 +77,8 @@ class LivePuppet:
         self._hold = hold_lost
         self._last = None
         self.controls = np.zeros(N_CONTROLS, np.float32)
+        #: the last frame's shape detail (K, 2), face units (zeros without ``config.detail``)
+        self.detail = np.zeros((len(DETAIL_POINTS), 2), np.float32)
 
     def step(self, frame_bgr: np.ndarray) -> np.ndarray:
         """Track one frame; returns the control vector (C,) to show now."""
@@ -89,6 +94,7 @@ class LivePuppet:
             if self._lost >= _LOST_RESET:
                 self._rt, self._seen = None, 0
             target = np.zeros(N_CONTROLS)  # ease back to rest through the filter
+            landmarks = None
         else:
             self._lost = 0
             if self._rt is None and self._seen >= self.config.neutral_frame:
@@ -97,11 +103,12 @@ class LivePuppet:
                 self._neutral_ear = t.ear
                 self._neutral_iris = t.iris
             self._seen += 1
+            landmarks = None
             if self._rt is None:
                 target = np.zeros(N_CONTROLS)
             else:
-                target = self._rt.solve(t.ibug68, t.gaze, t.ear, self._neutral_ear, t.iris, self._neutral_iris,
-                                        t.mesh3d)
+                target, landmarks = self._rt.solve_with_target(t.ibug68, t.gaze, t.ear, self._neutral_ear, t.iris,
+                                                               self._neutral_iris, t.mesh3d)
                 g = target[_GAZE]
                 if np.any(np.isnan(g)):
                     g = self._gaze_hold
@@ -112,7 +119,18 @@ class LivePuppet:
                     target[_GAZE[1]] = LOOK_DOWN["gaze"]
         out = self._filter(target) if self._filter is not None else target
         self.controls = np.clip(out, _LO, _HI).astype(np.float32)
+        if self.config.detail:
+            # what the shown controls leave of the frame (none without a face: eased back to rest)
+            rt = self._rt
+            d = (rt.detail(landmarks, self.controls) if landmarks is not None and rt is not None
+                 else np.zeros(self.detail.shape, np.float32)).reshape(-1)
+            d = self._detail_filter(d) if self._detail_filter is not None else d
+            self.detail = np.clip(d, -DETAIL_MAX, DETAIL_MAX).astype(np.float32).reshape(self.detail.shape)
         return self.controls
+
+    def nodes(self) -> np.ndarray:
+        """The rig's nodes (N, 2) for the last frame: its controls and shape detail."""
+        return self.rig.pose_many(self.controls[None], detail=self.detail[None])[0]
 
 
 def _frames(source, stop: threading.Event):
@@ -159,7 +177,7 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
     rig = cached_rig(fit.wireframe)
     cal = None if args.no_calibrate else cached_calibration(photo, fit, rig)
     stop = threading.Event()
-    state: dict = {"controls": np.zeros(N_CONTROLS, np.float32), "error": None, "done": False, "frames": 0}
+    state: dict = {"nodes": rig.rest, "error": None, "done": False, "frames": 0}
     first = threading.Event()
 
     def work():
@@ -168,7 +186,8 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
             for frame, fps in _frames(source, stop):
                 if puppet is None:
                     puppet = LivePuppet(rig, fps, config, cal)
-                state["controls"] = puppet.step(frame)
+                puppet.step(frame)
+                state["nodes"] = puppet.nodes()
                 state["frames"] += 1
                 first.set()
         except Exception as e:  # noqa: BLE001 - any failure is re-raised by the main thread
@@ -183,7 +202,7 @@ def run_camera_puppet(args, config: RetargetConfig) -> int:
     if state["error"] is not None:
         raise state["error"]
     win = FaceWindow(photo, fit.wireframe, size=args.size, title="facemap puppet", msaa=args.msaa, rig=rig,
-                     frame_source=lambda t: rig.pose(state["controls"]))
+                     frame_source=lambda t: state["nodes"])
     try:
         while not state["done"] and win.step():
             pass

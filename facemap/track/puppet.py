@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .retarget import Calibration, RetargetConfig, face_calibration, retarget
+from .retarget import Calibration, RetargetConfig, face_calibration, retarget_detailed
 from .tracker import DriverTrack
 from .trackfile import ControlFrames
 
@@ -31,8 +31,9 @@ def drive(rig, driver: DriverTrack, *, config: RetargetConfig | None = None,
 
     if not 1 <= driver.fps <= 120:
         raise DriverError(f"the driver's frame rate {driver.fps:g} fps is outside 1-120")
-    values = retarget(rig, driver, config, calibration=calibration)
-    return ControlFrames(fps=driver.fps, values=values)
+    cfg = config or RetargetConfig()
+    values, detail = retarget_detailed(rig, driver, cfg, calibration=calibration)
+    return ControlFrames(fps=driver.fps, values=values, detail=detail if cfg.detail else None)
 
 
 def count_frames(path) -> int:
@@ -219,6 +220,7 @@ def render_driven(path, photo_bgr: np.ndarray, fit, rig, tracked: TrackAhead, *,
     n = tracked.n_frames
     puppet = LivePuppet(rig, fps, cfg, calibration, hold_lost=True)
     rows: list[np.ndarray] = []
+    details: list[np.ndarray] = []
     lost = 0
     first = tracked.get(0)  # before anything is written: a driver without a face fails here
     if first is None:
@@ -236,9 +238,10 @@ def render_driven(path, photo_bgr: np.ndarray, fit, rig, tracked: TrackAhead, *,
                 lost += t is None
                 c = puppet.update(t)
                 rows.append(c.copy())
-                yield source.render(rig.pose(c))
+                details.append(puppet.detail)
+                yield source.render(puppet.nodes())
 
         write_mp4(path, frames(), fps=fps, size=size, n_frames=n, audio=audio, sample_rate=sample_rate,
                   queue=ENCODER_QUEUE, threads=settings.encoder_threads,
                   progress=(lambda k: progress(k, n)) if progress else None)
-    return ControlFrames(fps=fps, values=np.stack(rows)), lost
+    return ControlFrames(fps=fps, values=np.stack(rows), detail=np.stack(details) if cfg.detail else None), lost

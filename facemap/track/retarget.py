@@ -48,13 +48,14 @@ from scipy.optimize import lsq_linear
 
 from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
 from ..rig import face_frame
+from ..rig.detail import DETAIL_MAX, DETAIL_POINTS
 from .eyes import LOOK_DOWN, gaze_scale, iris_shown, look_down_frames
 from .filters import OneEuroConfig, one_euro
 from .headpose import HEAD_CONTROLS, STABLE as _STABLE, head_response, rotation_3d, similarity, turn_angles
 from .tracker import DriverError, DriverTrack
 
 __all__ = ["FIT_CONTROLS", "HEAD_CONTROLS", "Calibration", "RetargetConfig", "Retargeter", "blink_from_ear", "calibrate",
-           "face_calibration", "retarget", "similarity"]
+           "face_calibration", "retarget", "retarget_detailed", "similarity"]
 
 #: Controls solved from the landmarks' non-rigid motion.
 #: The blends surprise, anger and disgust are left out: on landmarks they are sums of these
@@ -114,6 +115,11 @@ class RetargetConfig:
         less than the iris, which the lids cut.
     filter : OneEuroConfig or None
         Smoothing; None passes the raw solutions.
+    detail : bool
+        Keep what the controls leave of the jaw line's, the nose's and the
+        mouth's landmarks as the frame's shape detail
+        (:mod:`facemap.rig.detail`), filtered like the controls; else the
+        controls alone.
     """
 
     neutral_frame: int = 0
@@ -127,6 +133,7 @@ class RetargetConfig:
     gaze: bool = True
     gaze_gain: float = 1.0
     filter: OneEuroConfig | None = field(default_factory=OneEuroConfig)
+    detail: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.neutral_frame, int) and self.neutral_frame >= 0):
@@ -147,6 +154,8 @@ CLOSED_EAR_RATIO = 0.62
 _BLINK_DEADZONE = 0.2
 _GAZE_DEADZONE = 0.15  # gaze control units
 _TURN_DEADZONE = 1.0  # degrees of the measured turn and nod
+#: The shape detail's channel unit for the One Euro filter, face units (about a jaw line's travel in a nod)
+DETAIL_SCALE = 0.2
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,7 +332,36 @@ class Retargeter:
     def solve(self, ibug68: np.ndarray, gaze: np.ndarray | None = None, ear: np.ndarray | None = None,
               neutral_ear: np.ndarray | None = None, iris: np.ndarray | None = None,
               neutral_iris: np.ndarray | None = None, mesh: np.ndarray | None = None) -> np.ndarray:
-        """The unfiltered control vector of one driver frame.
+        """The unfiltered control vector (C,) of one driver frame (:meth:`solve_with_target`'s first part)."""
+        return self.solve_with_target(ibug68, gaze, ear, neutral_ear, iris, neutral_iris, mesh)[0]
+
+    def detail(self, target: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """The shape detail (K, 2) float32 a frame's ``target`` leaves beside the ``controls`` (C,) shown with it.
+
+        What the tracker would see of the target face at the controls'
+        expression (their fitted controls, the head at rest) is taken from
+        ``target`` at ``facemap.rig.detail.DETAIL_POINTS`` (face units),
+        clipped to ``DETAIL_MAX``: posed with the controls
+        (``Rig.pose_many(..., detail=)``), the target's landmarks land where
+        the driver's were.  Zeros unless ``config.detail``.
+        """
+        out = np.zeros((len(DETAIL_POINTS), 2), np.float32)
+        if not self.config.detail:
+            return out
+        fit = self._fit
+        cur = np.zeros(N_CONTROLS, np.float32)
+        cur[fit] = np.asarray(controls, np.float32)[fit]
+        pose = self._face(self.rig.pose_many(cur[None])[0]).reshape(-1)
+        if self.calibration is not None:
+            pose = pose + self.calibration.bias @ cur[fit]
+        left = (np.asarray(target, np.float64).reshape(-1) - pose).reshape(68, 2)[list(DETAIL_POINTS)]
+        return np.clip(left, -DETAIL_MAX, DETAIL_MAX).astype(np.float32)
+
+    def solve_with_target(self, ibug68: np.ndarray, gaze: np.ndarray | None = None, ear: np.ndarray | None = None,
+                          neutral_ear: np.ndarray | None = None, iris: np.ndarray | None = None,
+                          neutral_iris: np.ndarray | None = None,
+                          mesh: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The unfiltered control vector of one driver frame, and the landmarks it was fitted to.
 
         Parameters
         ----------
@@ -347,8 +385,13 @@ class Retargeter:
 
         Returns
         -------
-        ndarray of shape (C,), float32
+        controls : ndarray of shape (C,), float32
             In ``CONTROL_NAMES`` order, within the controls' ranges.
+        target : ndarray of shape (68, 2), float64
+            Where the target face's iBUG landmarks should be as the tracker
+            would see them, the target's rest face units, the head's motion
+            and turn taken off: what the expression controls were fitted to
+            (:meth:`detail` gives what they leave of it).
         """
         cfg = self.config
         p = np.asarray(ibug68, dtype=np.float64)
@@ -424,7 +467,7 @@ class Retargeter:
                 c[_I["gaze_x"]], c[_I["gaze_y"]] = g[0], g[1]
             else:
                 c[_I["gaze_x"]] = c[_I["gaze_y"]] = np.nan  # held from the last open frame
-        return c
+        return c, target
 
 
 #: Calibration poses: (control, value) pairs posed together, each row one render.
@@ -528,12 +571,29 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
     -------
     ndarray of shape (F, C), float32
         One control vector per driver frame, ``CONTROL_NAMES`` order, filtered
-        and within the controls' ranges.
+        and within the controls' ranges (:func:`retarget_detailed` gives the
+        shape detail too).
 
     Raises
     ------
     DriverError
         ``config.neutral_frame`` is past the driver's end or shows no face.
+    """
+    return retarget_detailed(rig, driver, config, calibration)[0]
+
+
+def retarget_detailed(rig, driver: DriverTrack, config: RetargetConfig | None = None,
+                      calibration: Calibration | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`retarget`, and each frame's shape detail.
+
+    Returns
+    -------
+    controls : ndarray of shape (F, C), float32
+        As :func:`retarget`.
+    detail : ndarray of shape (F, K, 2), float32
+        Each frame's :meth:`Retargeter.detail` beside its filtered controls
+        (what they leave of the frame's landmarks), filtered like them; zeros
+        unless ``config.detail``.
     """
     cfg = config or RetargetConfig()
     n = len(driver)
@@ -546,8 +606,9 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
     rt = Retargeter(rig, driver.ibug68[k], cfg, neutral_gaze=driver.gaze[k], calibration=calibration,
                     neutral_mesh=mesh[k])
     iris = driver.iris if driver.iris is not None else [None] * n
-    raw = np.stack([rt.solve(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k], iris[i], iris[k],
-                             mesh[i]) for i in range(n)])
+    solved = [rt.solve_with_target(driver.ibug68[i], driver.gaze[i], driver.ear[i], driver.ear[k], iris[i],
+                                   iris[k], mesh[i]) for i in range(n)]
+    raw = np.stack([c for c, _ in solved])
     # a narrowing longer than a blink is the lids following a look-down: half-lowered lids, low irises
     down = look_down_frames(raw[:, [_I["blink_l"], _I["blink_r"]]], driver.fps)
     raw[np.ix_(down, [_I["blink_l"], _I["blink_r"]])] = np.minimum(raw[np.ix_(down, [_I["blink_l"], _I["blink_r"]])],
@@ -563,7 +624,12 @@ def retarget(rig, driver: DriverTrack, config: RetargetConfig | None = None,
                 last = col[i]
     if cfg.filter is not None:
         raw = one_euro(raw, driver.fps, cfg.filter, scale=_HI - _LO)
-    return np.clip(raw, _LO, _HI).astype(np.float32)
+    shown = np.clip(raw, _LO, _HI).astype(np.float32)
+    # what the shown (filtered) controls leave of each frame, filtered in turn
+    detail = np.stack([rt.detail(t, c) for (_, t), c in zip(solved, shown)])
+    if cfg.detail and cfg.filter is not None:
+        detail = one_euro(detail.reshape(n, -1), driver.fps, cfg.filter, scale=DETAIL_SCALE).reshape(detail.shape)
+    return shown, np.clip(detail, -DETAIL_MAX, DETAIL_MAX).astype(np.float32)
 
 
 def face_calibration(photo_bgr: np.ndarray, fit, rig, *, context=None) -> Calibration:

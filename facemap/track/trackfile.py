@@ -1,18 +1,25 @@
 """Control tracks as JSON: one performance, replayable on any face.
 
-The format (``"format": "facemap-controls"``, version 1)::
+The format (``"format": "facemap-controls"``, version 2)::
 
     {
       "format": "facemap-controls",
-      "version": 1,
+      "version": 2,
       "fps": 24.0,                       # frames per second, 1-120
       "controls": ["jaw_open", ...],     # column names, a subset of facemap.controls.CONTROL_NAMES
-      "frames": [[0.0, ...], ...]        # one row per frame, one value per column, within the control's range
+      "detail_points": [0, 1, ...],      # optional: the iBUG landmarks of the shape detail
+      "frames": [[0.0, ...], ...],       # one row per frame, one value per column, within the control's range
+      "detail": [[0.0012, ...], ...]     # optional, with detail_points: one row per frame, x0, y0, x1, y1, ...
     }
 
 Frame ``i`` is shown at ``i / fps`` seconds.  Controls not listed are at
 rest; listed ones must be known and their values finite and within their
-ranges (``facemap.controls.CONTROLS``).  Values are written with 4 decimals.
+ranges (``facemap.controls.CONTROLS``).  The shape detail
+(:mod:`facemap.rig.detail`) is what the controls leave of a tracked driver's
+landmarks, in face units (eye distances along the eye line and towards the
+chin), each within ``DETAIL_MAX``; its points must be
+``facemap.rig.detail.DETAIL_POINTS``.  Version 1 files (no detail) are read
+too.  Values are written with 4 decimals.
 """
 
 from __future__ import annotations
@@ -26,12 +33,14 @@ from pathlib import Path
 import numpy as np
 
 from ..rig.control import CONTROL_NAMES, CONTROLS, N_CONTROLS
+from ..rig.detail import DETAIL_MAX, DETAIL_POINTS
 from ..errors import FacemapError
 
 __all__ = ["ControlFrames", "TrackFileError", "format_track", "parse_track", "read_track", "write_track"]
 
 FORMAT = "facemap-controls"
-VERSION = 1
+VERSION = 2
+_READS = (1, 2)
 
 
 class TrackFileError(FacemapError):
@@ -48,10 +57,15 @@ class ControlFrames:
         Frames per second, 1-120.
     values : ndarray of shape (F, C), float32
         Controls per frame, ``CONTROL_NAMES`` order, F >= 1.
+    detail : ndarray of shape (F, K, 2), float32, optional
+        Each frame's shape detail: offsets of ``facemap.rig.detail.DETAIL_POINTS``
+        beyond the controls, face units, within ``DETAIL_MAX``
+        (``Rig.pose_many(..., detail=)``); None: the controls alone.
     """
 
     fps: float
     values: np.ndarray
+    detail: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.fps, (int, float)) and 1 <= self.fps <= 120):
@@ -63,6 +77,14 @@ class ControlFrames:
             raise ValueError("values contain NaN or infinite numbers")
         v.setflags(write=False)
         object.__setattr__(self, "values", v)
+        if self.detail is not None:
+            d = np.asarray(self.detail, dtype=np.float32)
+            if d.shape != (len(v), len(DETAIL_POINTS), 2):
+                raise ValueError(f"detail must have shape ({len(v)}, {len(DETAIL_POINTS)}, 2), got {d.shape}")
+            if not np.all(np.isfinite(d)) or np.abs(d).max() > DETAIL_MAX + 1e-4:
+                raise ValueError(f"detail must be finite offsets within {DETAIL_MAX} face units")
+            d.setflags(write=False)
+            object.__setattr__(self, "detail", d)
         object.__setattr__(self, "fps", float(self.fps))
 
     def __len__(self) -> int:
@@ -89,8 +111,14 @@ def format_track(track: ControlFrames) -> str:
     """The JSON text of a track (see the module's notes)."""
     rows = [[round(float(x), 4) for x in row] for row in track.values]
     body = {"format": FORMAT, "version": VERSION, "fps": track.fps, "controls": list(CONTROL_NAMES)}
+    if track.detail is not None:
+        body["detail_points"] = list(DETAIL_POINTS)
     head = json.dumps(body)[:-1]
-    return head + ', "frames": [\n' + ",\n".join(json.dumps(r) for r in rows) + "\n]}\n"
+    text = head + ', "frames": [\n' + ",\n".join(json.dumps(r) for r in rows) + "\n]"
+    if track.detail is not None:
+        det = [[round(float(x), 4) for x in row.ravel()] for row in track.detail]
+        text += ', "detail": [\n' + ",\n".join(json.dumps(r) for r in det) + "\n]"
+    return text + "}\n"
 
 
 def write_track(path: str | os.PathLike, track: ControlFrames) -> Path:
@@ -115,8 +143,9 @@ def parse_track(text: str, name: str = "track") -> ControlFrames:
         raise TrackFileError(f"{name}: not a JSON control track ({e.msg} at line {e.lineno})") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise TrackFileError(f"{name}: not a control track (\"format\" must be \"{FORMAT}\")")
-    if d.get("version") != VERSION:
-        raise TrackFileError(f"{name}: control track version {d.get('version')!r} is not supported (only {VERSION})")
+    if d.get("version") not in _READS:
+        raise TrackFileError(f"{name}: control track version {d.get('version')!r} is not supported "
+                             f"(only {', '.join(map(str, _READS))})")
     fps = d.get("fps")
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (1 <= fps <= 120):
         raise TrackFileError(f"{name}: \"fps\" must be a number 1-120, got {fps!r}")
@@ -142,7 +171,32 @@ def parse_track(text: str, name: str = "track") -> ControlFrames:
             if not math.isfinite(x) or not (lo - 1e-4 <= x <= hi + 1e-4):
                 raise TrackFileError(f"{name}: frame {i}: {n} = {x} is outside its range {lo:g} to {hi:g}")
             out[i, cols[j]] = min(max(x, lo), hi)
-    return ControlFrames(fps=float(fps), values=out)
+    return ControlFrames(fps=float(fps), values=out, detail=_parse_detail(d, len(frames), name))
+
+
+def _parse_detail(d: dict, n: int, name: str) -> np.ndarray | None:
+    """The ``detail`` rows (n, K, 2) of a parsed track, or None; ``TrackFileError`` if malformed."""
+    if "detail" not in d and "detail_points" not in d:
+        return None
+    if d.get("version") == 1:
+        raise TrackFileError(f"{name}: a version 1 control track has no \"detail\"")
+    if d.get("detail_points") != list(DETAIL_POINTS):
+        raise TrackFileError(f"{name}: \"detail_points\" must be the iBUG points "
+                             f"{', '.join(map(str, DETAIL_POINTS))}, with \"detail\"")
+    rows = d.get("detail")
+    k = 2 * len(DETAIL_POINTS)
+    if not isinstance(rows, list) or len(rows) != n:
+        raise TrackFileError(f"{name}: \"detail\" must be a list of {n} rows, one per frame")
+    out = np.zeros((n, k), np.float32)
+    for i, row in enumerate(rows):
+        if (not isinstance(row, list) or len(row) != k
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in row)):
+            raise TrackFileError(f"{name}: detail row {i} must be a list of {k} numbers")
+        if not all(math.isfinite(x) and abs(x) <= DETAIL_MAX + 1e-4 for x in row):
+            raise TrackFileError(f"{name}: detail row {i} has an offset that is not a number within "
+                                 f"{DETAIL_MAX} face units")
+        out[i] = row
+    return np.clip(out, -DETAIL_MAX, DETAIL_MAX).reshape(n, len(DETAIL_POINTS), 2)
 
 
 def read_track(path: str | os.PathLike) -> ControlFrames:

@@ -100,7 +100,8 @@ ENCODER_QUEUE = 4
 def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track, *, duration_ms: float,
                  audio: np.ndarray | None = None, sample_rate: int | None = None,
                  settings: VideoSettings = VideoSettings(), progress: Callable[[int, int], None] | None = None,
-                 times: RenderTimes | None = None, context=None, rig=None, renderer=None) -> Path:
+                 times: RenderTimes | None = None, context=None, rig=None, renderer=None,
+                 detail: np.ndarray | None = None) -> Path:
     """Render ``track`` (a ``facemap.speech.ControlTrack``) on the fitted face to ``path``.
 
     Frames are drawn and read back only inside the rectangle that differs from
@@ -135,6 +136,10 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
         this photo, fit and ``settings``: its programs are compiled and its
         textures uploaded already (a batch worker keeps one per face and
         size); default a new one.
+    detail : ndarray of shape (F, K, 2), optional
+        A shape detail per video frame (``Rig.pose_many``'s ``detail``), e.g.
+        a tracked performance's ``ControlFrames.detail`` at its own fps; a
+        video longer than F frames holds the last row.
     """
     from render.frames import DamagedFrames
 
@@ -149,7 +154,11 @@ def render_video(path: str | os.PathLike, photo_bgr: np.ndarray, fit: Fit, track
     controls = np.stack([track.sample(t) for t in t_ms]).astype(np.float32)
     if rig is None:
         rig = cached_rig(fit.wireframe)
-    nodes = rig.pose_many(controls)
+    if detail is None:
+        nodes = rig.pose_many(controls)
+    else:
+        rows = np.minimum(np.arange(n), len(detail) - 1)
+        nodes = rig.pose_many(controls, detail=np.asarray(detail, np.float32)[rows])
     stats = times if times is not None else RenderTimes()
 
     if renderer is not None:

@@ -114,7 +114,10 @@ class Mirror:
             f = file_fps(camera)
             fps = f if f is not None and f <= 120.0 else 30.0
         self.fps = float(fps)
-        self.puppet = LivePuppet(rig, self.fps, RetargetConfig(head=cfg.head, gaze=cfg.gaze), calibration)
+        # the mirror blends controls with the idle face and the utterances: the shape detail (which
+        # only a driver's own frames have) is left out
+        self.puppet = LivePuppet(rig, self.fps, RetargetConfig(head=cfg.head, gaze=cfg.gaze, detail=False),
+                                 calibration)
         if not cfg.gaze:
             self.puppet.tracker.config = type(self.puppet.tracker.config)(gaze=False)
         self._lock = threading.Lock()
