@@ -58,6 +58,11 @@ class Fringe:
     def n_vertices(self) -> int:
         return int(self.uv.shape[0])
 
+    @property
+    def nodes(self) -> np.ndarray:
+        """(V / 2,) int64: the node of each skin-side vertex (vertex ``i + V / 2`` is its hole-side twin)."""
+        return self._idx[0]
+
     def vertices(self, nodes: np.ndarray, pixel: float) -> np.ndarray:
         """(V, 3) float32: x, y (photo pixels) and alpha of the strip for node positions ``nodes``.
 

@@ -21,12 +21,15 @@ import numpy as np
 
 from .scene import Mesh, provider
 
-__all__ = ["View", "view", "letterbox", "MeshData", "build_mesh", "DRAW_ORDER"]
+__all__ = ["View", "view", "letterbox", "MeshData", "build_mesh", "DRAW_ORDER", "PRESS_MIN_GAP"]
 
 #: Layers in drawing order (painter's algorithm, no depth buffer): the mouth
 #: interior, then the eyeballs, then the skin on top, so whatever the lids and
 #: lips do, what shows through their openings is interior, never a hole.
 DRAW_ORDER = ("cavity", "upper_teeth", "lower_teeth", "eyeballs", "skin")
+#: Least rest gap of a facing inner lip pair (eye distances) whose pressing recolours teeth in the lip band:
+#: lips closed at rest (a seam) have only lip there.
+PRESS_MIN_GAP = 0.02
 
 
 @dataclass(frozen=True)
@@ -122,6 +125,14 @@ class MeshData:
         frame).
     backdrop_triangles : ndarray of shape (K, 3), uint32
         Its triangles, as indices N.. into nodes followed by ``backdrop``.
+
+    A photo's parted lips, pressed together, stretch the lip band's inner
+    edge over the seam, and where the photo's opening shows teeth right under
+    the lip the band's inner edge often carries some: :meth:`lip_press` says,
+    per node, how far each facing pair parted at rest (``PRESS_MIN_GAP`` or
+    more) has come together; in a frame that presses such lips the
+    ``lip_band`` triangles are drawn by ``shaders/lips.glsl``, which takes
+    their texels from the look's pressed-lip texture by that much.
     """
 
     image_size: tuple[int, int]
@@ -134,6 +145,7 @@ class MeshData:
     scale: float
     backdrop: np.ndarray
     backdrop_triangles: np.ndarray
+    lip_band: np.ndarray | None = None  # (K,) bool over triangles["skin"]: those with an inner lip pair node
 
     @property
     def n_nodes(self) -> int:
@@ -149,6 +161,26 @@ class MeshData:
         g = np.hypot(*(nodes[lo] - nodes[up]).T)
         change = float(np.abs(g - self.rest_gap).max()) / self.scale if len(g) else 0.0
         return float(np.clip(1.0 - change / fade, 0.0, 1.0))
+
+    def lip_press(self, nodes: np.ndarray) -> np.ndarray | None:
+        """How far each inner lip node's pair has closed its rest gap, (N,) float32 in [0, 1]; None if none has.
+
+        A facing pair parted at rest by at least ``PRESS_MIN_GAP`` eye
+        distances gets ``smoothstep(1 - gap / rest_gap)`` at both its nodes
+        (0 at the rest gap or wider, 1 once they touch); every other node 0.
+        """
+        up, lo = self.lip_pairs
+        keep = self.rest_gap >= PRESS_MIN_GAP * self.scale
+        if not keep.any():
+            return None
+        u, v = up[keep], lo[keep]
+        g = np.hypot(*(nodes[v] - nodes[u]).T)
+        x = np.clip(1.0 - g / self.rest_gap[keep], 0.0, 1.0)
+        if not x.any():
+            return None
+        out = np.zeros(len(self.rest), np.float32)
+        out[u] = out[v] = x * x * (3.0 - 2.0 * x)
+        return out
 
 
 def _edges(tris: np.ndarray) -> np.ndarray:
@@ -199,10 +231,13 @@ def build_mesh(wireframe: Mesh, image_size: tuple[int, int], *, scale: float | N
     up, lo = wf.group("upper_lip_inner")[1:-1], wf.group("lower_lip_inner")[1:-1]
     rest_gap = np.hypot(*(rest[lo] - rest[up]).T).astype(np.float64)
     backdrop, back_tris = _backdrop(rest[wf.group("border")], (w, h), len(rest))
+    on_lip = np.zeros(len(rest), bool)
+    on_lip[np.r_[up, lo]] = True
     return MeshData(
         image_size=(w, h), rest=rest, uv=uv, triangles=tris,
         edges={"skin": _edges(tris["skin"]), "inner": _edges(inner)}, lip_pairs=(up, lo),
         rest_gap=rest_gap, scale=float(provider().scale(wf) if scale is None else scale), backdrop=backdrop, backdrop_triangles=back_tris,
+        lip_band=on_lip[tris["skin"]].any(axis=1),
     )
 
 

@@ -35,6 +35,8 @@ __all__ = ["Renderer", "FrameState", "photo_to_rgba", "photo_filter", "linear_ph
 
 GL_SRGB8_ALPHA8 = 0x8C43
 GL_FRAMEBUFFER_SRGB = 0x8DB9
+#: Texture unit of the pressed lips' texture (0: photo, 1: mouth mask, 2-3: the eyes' layers)
+PRESSED_UNIT = 5
 
 # Overlay colours, linear RGB.
 _EDGE_COLOURS = {"skin": (0.05, 0.85, 0.15), "inner": (0.95, 0.45, 0.02)}
@@ -142,11 +144,14 @@ class FrameState:
         The eye program's uniforms.
     fringe : ndarray of shape (V, 3), float32
         The edge strips' vertices: x, y (photo pixels) and alpha.
+    press : ndarray of shape (N,), float32, or None
+        :meth:`render.mesh.MeshData.lip_press` of the nodes (None: no lips pressed).
     """
 
     mouth: dict
     eyes: dict
     fringe: np.ndarray
+    press: np.ndarray | None = None
 
 
 class _Layers:
@@ -228,6 +233,17 @@ class Renderer:
         self.mouth_mask.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.mouth_mask.repeat_x = self.mouth_mask.repeat_y = False
 
+        # the pressed lips' texture (MouthLook.pressed; a texel of nothing when the photo's lips are closed)
+        pressed = getattr(mo, "pressed", None)
+        self._presses = pressed is not None  # without the texture the lips' band stays the photo's
+        if pressed is None:
+            pressed = np.zeros((1, 1, 4), np.uint8)
+        ph, pw = pressed.shape[:2]
+        self.pressed_texture = keep(ctx.texture((pw, ph), 4, np.ascontiguousarray(pressed).tobytes(),
+                                                internal_format=GL_SRGB8_ALPHA8, alignment=1))
+        self.pressed_texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self.pressed_texture.repeat_x = self.pressed_texture.repeat_y = False
+
         # the eyes' layers (facemap/look/eyes.py), sRGB like the photo so they filter in linear light
         ey = self.eyes
         self.eye_textures = []
@@ -240,18 +256,26 @@ class Renderer:
 
         # Three draw calls a frame for the face (a software GL pays per call): the mouth interior,
         # the eyeballs (their own shader: the gaze moves the iris) and the photo-textured skin,
-        # in painter's order.
+        # in painter's order; a frame that presses parted lips draws the lips' band in a fourth.
         n = m.n_nodes
         # the nodes, then the backdrop's static vertices (never rewritten: a frame writes N nodes)
         self._pos = keep(ctx.buffer(reserve=(n + len(m.backdrop)) * 8, dynamic=True))
         self._pos.write(np.vstack([m.rest, m.backdrop]).astype(np.float32).tobytes())
         back_uv = m.backdrop / np.array(m.image_size, np.float32)
         self._static = keep(ctx.buffer(np.vstack([m.uv, back_uv]).astype(np.float32).tobytes()))
+        # how far each parted inner lip node's pair has closed (MeshData.lip_press), for the lips' program
+        self._press = keep(ctx.buffer(reserve=n * 4, dynamic=True))
         # the interior is drawn on the cavity fan, which rides on the lips and so always covers
         # their opening; the teeth groups are rigid reference nodes for the shader's maps
         mouth = m.triangles["cavity"]
         eyes = m.triangles["eyeballs"]
         photo = np.vstack([m.backdrop_triangles, m.triangles["skin"]])
+        # a frame that presses parted lips draws the lips' band with its own program (shaders/lips.glsl)
+        band = m.lip_band if m.lip_band is not None else np.zeros(len(m.triangles["skin"]), bool)
+        photo_but_lips = np.vstack([m.backdrop_triangles, m.triangles["skin"][~band]])
+        self._lip_ibo = keep(ctx.buffer(np.ascontiguousarray(m.triangles["skin"][band], np.uint32).tobytes()))
+        self._lip_count = int(band.sum()) * 3
+        self._lip_sets: dict[bool, tuple] = {}  # (program, vertex array) per target kind, made on first use
         # per node: rest position (pixels, exact) and which eye, for the eye shader's rest frame
         eye_attr = np.zeros((n, 3), np.float32)
         eye_attr[:, :2] = m.rest
@@ -263,7 +287,8 @@ class Renderer:
         for name, prog, tris, static in (
                 ("mouth", "mouth", mouth, []),
                 ("eyes", "eye", eyes, [(self._static, "2f", "in_uv"), (self._eye_static, "3f", "in_rest")]),
-                ("photo", "face", photo, [(self._static, "2f", "in_uv")])):
+                ("photo", "face", photo, [(self._static, "2f", "in_uv")]),
+                ("photo_but_lips", "face", photo_but_lips, [(self._static, "2f", "in_uv")])):
             ibo = keep(ctx.buffer(np.ascontiguousarray(tris, np.uint32).tobytes()))
             self._geometry.append((name, prog, [(self._pos, "2f", "in_pos")] + static, ibo))
             self._counts[name] = tris.size
@@ -325,6 +350,26 @@ class Renderer:
         vaos = {name: keep(ctx.vertex_array(progs[prog], attrs, index_buffer=ibo, index_element_size=4))
                 for name, prog, attrs, ibo in self._geometry}
         got = self._sets[srgb_target] = _Layers(progs, vaos)
+        return got
+
+    def _lips(self, srgb_target: bool) -> tuple:
+        """(program, vertex array) of the pressed lips' band (shaders/lips.glsl), made on the first frame
+        that presses parted lips: most videos never do, and a still never pays its compile."""
+        got = self._lip_sets.get(srgb_target)
+        if got is not None:
+            return got
+        ctx, keep = self.ctx, self._keep
+        prog = keep(load_program(ctx, "lips", defines={"TARGET_ENCODES_SRGB": 1} if srgb_target else None))
+        if not srgb_target:
+            prog["u_encode_srgb"].value = True
+        prog["u_photo"].value = 0
+        prog["u_pressed"].value = PRESSED_UNIT
+        prog["u_pressed_box"].value = tuple(float(v) for v in self.mouth.box)
+        prog["u_photo_size"].value = tuple(float(v) for v in self.image_size)
+        vao = keep(ctx.vertex_array(prog, [(self._pos, "2f", "in_pos"), (self._static, "2f", "in_uv"),
+                                           (self._press, "1f", "in_press")],
+                                    index_buffer=self._lip_ibo, index_element_size=4))
+        got = self._lip_sets[srgb_target] = (prog, vao)
         return got
 
     # ------------------------------------------------------------------ frame
@@ -398,6 +443,7 @@ class Renderer:
 
         self._photo_for(vw).use(0)
         self.mouth_mask.use(1)
+        self.pressed_texture.use(PRESSED_UNIT)
         progs["mouth"]["u_probe"].value = (0.0, 0.0, 0.0, 0.0) if interior_probe is None else (
             *(float(v) for v in interior_probe), 1.0)
         state = self.frame_state(pos, self.image_size[0] / vw.viewport[2])
@@ -413,7 +459,14 @@ class Renderer:
         for name, value in state.eyes.items():
             progs["eye"][name].write(value.tobytes())
         vaos["eyes"].render(moderngl.TRIANGLES, vertices=self._counts["eyes"])
-        vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
+        if state.press is None:
+            vaos["photo"].render(moderngl.TRIANGLES, vertices=self._counts["photo"])
+        else:
+            self._press.write(state.press)
+            vaos["photo_but_lips"].render(moderngl.TRIANGLES, vertices=self._counts["photo_but_lips"])
+            lip_prog, lip_vao = self._lips(srgb_target)
+            lip_prog["u_view"].value = vw.transform
+            lip_vao.render(moderngl.TRIANGLES, vertices=self._lip_count)
         if nodes is not None:  # at rest the strips are fully transparent: skip them
             self._fringe_pos.write(state.fringe)
             ctx.enable(moderngl.BLEND)
@@ -462,8 +515,15 @@ class Renderer:
         # continuous function of the controls and a tiny motion changes next to nothing
         x = 1.0 - self.mesh.photo_mix(pos, fade=0.02)
         mouth["u_seam_fade"] = x * x * (3.0 - 2.0 * x)
-        state = FrameState(mouth=mouth, eyes=self.eyes.frame_uniforms(pos),
-                           fringe=self.fringe.vertices(pos, pixel).copy())
+        fringe = self.fringe.vertices(pos, pixel).copy()
+        press = self.mesh.lip_press(pos) if self._presses else None
+        if press is not None:
+            # the seam's strips would carry the photo's opening edge (teeth) over pressed lips, where
+            # both sides are skin and nothing aliases: they fade as the lips close
+            k = self.fringe.n_vertices // 2
+            keep = 1.0 - press[self.fringe.nodes]
+            fringe[:k, 2] *= keep
+        state = FrameState(mouth=mouth, eyes=self.eyes.frame_uniforms(pos), fringe=fringe, press=press)
         self._state = (key, state)
         return state
 

@@ -55,6 +55,7 @@ class MouthLook(Protocol):
     unit: float  # pixels per mouth unit
     mid: np.ndarray  # (3,) the lips' rest meeting line
     colours: Mapping[str, np.ndarray]  # linear RGB "lip", "teeth", "skin"
+    pressed: np.ndarray | None  # (h, w, 4) uint8 sRGB: the box with pressed lips' inner edges filled, or None
 
     def frame_uniforms(self, nodes: np.ndarray) -> dict: ...
 

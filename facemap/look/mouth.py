@@ -22,6 +22,16 @@ posed inner lip contours, for the shadow under the upper lip.
 
 A frame is a smooth function of the node positions: no layer switches on.
 At rest the opening shows exactly the photo.
+
+Pressed lips (:func:`_pressed_lips`): a photo's parted lips pressed together
+(``lip_close``) stretch the lip band's inner edge over the seam, and where
+the photo shows teeth right under a lip, the fitted inner contour often
+runs a few pixels into them (Face Mesh's on obama2: 3-6 px), so the band
+carries a strip of teeth into the seam.  ``MouthLook.pressed`` is the mouth
+box with each lip's band, column by column, stretched from its outer edge
+over the teeth it ends in; the skin shader takes the lip band's texels from
+it as far as the lips have closed (``render.mesh.MeshData.lip_press``), and
+the photo's texels elsewhere.
 """
 
 from __future__ import annotations
@@ -43,6 +53,15 @@ _FEATHER = 1.5
 # A column of the photo's opening lower than this (eye distances) is a closed mouth's seam.
 _OPEN_MIN = 0.04
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
+# Pressed lips: a photo whose rest opening is at least this high (eye distances) somewhere gets a
+# pressed-lip texture; the band's pixels within _PRESS_EDGE of the opening that are less red than
+# the lip by _PRESS_A (Lab a*, 0-255 scale: teeth) or lighter or darker by _PRESS_L (teeth; the
+# opening's shadow on the lip's inner rim) are filled from the lip around them.
+_PRESS_OPEN = 0.02
+_PRESS_EDGE = 0.06
+_PRESS_SHARE = 0.5
+_PRESS_A = 6.0
+_PRESS_L = 25.0
 
 
 def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
@@ -100,6 +119,10 @@ class MouthLook:
         The rest lips' meeting line ``y = mid[0] + mid[1] x + mid[2] x^2``, mouth units.
     colours : dict of str to ndarray of shape (3,)
         Linear RGB: ``lip``, ``teeth``, ``skin``.
+    pressed : ndarray of shape (h, w, 4), uint8, or None
+        The mouth box (as ``box``) in sRGB RGBA with the opening and the teeth
+        in the lip band's inner edge filled from the lips (see the module's
+        notes); None where the photo's lips are closed at rest.
     """
 
     box: tuple[int, int, int, int]
@@ -117,6 +140,7 @@ class MouthLook:
     rest_lower: np.ndarray
     rest_lip_upper: np.ndarray
     rest_lip_lower: np.ndarray
+    pressed: np.ndarray | None = None
 
     def to_mouth(self, p: np.ndarray) -> np.ndarray:
         """Rest photo pixels (..., 2) -> mouth units (..., 2)."""
@@ -306,7 +330,73 @@ def mouth_look(photo_bgr: np.ndarray, wireframe: Wireframe) -> MouthLook:
     colours = {"lip": lip.astype(np.float32), "teeth": np.clip(teeth, 0, 1).astype(np.float32),
                "skin": skin.astype(np.float32)}
     ut, lt = wf.group("upper_teeth"), wf.group("lower_teeth")
+    pressed = None
+    if height.max(initial=0) >= _PRESS_OPEN * fr.scale:
+        lips_box = _poly_mask(np.vstack([nodes[up_out], nodes[lo_out][::-1][1:-1]]), (bh, bw), off)
+        pressed = _pressed_lips(photo_bgr[y0:y1, x0:x1], inside, lips_box & ~inside, fr.scale)
     return MouthLook(box=(x0, y0, bw, bh), mask=mask, origin=origin, axes=axes, unit=unit,
                      mid=np.asarray(coef, np.float64), colours=colours, upper_idx=ut, lower_idx=lt,
                      lip_upper=up_in, lip_lower=lo_in, rest_upper=nodes[ut], rest_lower=nodes[lt],
-                     rest_lip_upper=nodes[up_in], rest_lip_lower=nodes[lo_in])
+                     rest_lip_upper=nodes[up_in], rest_lip_lower=nodes[lo_in], pressed=pressed)
+
+
+def _pressed_lips(box_bgr: np.ndarray, inside: np.ndarray, band: np.ndarray, scale: float) -> np.ndarray:
+    """The mouth box (h, w, 4) uint8 sRGB RGBA with each lip's own texture stretched over its teeth.
+
+    ``inside``: the rest opening, ``band``: the lips between the outer and
+    inner contours (both (h, w) bool); ``scale``: the eye distance, pixels.
+    Column by column, the upper lip's band runs from its outer edge down to
+    the opening; where the photo shows teeth (or the opening's shadow) in
+    its inner part (``_PRESS_SHARE`` of it, at most ``_PRESS_EDGE`` eye
+    distances), the band's rows are taken from the lip above them, stretched
+    down to the opening, so the lip keeps its own texture; the lower lip the
+    same way up.  Elsewhere the box is the photo.
+    """
+    h, w = inside.shape
+    lab = cv2.cvtColor(box_bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
+    lip = np.median(lab[band], axis=0) if band.any() else lab.reshape(-1, 3).mean(axis=0)
+    off_lip = (lab[..., 1] < lip[1] - _PRESS_A) | (np.abs(lab[..., 0] - lip[0]) > _PRESS_L)
+    map_y = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
+    reach = _PRESS_EDGE * scale
+    cols = np.flatnonzero(inside.any(axis=0))
+    # per column and lip: (the band's far edge, the opening's edge, the run of teeth it ends in, rows)
+    spans: dict[int, list] = {0: [], 1: []}
+    for x in cols:
+        rows = np.flatnonzero(inside[:, x])
+        top, bot = int(rows.min()), int(rows.max())
+        for j, (lip_rows, edge, sign) in enumerate(((np.flatnonzero(band[:top, x]), top, -1),
+                                                    (bot + 1 + np.flatnonzero(band[bot + 1:, x]), bot + 1, 1))):
+            if len(lip_rows) < 3:
+                continue
+            outer = int(lip_rows.max() if sign > 0 else lip_rows.min())
+            depth = abs(edge - outer)
+            lim = min(_PRESS_SHARE * depth, reach)
+            k = 0  # from the opening outwards, the rows of teeth (or shadow) the band ends in
+            while k < lim and off_lip[edge - k - 1 if sign < 0 else edge + k, x]:
+                k += 1
+            spans[j].append((x, outer, edge, depth, float(k)))
+    for j in (0, 1):
+        if not spans[j]:
+            continue
+        ks = np.array([sp[4] for sp in spans[j]])
+        # a smooth stretch across the mouth, not a streak per column: median, then a Gaussian
+        if len(ks) >= 5:
+            ks = np.median(np.stack([np.roll(ks, i) for i in range(-2, 3)]), axis=0)
+        ks = cv2.GaussianBlur(ks.reshape(1, -1).astype(np.float64), (0, 0), max(1.0, 0.02 * scale),
+                              borderType=cv2.BORDER_REPLICATE).ravel()
+        for (x, outer, edge, depth, _), k in zip(spans[j], ks):
+            if k <= 0.05:
+                continue
+            # band rows outer..edge sample outer..(edge - k): the lip stretched over its rows of teeth;
+            # and two rows on into the opening, which the band's inner edge reaches between pixels
+            sgn = 1 if edge > outer else -1
+            ys = outer + sgn * np.arange(depth + 3)
+            ys = ys[(ys >= 0) & (ys < h)]
+            t = np.minimum(np.abs(ys - outer) / max(depth, 1), 1.0)
+            map_y[ys, x] = outer + sgn * t * (depth - min(k, depth - 1))
+    out = cv2.remap(box_bgr, np.repeat(np.arange(w, dtype=np.float32)[None, :], h, axis=0), map_y,
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    rgba = np.empty((h, w, 4), np.uint8)
+    rgba[..., :3] = out[..., ::-1]
+    rgba[..., 3] = 255
+    return rgba

@@ -292,7 +292,7 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
         has a term the page cannot reproduce (:func:`check_rig_model`).
     """
     from render.fringe import build_fringe
-    from render.mesh import build_mesh
+    from render.mesh import PRESS_MIN_GAP, build_mesh
     from facemap.look.mouth import mouth_look
     from render.renderer import MIPMAP_BELOW_SCALE
 
@@ -315,6 +315,7 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
     # the eyeballs are a layer of their own where the renderer has facemap.look.eyes, else part of the photo's
     photo_layers = [back_tris, m.triangles["skin"]] if eyes is not None else [m.triangles["eyeballs"],
                                                                                 m.triangles["skin"]]
+    band = m.lip_band if getattr(m, "lip_band", None) is not None else np.zeros(len(m.triangles["skin"]), bool)
     data: dict[str, Any] = {
         "version": FORMAT_VERSION,
         "image": {"width": w, "height": h, "mime": mime, "base64": base64.b64encode(img).decode("ascii")},
@@ -323,17 +324,22 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
             "uv": encode_array(m.uv, "f32"),
             "mouth_tris": encode_array(m.triangles["cavity"], "u32"),
             "photo_tris": encode_array(np.vstack(photo_layers), "u32"),
+            # a frame that presses parted lips draws the lips' band apart (render.renderer, shaders/lips.glsl)
+            "photo_tris_but_lips": encode_array(np.vstack(photo_layers[:-1] + [m.triangles["skin"][~band]]), "u32"),
+            "lip_tris": encode_array(m.triangles["skin"][band], "u32"),
             "backdrop": encode_array(backdrop, "f32"),
             "backdrop_uv": encode_array(backdrop / np.array([w, h], np.float32), "f32"),
             "lip_up": encode_array(m.lip_pairs[0], "i32"),
             "lip_lo": encode_array(m.lip_pairs[1], "i32"),
             "rest_gap": encode_array(m.rest_gap, "f64"),
             "scale": float(m.scale),
+            "press_min_gap": float(PRESS_MIN_GAP),
             "mipmap_below": float(MIPMAP_BELOW_SCALE),
         },
         "mouth": {
             "box": [int(v) for v in mo.box],
             "mask": encode_array(mo.mask, "u8"),
+            "pressed": None if mo.pressed is None else encode_array(mo.pressed, "u8"),
             "origin": _floats(mo.origin), "axes": _floats(mo.axes), "unit": float(mo.unit), "mid": _floats(mo.mid),
             "lip_colour": _floats(mo.colours["lip"]), "teeth_colour": _floats(mo.colours["teeth"]),
             "upper_idx": encode_array(mo.upper_idx, "i32"), "lower_idx": encode_array(mo.lower_idx, "i32"),

@@ -232,6 +232,21 @@
       return Math.min(Math.max(1 - change / fade, 0), 1);
     }
 
+    // render/mesh.py MeshData.lip_press: per node, how far its parted pair has closed (smoothstep), or null.
+    lipPress(pos) {
+      const m = this.data.mesh, up = m.lip_up, lo = m.lip_lo;
+      let out = null;
+      for (let k = 0; k < up.length; ++k) {
+        if (!(m.rest_gap[k] >= m.press_min_gap * m.scale)) continue;
+        const g = Math.hypot(pos[2 * lo[k]] - pos[2 * up[k]], pos[2 * lo[k] + 1] - pos[2 * up[k] + 1]);
+        const x = Math.min(Math.max(1 - g / m.rest_gap[k], 0), 1);
+        if (x <= 0) continue;
+        out = out || new Float32Array(this.nNodes);
+        out[up[k]] = out[lo[k]] = x * x * (3 - 2 * x);
+      }
+      return out;
+    }
+
     // facemap/look/mouth.py MouthLook.frame_uniforms.
     mouthUniforms(pos) {
       const mo = this.data.mouth;
@@ -368,7 +383,7 @@
       if (!gl) throw new Error('this browser has no WebGL2');
       this.canvas = canvas;
       this.programs = {};
-      for (const name of ['mouth', 'face', 'fringe', 'quad'].concat(face.data.eyes ? ['eye'] : []))
+      for (const name of ['mouth', 'face', 'lips', 'fringe', 'quad'].concat(face.data.eyes ? ['eye'] : []))
         this.programs[name] = program(gl, name);
       this.setFace(face);
     }
@@ -418,6 +433,19 @@
       gl.uniform1fv(u.u_rest_gap, mo.rest_gap);  // constant: MouthLook.frame_uniforms sends it each frame
       gl.uniform4f(u.u_probe, 0, 0, 0, 0);
       for (const name of ['face', 'fringe']) { gl.useProgram(P[name].p); gl.uniform1i(P[name].uni.u_photo, 0); }
+      // the pressed lips' texture (render/renderer.py PRESSED_UNIT; a texel of nothing for closed lips)
+      this.pressedTex = gl.createTexture(); keep.push(['texture', this.pressedTex]);
+      gl.bindTexture(gl.TEXTURE_2D, this.pressedTex);
+      if (mo.pressed) gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, bw, bh, 0, gl.RGBA, gl.UNSIGNED_BYTE, mo.pressed);
+      else gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, 1, 1, 0, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+      for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR],
+                            [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]])
+        gl.texParameteri(gl.TEXTURE_2D, k, v);
+      gl.useProgram(P.lips.p);
+      gl.uniform1i(P.lips.uni.u_photo, 0);
+      gl.uniform1i(P.lips.uni.u_pressed, 5);
+      gl.uniform4f(P.lips.uni.u_pressed_box, bx, by, bw, bh);
+      gl.uniform2f(P.lips.uni.u_photo_size, face.width, face.height);
 
       const N = face.nNodes, back = d.mesh.backdrop, nb = back.length / 2;
       // the nodes, then the backdrop's static vertices (a frame rewrites only the N nodes)
@@ -427,6 +455,8 @@
       uv.set(d.mesh.uv);
       uv.set(d.mesh.backdrop_uv, 2 * N);
       const uvBuf = buf(gl.ARRAY_BUFFER, uv);
+      // MeshData.lip_press per node, for the lips' program (written in the frames that press parted lips)
+      this.pressBuf = buf(gl.ARRAY_BUFFER, new Float32Array(N), gl.DYNAMIC_DRAW);
       const vao = (prog, attrs, indices) => {
         const v = gl.createVertexArray(); keep.push(['vao', v]);
         gl.bindVertexArray(v);
@@ -443,6 +473,10 @@
       };
       this.vMouth = vao(P.mouth, [[this.posBuf, 'in_pos', 2, 0, 0]], d.mesh.mouth_tris);
       this.vPhoto = vao(P.face, [[this.posBuf, 'in_pos', 2, 0, 0], [uvBuf, 'in_uv', 2, 0, 0]], d.mesh.photo_tris);
+      this.vPhotoButLips = vao(P.face, [[this.posBuf, 'in_pos', 2, 0, 0], [uvBuf, 'in_uv', 2, 0, 0]],
+                               d.mesh.photo_tris_but_lips);
+      this.vLips = vao(P.lips, [[this.posBuf, 'in_pos', 2, 0, 0], [uvBuf, 'in_uv', 2, 0, 0],
+                                [this.pressBuf, 'in_press', 1, 0, 0]], d.mesh.lip_tris);
       if (d.eyes) {
         const ey = d.eyes, P = this.programs.eye, [aw, ah] = ey.atlas_size;
         this.vEyes = vao(P, [[this.posBuf, 'in_pos', 2, 0, 0], [uvBuf, 'in_uv', 2, 0, 0],
@@ -511,7 +545,7 @@
       // the on-screen orientation of render/mesh.py view(): the photo's top row at the top
       gl.viewport(x, H - yTop - h, w, h);
       const view = [2 / face.width, -2 / face.height, -1, 1];
-      for (const name of ['mouth', 'face', 'fringe'].concat(this.vEyes ? ['eye'] : [])) {
+      for (const name of ['mouth', 'face', 'lips', 'fringe'].concat(this.vEyes ? ['eye'] : [])) {
         gl.useProgram(P[name].p);
         gl.uniform4fv(P[name].uni.u_view, view);
         gl.uniform1i(P[name].uni.u_encode_srgb, 0);
@@ -547,10 +581,27 @@
         gl.bindVertexArray(this.vEyes.vao);
         gl.drawElements(gl.TRIANGLES, this.vEyes.count, gl.UNSIGNED_INT, 0);
       }
+      // render/renderer.py draw: the photo in one call, or, in a frame that presses parted lips, all
+      // but the lips' band and then the band with the pressed lips' texture
+      const press = face.data.mouth.pressed ? face.lipPress(pos) : null;
       gl.useProgram(P.face.p);
-      gl.bindVertexArray(this.vPhoto.vao);
-      gl.drawElements(gl.TRIANGLES, this.vPhoto.count, gl.UNSIGNED_INT, 0);
+      const photo = press ? this.vPhotoButLips : this.vPhoto;
+      gl.bindVertexArray(photo.vao);
+      gl.drawElements(gl.TRIANGLES, photo.count, gl.UNSIGNED_INT, 0);
+      if (press) {
+        gl.bindBuffer(gl.ARRAY_BUFFER, this.pressBuf);
+        gl.bufferSubData(gl.ARRAY_BUFFER, 0, press);
+        gl.activeTexture(gl.TEXTURE5);
+        gl.bindTexture(gl.TEXTURE_2D, this.pressedTex);
+        gl.useProgram(P.lips.p);
+        gl.bindVertexArray(this.vLips.vao);
+        gl.drawElements(gl.TRIANGLES, this.vLips.count, gl.UNSIGNED_INT, 0);
+      }
       face.fringeVertices(pos, face.width / w, this.fringeData);
+      if (press) {  // render/renderer.py frame_state: the seam's strips fade as the lips close
+        const idx = face.data.fringe.idx;
+        for (let i = 0; i < idx.length; ++i) this.fringeData[3 * i + 2] *= 1 - press[idx[i]];
+      }
       gl.bindBuffer(gl.ARRAY_BUFFER, this.fringeBuf);
       gl.bufferSubData(gl.ARRAY_BUFFER, 0, this.fringeData);
       gl.enable(gl.BLEND);

@@ -18,8 +18,8 @@ from render.programs import stage_sources
 __all__ = ["PROGRAMS", "ES_VERSION", "es_sources", "shaders_js"]
 
 #: The programs the player draws with: the layers of ``render.renderer`` (the eyes where the
-#: renderer has them) and the full-target quad that shows the sRGB frame on the canvas.
-PROGRAMS = ("mouth", "face", "fringe", "quad") + (("eye",) if (SHADERS / "eye.glsl").exists() else ())
+#: renderer has them; the pressed lips' band) and the full-target quad that shows the sRGB frame on the canvas.
+PROGRAMS = ("mouth", "face", "lips", "fringe", "quad") + (("eye",) if (SHADERS / "eye.glsl").exists() else ())
 ES_VERSION = "300 es"
 # ES has no default float precision in fragment shaders; the desktop programs are written
 # for highp (pixel positions of photos thousands of pixels wide), so ask for it everywhere.
