@@ -157,3 +157,33 @@ def test_a_signal_ends_a_recording_kiosk_cleanly(inputs, tmp_path):
     assert rc == 128 + signal.SIGHUP, err
     assert "stopped by SIGHUP" in err and "wrote" in err and "Traceback" not in err, err
     assert _listing(out) == ["k.mp4"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_a_signal_that_lands_in_a_callback_still_stops_the_command(sig):
+    # Python drops an exception raised inside a weakref callback (it only prints it): a signal that
+    # lands there (importlib frees its module locks through such callbacks) must still interrupt
+    import weakref
+
+    from facemap.cli.main import _signals_interrupt
+    from facemap.errors import Interrupted
+
+    class Thing:
+        pass
+
+    def callback(_ref) -> None:
+        os.kill(os.getpid(), sig)
+        for _ in range(10_000):  # the handler runs in here, and its exception is dropped
+            pass
+
+    reached = []
+    with pytest.raises(Interrupted) as got:
+        with _signals_interrupt():
+            thing = Thing()
+            ref = weakref.ref(thing, callback)
+            del thing  # the callback runs now
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:  # the signal, delivered again, interrupts this wait
+                time.sleep(0.001)
+            reached.append(ref)
+    assert got.value.signum == sig and not reached

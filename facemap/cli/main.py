@@ -187,10 +187,27 @@ def _signals_interrupt():
             signal.signal(s, signal.SIG_IGN)
         raise Interrupted(signum)
 
+    def unraisable(u) -> None:
+        # a signal that lands while a callback runs (a weakref's or the GC's, e.g. importlib's module
+        # locks being freed) raises there, and Python only prints and drops such an exception: the
+        # command would go on to the end.  Deliver the signal again, to the code the callback interrupted.
+        if isinstance(u.exc_value, Interrupted):
+            signal.signal(u.exc_value.signum, handler)
+            # sent again from another thread a moment later, when the callback has returned (sent
+            # now, or raised here, the handler would run inside this hook, which drops it too)
+            resend = threading.Timer(0.02, os.kill, (os.getpid(), u.exc_value.signum))
+            resend.daemon = True
+            resend.start()
+            return
+        previous_hook(u)
+
     old = {s: signal.signal(s, handler) for s in _SIGNALS}
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = unraisable
     try:
         yield
     finally:
+        sys.unraisablehook = previous_hook
         for s, h in old.items():
             signal.signal(s, h)
 
