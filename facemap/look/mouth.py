@@ -352,6 +352,8 @@ def _pressed_lips(box_bgr: np.ndarray, inside: np.ndarray, band: np.ndarray, sca
     down to the opening, so the lip keeps its own texture; the lower lip the
     same way up.  Elsewhere the box is the photo.
     """
+    from scipy.ndimage import median_filter
+
     h, w = inside.shape
     lab = cv2.cvtColor(box_bgr, cv2.COLOR_BGR2LAB).astype(np.float32)
     lip = np.median(lab[band], axis=0) if band.any() else lab.reshape(-1, 3).mean(axis=0)
@@ -359,7 +361,8 @@ def _pressed_lips(box_bgr: np.ndarray, inside: np.ndarray, band: np.ndarray, sca
     map_y = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
     reach = _PRESS_EDGE * scale
     cols = np.flatnonzero(inside.any(axis=0))
-    # per column and lip: (the band's far edge, the opening's edge, the run of teeth it ends in, rows)
+    # per lip (0 upper, 1 lower), per column: (x, the band's far row, its first row at the opening,
+    # its depth in rows, how many of its rows next to the opening are teeth or shadow)
     spans: dict[int, list] = {0: [], 1: []}
     for x in cols:
         rows = np.flatnonzero(inside[:, x])
@@ -380,8 +383,7 @@ def _pressed_lips(box_bgr: np.ndarray, inside: np.ndarray, band: np.ndarray, sca
             continue
         ks = np.array([sp[4] for sp in spans[j]])
         # a smooth stretch across the mouth, not a streak per column: median, then a Gaussian
-        if len(ks) >= 5:
-            ks = np.median(np.stack([np.roll(ks, i) for i in range(-2, 3)]), axis=0)
+        ks = median_filter(ks, size=5, mode="nearest")
         ks = cv2.GaussianBlur(ks.reshape(1, -1).astype(np.float64), (0, 0), max(1.0, 0.02 * scale),
                               borderType=cv2.BORDER_REPLICATE).ravel()
         for (x, outer, edge, depth, _), k in zip(spans[j], ks):
