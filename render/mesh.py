@@ -125,6 +125,8 @@ class MeshData:
         frame).
     backdrop_triangles : ndarray of shape (K, 3), uint32
         Its triangles, as indices N.. into nodes followed by ``backdrop``.
+    lip_band : ndarray of shape (S,), bool
+        Over ``triangles["skin"]``: the triangles with a node of ``lip_pairs``.
 
     A photo's parted lips, pressed together, stretch the lip band's inner
     edge over the seam, and where the photo's opening shows teeth right under
@@ -145,7 +147,7 @@ class MeshData:
     scale: float
     backdrop: np.ndarray
     backdrop_triangles: np.ndarray
-    lip_band: np.ndarray | None = None  # (K,) bool over triangles["skin"]: those with an inner lip pair node
+    lip_band: np.ndarray
 
     @property
     def n_nodes(self) -> int:

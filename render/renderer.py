@@ -271,10 +271,9 @@ class Renderer:
         eyes = m.triangles["eyeballs"]
         photo = np.vstack([m.backdrop_triangles, m.triangles["skin"]])
         # a frame that presses parted lips draws the lips' band with its own program (shaders/lips.glsl)
-        band = m.lip_band if m.lip_band is not None else np.zeros(len(m.triangles["skin"]), bool)
-        photo_but_lips = np.vstack([m.backdrop_triangles, m.triangles["skin"][~band]])
-        self._lip_ibo = keep(ctx.buffer(np.ascontiguousarray(m.triangles["skin"][band], np.uint32).tobytes()))
-        self._lip_count = int(band.sum()) * 3
+        photo_but_lips = np.vstack([m.backdrop_triangles, m.triangles["skin"][~m.lip_band]])
+        self._lip_ibo = keep(ctx.buffer(np.ascontiguousarray(m.triangles["skin"][m.lip_band], np.uint32).tobytes()))
+        self._lip_count = int(m.lip_band.sum()) * 3
         self._lip_sets: dict[bool, tuple] = {}  # (program, vertex array) per target kind, made on first use
         # per node: rest position (pixels, exact) and which eye, for the eye shader's rest frame
         eye_attr = np.zeros((n, 3), np.float32)

@@ -315,7 +315,7 @@ def face_bundle(photo_bgr: np.ndarray, wireframe: Wireframe, *, rig: Rig | None 
     # the eyeballs are a layer of their own where the renderer has facemap.look.eyes, else part of the photo's
     photo_layers = [back_tris, m.triangles["skin"]] if eyes is not None else [m.triangles["eyeballs"],
                                                                                 m.triangles["skin"]]
-    band = m.lip_band if getattr(m, "lip_band", None) is not None else np.zeros(len(m.triangles["skin"]), bool)
+    band = m.lip_band
     data: dict[str, Any] = {
         "version": FORMAT_VERSION,
         "image": {"width": w, "height": h, "mime": mime, "base64": base64.b64encode(img).decode("ascii")},
